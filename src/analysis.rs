@@ -1,0 +1,269 @@
+//! Figures of a simulated signal: extremes, mean, effective force, contact loss, and the
+//! amplitude spectrum, computed over a window that holds a whole number of periods of the
+//! common wavelength of the sleeper bay and the wheel defect, so that the spectral lines at
+//! the multiples of V / L_common do not leak.
+
+use crate::engine::Chunk;
+use crate::excitation::Excitation;
+use rustfft::num_complex::Complex64;
+use serde::Serialize;
+use std::f64::consts::PI;
+
+/// One spectral line.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Line {
+    pub frequency_hz: f64,
+    pub amplitude_n: f64,
+}
+
+/// Statistics of the virtual axle-box accelerometer.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AxleBoxSummary {
+    pub rms_m_per_s2: f64,
+    pub max_m_per_s2: f64,
+    pub min_m_per_s2: f64,
+    /// Amplitudes of the acceleration at the same line frequencies as the force.
+    pub lines: Vec<AxleBoxLine>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AxleBoxLine {
+    pub frequency_hz: f64,
+    pub amplitude_m_per_s2: f64,
+}
+
+/// The figures of one run (the fields of `simulate --json`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    pub speed_m_per_s: f64,
+    pub max_force_n: f64,
+    pub min_force_n: f64,
+    pub mean_force_n: f64,
+    /// RMS of Q - mean over the window (the paper's "effective contact force").
+    pub effective_force_n: f64,
+    /// Fraction of the window's samples without contact.
+    pub contact_loss_fraction: f64,
+    /// Amplitude at every multiple of the modulation frequency up to the line limit.
+    pub lines: Vec<Line>,
+    pub axle_box: AxleBoxSummary,
+    pub sample_rate_hz: f64,
+    pub window_s: f64,
+    /// V / L_common [Hz]; the lines sit at its multiples.
+    pub modulation_frequency_hz: f64,
+    /// Common wavelength of bay and defect [m].
+    pub common_wavelength_m: f64,
+    /// Whole periods of the common wavelength in the window.
+    pub periods: usize,
+}
+
+/// Errors of the analysis.
+#[derive(Debug, thiserror::Error)]
+pub enum AnalysisError {
+    #[error(
+        "analysis window: {available_s:.3} s after the settle time holds no whole period of the \
+         common wavelength ({period_s:.3} s at {speed} m/s); run longer (duration > settle_time + {period_s:.3} s)"
+    )]
+    TooShort {
+        available_s: f64,
+        period_s: f64,
+        speed: f64,
+    },
+    #[error("analysis needs a moving wheel (speed {0} m/s)")]
+    Standstill(f64),
+}
+
+/// Smallest length that is a whole number of sleeper bays and of defect wavelengths (the
+/// wheel repeats every 2 pi R0 / gcd(orders)); for a round wheel the bay. Ratios are
+/// matched as fractions with denominators up to 1000 (relative tolerance 1e-6); failing that,
+/// the wheel circumference times the bay (an approximate common period).
+pub fn common_wavelength(spacing: f64, wheel_radius: f64, excitation: &Excitation) -> f64 {
+    let Some(order) = excitation.fundamental_order() else {
+        return spacing;
+    };
+    let lambda = 2.0 * PI * wheel_radius / order as f64;
+    for q in 1..=1000u32 {
+        let p = q as f64 * lambda / spacing;
+        if (p - p.round()).abs() < 1e-6 * p.max(1.0) && p.round() >= 1.0 {
+            return q as f64 * lambda;
+        }
+    }
+    lambda * spacing.max(1.0)
+}
+
+/// Single-sided amplitude of `signal` (mean removed) at frequency f [same unit as signal].
+fn line_amplitude(signal: &[f64], mean: f64, f: f64, sample_rate: f64) -> f64 {
+    let step = Complex64::new(0.0, -2.0 * PI * f / sample_rate).exp();
+    let mut phasor = Complex64::new(1.0, 0.0);
+    let mut acc = Complex64::new(0.0, 0.0);
+    for (n, &x) in signal.iter().enumerate() {
+        acc += phasor * (x - mean);
+        phasor *= step;
+        if n % 1024 == 1023 {
+            phasor /= phasor.norm(); // keep the recurrence on the unit circle
+        }
+    }
+    2.0 * acc.norm() / signal.len() as f64
+}
+
+fn rms_about_mean(x: &[f64]) -> (f64, f64) {
+    let mean = x.iter().sum::<f64>() / x.len() as f64;
+    let var = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / x.len() as f64;
+    (mean, var.sqrt())
+}
+
+/// The figures of a constant-speed run, over the last whole periods after `settle_s`.
+pub fn summarize(
+    chunk: &Chunk,
+    settle_s: f64,
+    common_wavelength_m: f64,
+    line_max_hz: f64,
+) -> Result<Summary, AnalysisError> {
+    let fs = chunk.sample_rate;
+    let speed = *chunk.speed.last().unwrap_or(&0.0);
+    if speed <= 0.0 {
+        return Err(AnalysisError::Standstill(speed));
+    }
+    let period_s = common_wavelength_m / speed;
+    let first = ((settle_s * fs).ceil() as usize).saturating_sub(chunk.first_index as usize);
+    let available = chunk.len().saturating_sub(first);
+    let available_s = available as f64 / fs;
+    let periods = (available_s / period_s + 1e-9).floor() as usize;
+    if periods == 0 {
+        return Err(AnalysisError::TooShort {
+            available_s,
+            period_s,
+            speed,
+        });
+    }
+    let n = ((periods as f64 * period_s * fs).round() as usize).min(available);
+    let start = chunk.len() - n;
+    let q = &chunk.force[start..];
+    let acc = &chunk.axle_box_acceleration[start..];
+    let (mean, effective) = rms_about_mean(q);
+    let (acc_mean, acc_rms) = rms_about_mean(acc);
+    let modulation = speed / common_wavelength_m;
+    let count = (line_max_hz / modulation).floor() as usize;
+    let lines: Vec<Line> = (1..=count)
+        .map(|k| {
+            let f = k as f64 * modulation;
+            Line {
+                frequency_hz: f,
+                amplitude_n: line_amplitude(q, mean, f, fs),
+            }
+        })
+        .collect();
+    let acc_lines = (1..=count)
+        .map(|k| {
+            let f = k as f64 * modulation;
+            AxleBoxLine {
+                frequency_hz: f,
+                amplitude_m_per_s2: line_amplitude(acc, acc_mean, f, fs),
+            }
+        })
+        .collect();
+    let lost = chunk.in_contact[start..].iter().filter(|c| !**c).count();
+    Ok(Summary {
+        speed_m_per_s: speed,
+        max_force_n: q.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        min_force_n: q.iter().copied().fold(f64::INFINITY, f64::min),
+        mean_force_n: mean,
+        effective_force_n: effective,
+        contact_loss_fraction: lost as f64 / n as f64,
+        lines,
+        axle_box: AxleBoxSummary {
+            rms_m_per_s2: acc_rms,
+            max_m_per_s2: acc.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            min_m_per_s2: acc.iter().copied().fold(f64::INFINITY, f64::min),
+            lines: acc_lines,
+        },
+        sample_rate_hz: fs,
+        window_s: n as f64 / fs,
+        modulation_frequency_hz: modulation,
+        common_wavelength_m,
+        periods,
+    })
+}
+
+impl Summary {
+    /// The line nearest to `frequency_hz`.
+    pub fn line_near(&self, frequency_hz: f64) -> Option<Line> {
+        self.lines.iter().copied().min_by(|a, b| {
+            (a.frequency_hz - frequency_hz)
+                .abs()
+                .total_cmp(&(b.frequency_hz - frequency_hz).abs())
+        })
+    }
+
+    /// The strongest line.
+    pub fn dominant_line(&self) -> Option<Line> {
+        self.lines
+            .iter()
+            .copied()
+            .max_by(|a, b| a.amplitude_n.total_cmp(&b.amplitude_n))
+    }
+}
+
+/// Single-sided amplitude spectrum of the last `n` samples (rectangular window: use a window
+/// of whole periods), frequencies up to `max_hz`.
+pub fn amplitude_spectrum(signal: &[f64], sample_rate: f64, max_hz: f64) -> Vec<(f64, f64)> {
+    let n = signal.len();
+    if n == 0 {
+        return Vec::new();
+    }
+    let mean = signal.iter().sum::<f64>() / n as f64;
+    let mut buf: Vec<Complex64> = signal.iter().map(|&x| Complex64::new(x - mean, 0.0)).collect();
+    rustfft::FftPlanner::new()
+        .plan_fft_forward(n)
+        .process(&mut buf);
+    let df = sample_rate / n as f64;
+    (1..n / 2)
+        .take_while(|&k| k as f64 * df <= max_hz)
+        .map(|k| (k as f64 * df, 2.0 * buf[k].norm() / n as f64))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::excitation::Harmonic;
+
+    /// The paper's case: 0.6 m bays and a 3rd-order polygon on a 2.88 m circumference have a
+    /// common wavelength of 4.8 m (section 4: "modulated with the wavelength of 4800 mm").
+    #[test]
+    fn common_wavelength_of_the_paper() {
+        let e = Excitation::new(vec![Harmonic { order: 3, amplitude: 1e-4, phase: 0.0 }]).unwrap();
+        let l = common_wavelength(0.6, 2.88 / (2.0 * PI), &e);
+        assert!((l - 4.8).abs() < 1e-9, "{l}");
+        assert_eq!(common_wavelength(0.6, 0.46, &Excitation::round()), 0.6);
+    }
+
+    /// A synthetic force with two lines and a window of whole periods: amplitudes exact.
+    #[test]
+    fn lines_do_not_leak_over_whole_periods() {
+        let fs = 20_000.0;
+        let speed = 62.0;
+        let f1 = speed / 0.96; // 64.58 Hz
+        let f2 = speed / 0.6; // 103.33 Hz
+        let n = 30_000;
+        let mut chunk = Chunk {
+            first_index: 1,
+            sample_rate: fs,
+            ..Default::default()
+        };
+        for i in 0..n {
+            let t = (i + 1) as f64 / fs;
+            chunk.force.push(70e3 + 28e3 * (2.0 * PI * f1 * t).cos() + 2.5e3 * (2.0 * PI * f2 * t).sin());
+            chunk.speed.push(speed);
+            chunk.in_contact.push(true);
+            chunk.axle_box_acceleration.push(0.0);
+        }
+        let s = summarize(&chunk, 0.2, 4.8, 500.0).unwrap();
+        assert!((s.modulation_frequency_hz - 12.9166).abs() < 1e-3);
+        let a1 = s.line_near(f1).unwrap();
+        let a2 = s.line_near(f2).unwrap();
+        assert!((a1.amplitude_n - 28e3).abs() < 20.0, "{a1:?}");
+        assert!((a2.amplitude_n - 2.5e3).abs() < 20.0, "{a2:?}");
+        let rms = (28e3f64.powi(2) / 2.0 + 2.5e3f64.powi(2) / 2.0).sqrt();
+        assert!((s.effective_force_n - rms).abs() < 1e-3 * rms);
+    }
+}

@@ -1,0 +1,427 @@
+//! Model and run parameters: serde structs mirroring `config/default.toml`, the embedded default,
+//! and validation that names the key, the value and the allowed range.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The default configuration (the paper's section-4 case), embedded in the binary.
+pub const DEFAULT_TOML: &str = include_str!("../config/default.toml");
+
+/// Errors from reading or validating a configuration.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config file {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("config: {0}")]
+    Parse(String),
+    #[error("config: {key} = {value} is out of range: allowed {range}")]
+    OutOfRange {
+        key: String,
+        value: String,
+        range: String,
+    },
+    #[error("config: {key}: {reason}")]
+    Invalid { key: String, reason: String },
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub wheelset: WheelsetConfig,
+    pub track: TrackConfig,
+    pub contact: ContactConfig,
+    pub wheel: WheelConfig,
+    #[serde(default)]
+    pub excitation: ExcitationConfig,
+    pub run: RunConfig,
+    pub numerics: NumericsConfig,
+}
+
+/// Table 1 of the paper, plus modal damping and the modal band.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct WheelsetConfig {
+    pub density: f64,
+    pub youngs_modulus: f64,
+    pub shear_modulus: f64,
+    pub length: f64,
+    pub mass_per_length: f64,
+    pub area: f64,
+    pub second_moment: f64,
+    pub shear_coefficient: f64,
+    pub static_load: f64,
+    pub modal_damping: f64,
+    pub mode_band: f64,
+    pub bodies: Vec<BodyConfig>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BodyConfig {
+    pub kind: BodyKind,
+    pub position: f64,
+    pub mass: f64,
+    pub inertia: f64,
+}
+
+/// What a rigid body on the axle is (Fig. 2).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum BodyKind {
+    AxleBox,
+    Wheel,
+    BrakeDisc,
+}
+
+/// Table 2 of the paper.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TrackConfig {
+    pub rail: RailConfig,
+    pub pad: PadConfig,
+    pub sleeper: SleeperConfig,
+    pub ballast: BallastConfig,
+    pub subgrade: SubgradeConfig,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RailConfig {
+    pub mass_per_length: f64,
+    pub area: f64,
+    pub second_moment: f64,
+    pub shear_coefficient: f64,
+    pub foot_distance: f64,
+    pub youngs_modulus: f64,
+    pub shear_modulus: f64,
+    pub density: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PadConfig {
+    pub k_longitudinal: f64,
+    pub k_vertical: f64,
+    pub k_rotational: f64,
+    pub c_longitudinal: f64,
+    pub c_vertical: f64,
+    pub c_rotational: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SleeperConfig {
+    pub mass: f64,
+    pub inertia: f64,
+    pub spacing: f64,
+    pub pad_height: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BallastConfig {
+    pub k_longitudinal: f64,
+    pub k_vertical: f64,
+    pub k_rotational: f64,
+    pub c_longitudinal: f64,
+    pub c_vertical: f64,
+    pub c_rotational: f64,
+    pub mass: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SubgradeConfig {
+    pub k_kelvin: f64,
+    pub k_maxwell: f64,
+    pub c_kelvin: f64,
+    pub c_maxwell: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ContactConfig {
+    pub hertz_constant: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct WheelConfig {
+    pub radius: f64,
+}
+
+/// Out-of-roundness of the wheel: harmonics and/or a measured profile (CSV).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ExcitationConfig {
+    #[serde(default)]
+    pub harmonics: Vec<HarmonicConfig>,
+    /// CSV file of (angle [rad], radius deviation [m]); relative paths are taken from the
+    /// working directory.
+    #[serde(default)]
+    pub profile_csv: Option<String>,
+    /// Highest harmonic order kept from a measured profile.
+    #[serde(default = "default_profile_orders")]
+    pub profile_max_order: u32,
+}
+
+fn default_profile_orders() -> u32 {
+    20
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HarmonicConfig {
+    pub order: u32,
+    pub amplitude: f64,
+    pub phase: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    pub speed: f64,
+    pub duration: f64,
+    pub settle_time: f64,
+    pub max_acceleration: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NumericsConfig {
+    pub sample_rate: f64,
+    pub band_limit: f64,
+    pub frequency_step: f64,
+    pub memory: f64,
+    pub points_per_bay: usize,
+    pub max_speed: f64,
+}
+
+/// Checks `min <= value <= max` (and finiteness), naming the key on failure.
+pub fn check_range(key: &str, value: f64, min: f64, max: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value >= min && value <= max {
+        Ok(())
+    } else {
+        Err(ConfigError::OutOfRange {
+            key: key.to_string(),
+            value: format!("{value}"),
+            range: format!("[{min}, {max}]"),
+        })
+    }
+}
+
+fn positive(key: &str, value: f64, max: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value > 0.0 && value <= max {
+        Ok(())
+    } else {
+        Err(ConfigError::OutOfRange {
+            key: key.to_string(),
+            value: format!("{value}"),
+            range: format!("(0, {max}]"),
+        })
+    }
+}
+
+impl Config {
+    /// The embedded default (the paper's case).
+    pub fn paper_default() -> Self {
+        Self::from_toml_str(DEFAULT_TOML).expect("embedded default config is valid")
+    }
+
+    /// Parses and validates a TOML text.
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Reads, parses and validates a TOML file.
+    pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml_str(&text)
+    }
+
+    /// Physical and numerical plausibility of every value.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let w = &self.wheelset;
+        positive("wheelset.density", w.density, 1e5)?;
+        positive("wheelset.youngs_modulus", w.youngs_modulus, 1e13)?;
+        positive("wheelset.shear_modulus", w.shear_modulus, 1e13)?;
+        positive("wheelset.length", w.length, 10.0)?;
+        positive("wheelset.mass_per_length", w.mass_per_length, 1e5)?;
+        positive("wheelset.area", w.area, 1.0)?;
+        positive("wheelset.second_moment", w.second_moment, 1.0)?;
+        check_range("wheelset.shear_coefficient", w.shear_coefficient, 0.01, 1.0)?;
+        positive("wheelset.static_load", w.static_load, 1e7)?;
+        check_range("wheelset.modal_damping", w.modal_damping, 0.0, 0.99)?;
+        check_range("wheelset.mode_band", w.mode_band, 0.0, 1e5)?;
+        if w.bodies.is_empty() {
+            return Err(ConfigError::Invalid {
+                key: "wheelset.bodies".into(),
+                reason: "needs at least the two wheels".into(),
+            });
+        }
+        for (i, b) in w.bodies.iter().enumerate() {
+            check_range(
+                &format!("wheelset.bodies[{i}].position"),
+                b.position,
+                0.0,
+                w.length,
+            )?;
+            check_range(&format!("wheelset.bodies[{i}].mass"), b.mass, 0.0, 1e5)?;
+            check_range(&format!("wheelset.bodies[{i}].inertia"), b.inertia, 0.0, 1e4)?;
+        }
+        self.check_wheelset_symmetry()?;
+        for kind in [BodyKind::Wheel, BodyKind::AxleBox] {
+            let count = w.bodies.iter().filter(|b| b.kind == kind).count();
+            if count != 2 {
+                return Err(ConfigError::Invalid {
+                    key: "wheelset.bodies".into(),
+                    reason: format!("needs exactly two bodies of kind {kind:?}, found {count}"),
+                });
+            }
+        }
+
+        let r = &self.track.rail;
+        positive("track.rail.mass_per_length", r.mass_per_length, 1e4)?;
+        positive("track.rail.area", r.area, 1.0)?;
+        positive("track.rail.second_moment", r.second_moment, 1.0)?;
+        check_range("track.rail.shear_coefficient", r.shear_coefficient, 0.01, 1.0)?;
+        check_range("track.rail.foot_distance", r.foot_distance, 0.0, 1.0)?;
+        positive("track.rail.youngs_modulus", r.youngs_modulus, 1e13)?;
+        positive("track.rail.shear_modulus", r.shear_modulus, 1e13)?;
+        positive("track.rail.density", r.density, 1e5)?;
+        let p = &self.track.pad;
+        positive("track.pad.k_longitudinal", p.k_longitudinal, 1e12)?;
+        positive("track.pad.k_vertical", p.k_vertical, 1e12)?;
+        check_range("track.pad.k_rotational", p.k_rotational, 0.0, 1e12)?;
+        check_range("track.pad.c_longitudinal", p.c_longitudinal, 0.0, 1e10)?;
+        check_range("track.pad.c_vertical", p.c_vertical, 0.0, 1e10)?;
+        check_range("track.pad.c_rotational", p.c_rotational, 0.0, 1e10)?;
+        let s = &self.track.sleeper;
+        positive("track.sleeper.mass", s.mass, 1e5)?;
+        positive("track.sleeper.inertia", s.inertia, 1e4)?;
+        check_range("track.sleeper.spacing", s.spacing, 0.05, 5.0)?;
+        check_range("track.sleeper.pad_height", s.pad_height, 0.0, 1.0)?;
+        let b = &self.track.ballast;
+        positive("track.ballast.k_longitudinal", b.k_longitudinal, 1e12)?;
+        positive("track.ballast.k_vertical", b.k_vertical, 1e12)?;
+        positive("track.ballast.k_rotational", b.k_rotational, 1e12)?;
+        check_range("track.ballast.c_longitudinal", b.c_longitudinal, 0.0, 1e10)?;
+        check_range("track.ballast.c_vertical", b.c_vertical, 0.0, 1e10)?;
+        check_range("track.ballast.c_rotational", b.c_rotational, 0.0, 1e10)?;
+        positive("track.ballast.mass", b.mass, 1e6)?;
+        let g = &self.track.subgrade;
+        positive("track.subgrade.k_kelvin", g.k_kelvin, 1e12)?;
+        check_range("track.subgrade.k_maxwell", g.k_maxwell, 0.0, 1e12)?;
+        check_range("track.subgrade.c_kelvin", g.c_kelvin, 0.0, 1e10)?;
+        positive("track.subgrade.c_maxwell", g.c_maxwell, 1e10)?;
+
+        check_range("contact.hertz_constant", self.contact.hertz_constant, 1e8, 1e13)?;
+        check_range("wheel.radius", self.wheel.radius, 0.1, 2.0)?;
+        for (i, h) in self.excitation.harmonics.iter().enumerate() {
+            check_harmonic(&format!("excitation.harmonics[{i}]"), h.order, h.amplitude, h.phase)?;
+        }
+        check_range(
+            "excitation.profile_max_order",
+            self.excitation.profile_max_order as f64,
+            1.0,
+            200.0,
+        )?;
+
+        let n = &self.numerics;
+        check_range("numerics.sample_rate", n.sample_rate, 1000.0, 200_000.0)?;
+        check_range("numerics.band_limit", n.band_limit, 100.0, n.sample_rate / 2.0)?;
+        check_range("numerics.frequency_step", n.frequency_step, 0.1, 50.0)?;
+        check_range("numerics.memory", n.memory, 1e-3, 0.5 / n.frequency_step)?;
+        check_range("numerics.points_per_bay", n.points_per_bay as f64, 4.0, 512.0)?;
+        check_range("numerics.max_speed", n.max_speed, 1.0, 150.0)?;
+
+        let run = &self.run;
+        check_range("run.speed", run.speed, 0.0, n.max_speed)?;
+        positive("run.duration", run.duration, 1e6)?;
+        check_range("run.settle_time", run.settle_time, 0.0, run.duration)?;
+        positive("run.max_acceleration", run.max_acceleration, 100.0)?;
+        Ok(())
+    }
+
+    /// The model uses symmetric modes only, so the wheelset must be symmetric about its middle.
+    fn check_wheelset_symmetry(&self) -> Result<(), ConfigError> {
+        let w = &self.wheelset;
+        let mut positions: Vec<(f64, f64, f64, BodyKind)> = w
+            .bodies
+            .iter()
+            .map(|b| (b.position, b.mass, b.inertia, b.kind))
+            .collect();
+        positions.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let n = positions.len();
+        for i in 0..n {
+            let (p, m, j, kind) = positions[i];
+            let (q, mq, jq, kind_q) = positions[n - 1 - i];
+            let mirror = w.length - q;
+            if (p - mirror).abs() > 1e-9 * w.length.max(1.0)
+                || (m - mq).abs() > 1e-9 * m.max(1.0)
+                || (j - jq).abs() > 1e-9 * j.max(1.0)
+                || kind != kind_q
+            {
+                return Err(ConfigError::Invalid {
+                    key: "wheelset.bodies".into(),
+                    reason: format!(
+                        "the body at {p} m has no mirror image (same kind, mass and inertia) at {mirror} m; \
+                         the model keeps only symmetric modes and needs a symmetric wheelset"
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Validates one harmonic of the out-of-roundness (order >= 1, amplitude >= 0, finite phase).
+pub fn check_harmonic(key: &str, order: u32, amplitude: f64, phase: f64) -> Result<(), ConfigError> {
+    check_range(&format!("{key}.order"), order as f64, 1.0, 100.0)?;
+    check_range(&format!("{key}.amplitude"), amplitude, 0.0, 5e-3)?;
+    check_range(&format!("{key}.phase"), phase, -1e3, 1e3)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_default_parses_and_validates() {
+        let c = Config::paper_default();
+        assert_eq!(c.wheelset.bodies.len(), 8);
+        assert_eq!(c.track.sleeper.spacing, 0.6);
+    }
+
+    #[test]
+    fn unknown_key_is_refused_with_its_name() {
+        let text = DEFAULT_TOML.replace("[contact]", "[contact]\nhertz_konstant = 1.0");
+        let err = Config::from_toml_str(&text).unwrap_err().to_string();
+        assert!(err.contains("hertz_konstant"), "{err}");
+    }
+
+    #[test]
+    fn out_of_range_names_key_value_and_range() {
+        let text = DEFAULT_TOML.replace("k_vertical = 280.0e6", "k_vertical = -280.0e6");
+        let err = Config::from_toml_str(&text).unwrap_err().to_string();
+        assert!(err.contains("track.pad.k_vertical"), "{err}");
+        assert!(err.contains("-280000000"), "{err}");
+        assert!(err.contains("(0, "), "{err}");
+    }
+
+    #[test]
+    fn asymmetric_wheelset_is_refused() {
+        let text = DEFAULT_TOML.replace("position = 1.25", "position = 1.20");
+        let err = Config::from_toml_str(&text).unwrap_err().to_string();
+        assert!(err.contains("wheelset.bodies"), "{err}");
+    }
+}

@@ -1,0 +1,224 @@
+//! The Green's-matrix contact solver (eqs 19-21), chunked and resumable.
+//!
+//! Per time step n -> n+1:
+//! 1. the wheelset moves (speed ramps towards its target, position advances);
+//! 2. wheel: z_{n+1} = z_free + alpha_w (Q0 - Q_{n+1}) from the exact modal stepper (eq 19);
+//! 3. rail: w_{n+1} = w_past + W_0 Q_{n+1} from the Green's matrix of the current speed (eq 20);
+//! 4. deflection z_delta = z - w + (r - R0) = D - (alpha_w + W_0) Q_{n+1}, and Q_{n+1} from the
+//!    Hertz law (eq 15) by a scalar Newton iteration: implicit in the current force, so the
+//!    ~1.3 GN/m contact stiffness costs no stability;
+//! 5. history and wheelset state move on.
+//!
+//! The start is the static equilibrium: a history of Q = Q0, the wheelset at rest, the wheel
+//! centre placed so that the deflection is the static Hertz deflection. When the speed changes,
+//! the Green's matrix of the new speed (quantised to [`SPEED_QUANTUM`]) is taken from a cache or
+//! built from the speed-independent grid in milliseconds, and the force history carries over.
+
+use super::{Chunk, EngineError, Kinematics, Model, Profile, Sample};
+use crate::excitation::Excitation;
+use crate::track::green::{GreensMatrix, RailGreenGrid};
+use crate::wheelset::WheelsetStepper;
+use std::collections::HashMap;
+use std::sync::Arc;
+
+/// Speed resolution of the Green's-matrix cache [m/s]: during a ramp the matrix is renewed
+/// whenever the speed has moved this much.
+pub const SPEED_QUANTUM: f64 = 0.01;
+
+/// Matrices kept in the cache (about 0.4 MB each at the defaults).
+const CACHE_CAPACITY: usize = 128;
+
+/// The Green's-matrix solver.
+pub struct GreensMatrixSolver {
+    model: Model,
+    grid: Arc<RailGreenGrid>,
+    cache: HashMap<i64, Arc<GreensMatrix>>,
+    matrix: Arc<GreensMatrix>,
+    kinematics: Kinematics,
+    profile: Profile,
+    wheelset: WheelsetStepper,
+    /// Static offset of the wheel centre [m]: z = offset + wheelset motion.
+    wheel_offset: f64,
+    /// Last taps-1 forces, twice, so that a contiguous window is always available.
+    history: Vec<f64>,
+    head: usize,
+    deflection: f64,
+    index: u64,
+    /// Time spent building Green's matrices [s].
+    pub build_seconds: f64,
+}
+
+impl GreensMatrixSolver {
+    /// Builds the speed-independent grid for the model, then the solver.
+    pub fn new(model: Model, excitation: Excitation, speed: f64) -> Result<Self, EngineError> {
+        let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics)?);
+        Self::with_grid(model, grid, excitation, speed)
+    }
+
+    /// A solver sharing an existing grid (built for the same track and numerics).
+    pub fn with_grid(
+        model: Model,
+        grid: Arc<RailGreenGrid>,
+        excitation: Excitation,
+        speed: f64,
+    ) -> Result<Self, EngineError> {
+        let max = model.numerics.max_speed;
+        if !(0.0..=max).contains(&speed) || !speed.is_finite() {
+            return Err(EngineError::Speed { value: speed, max });
+        }
+        let dt = model.time_step();
+        let started = std::time::Instant::now();
+        let matrix = Arc::new(grid.greens_matrix(speed)?);
+        let build_seconds = started.elapsed().as_secs_f64();
+        let taps = matrix.taps();
+        let q0 = model.static_load;
+        let history = vec![q0; 2 * (taps - 1)];
+        let mut cache = HashMap::new();
+        cache.insert(speed_key(speed), matrix.clone());
+        let (w_past, w_now) = matrix.response(0.0, &history[..taps - 1]);
+        let static_deflection = model.contact.deflection(q0);
+        let profile = Profile::new(excitation, dt);
+        // Static equilibrium with the wheel's own radius at the start angle left out: the wheel
+        // centre sits the static deflection below the loaded rail.
+        let wheel_offset = static_deflection + w_past + w_now * q0;
+        Ok(Self {
+            wheelset: WheelsetStepper::new(&model.wheelset, dt),
+            kinematics: Kinematics::new(speed, model.max_acceleration, dt),
+            model,
+            grid,
+            cache,
+            matrix,
+            profile,
+            wheel_offset,
+            history,
+            head: 0,
+            deflection: static_deflection,
+            index: 0,
+            build_seconds,
+        })
+    }
+
+    /// The speed-independent grid (shareable with other solvers).
+    pub fn grid(&self) -> &Arc<RailGreenGrid> {
+        &self.grid
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// Sets the speed to follow from now on (with the model's maximum acceleration).
+    pub fn set_target_speed(&mut self, speed: f64) -> Result<(), EngineError> {
+        let max = self.model.numerics.max_speed;
+        if !(0.0..=max).contains(&speed) || !speed.is_finite() {
+            return Err(EngineError::Speed { value: speed, max });
+        }
+        self.kinematics.target = speed;
+        Ok(())
+    }
+
+    /// Replaces the wheel profile (cross-faded over [`super::PROFILE_FADE_TIME`]).
+    pub fn set_excitation(&mut self, excitation: Excitation) {
+        self.profile.set(excitation);
+    }
+
+    /// Current speed [m/s].
+    pub fn speed(&self) -> f64 {
+        self.kinematics.speed
+    }
+
+    /// Target speed [m/s].
+    pub fn target_speed(&self) -> f64 {
+        self.kinematics.target
+    }
+
+    /// Current position [m].
+    pub fn position(&self) -> f64 {
+        self.kinematics.position
+    }
+
+    /// Samples produced so far.
+    pub fn sample_index(&self) -> u64 {
+        self.index
+    }
+
+    /// Number of cached Green's matrices.
+    pub fn cached_matrices(&self) -> usize {
+        self.cache.len()
+    }
+
+    fn update_matrix(&mut self) -> Result<(), EngineError> {
+        let v = self.kinematics.speed;
+        if (v - self.matrix.speed).abs() < SPEED_QUANTUM {
+            return Ok(());
+        }
+        let key = speed_key(v);
+        if let Some(m) = self.cache.get(&key) {
+            self.matrix = m.clone();
+            return Ok(());
+        }
+        let started = std::time::Instant::now();
+        let m = Arc::new(self.grid.greens_matrix(key as f64 * SPEED_QUANTUM)?);
+        self.build_seconds += started.elapsed().as_secs_f64();
+        if self.cache.len() >= CACHE_CAPACITY {
+            // Forget the matrix furthest from the current speed.
+            if let Some(&far) = self
+                .cache
+                .keys()
+                .max_by_key(|&&k| (k - key).abs())
+            {
+                self.cache.remove(&far);
+            }
+        }
+        self.cache.insert(key, m.clone());
+        self.matrix = m;
+        Ok(())
+    }
+
+    /// Advances `n` samples and returns them.
+    pub fn advance(&mut self, n: usize) -> Result<Chunk, EngineError> {
+        let dt = self.model.time_step();
+        let mut chunk = Chunk::with_capacity(self.index + 1, 1.0 / dt, n);
+        let q0 = self.model.static_load;
+        let taps1 = self.matrix.taps() - 1;
+        for _ in 0..n {
+            self.kinematics.step();
+            self.update_matrix()?;
+            let x = self.kinematics.position;
+            let window = &self.history[self.head..self.head + taps1];
+            let (w_past, w_now) = self.matrix.response(x, window);
+            let alpha_w = self.wheelset.compliance();
+            let z_free = self.wheel_offset + self.wheelset.free_displacement() + alpha_w * q0;
+            let roughness = self.profile.deviation(x / self.model.wheel_radius);
+            let free = z_free - w_past + roughness;
+            let (q, deflection) =
+                self.model
+                    .contact
+                    .solve_step(free, alpha_w + w_now, self.deflection);
+            self.deflection = deflection.max(0.0);
+            self.wheelset.advance(q0 - q);
+            self.history[self.head] = q;
+            self.history[self.head + taps1] = q;
+            self.head = (self.head + 1) % taps1;
+            self.index += 1;
+            chunk.push(Sample {
+                position: x,
+                speed: self.kinematics.speed,
+                force: q,
+                wheel: self.wheel_offset + self.wheelset.wheel_displacement(),
+                rail: w_past + w_now * q,
+                deflection,
+                axle_box: [
+                    self.wheel_offset + self.wheelset.axle_box_displacement(),
+                    self.wheelset.axle_box_velocity(),
+                    self.wheelset.axle_box_acceleration(),
+                ],
+            });
+        }
+        Ok(chunk)
+    }
+}
+
+fn speed_key(speed: f64) -> i64 {
+    (speed / SPEED_QUANTUM).round() as i64
+}

@@ -1,0 +1,21 @@
+//! wheelrail: wheel/rail vibration from out-of-round railway wheels.
+//!
+//! An elastic wheelset (Timoshenko axle with rigid bodies, symmetric modes) rolls on a
+//! ballasted track (infinite Timoshenko rail on periodic discrete supports) through a
+//! nonlinear Hertz contact; the wheel is polygonal or measured. The equations are those of the
+//! paper in `../shared/seed/polygonal-wheel-paper.txt` (numbers in the docs refer to it), solved
+//! in the time domain with the Green's matrix of the track (eqs 18-21).
+//!
+//! The layout follows the physics: [`wheelset`], [`track`], [`contact`], [`excitation`], and the
+//! [`engine`] that puts them together; [`analysis`] reads the results. None of these modules
+//! does I/O; the CLI and the ROS 2 node live at the edge.
+
+pub mod analysis;
+pub mod banded;
+pub mod config;
+pub mod contact;
+pub mod engine;
+pub mod excitation;
+pub mod timoshenko;
+pub mod track;
+pub mod wheelset;

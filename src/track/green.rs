@@ -1,0 +1,442 @@
+//! Time-domain rail Green's functions and the Green's matrix of the track (eq 20).
+//!
+//! ## The grid (speed-independent, built once per track and sample rate)
+//! Points at `b h`, `h = d / P`, along one bay (a point on the support at b = 0). For a unit
+//! force at `b h` of cell 0 and a receiver at `m d + a h` (m >= 0 bays ahead, and a >= b when
+//! m = 0, i.e. the source behind or at the receiver, as for a wheel moving to +x) we keep the
+//! *step weights* of the convolution, not point samples of g:
+//!
+//! `W_j = int g(t_j - s) hat(s) ds`, `hat` the unit hat function of width 2 dt,
+//!
+//! so that `w(t_n) = sum_j W_j Q_{n-j}` is exact for a contact force that is linear between
+//! samples (point-sampling the kernel at t = 0 doubles the current-step weight). W is computed
+//! by inverse FFT of `H(omega) * dt sinc^2(omega dt / 2)`, with H the Floquet receptance
+//! ([`super::periodic`]). The receptance tends to `exp(-i w r / c_s) / (i w Z_s)` at high
+//! frequency (shear wave, `Z_s = 2 sqrt(m kappa G S)`), i.e. g jumps to 1/Z_s when the shear
+//! front arrives; this asymptote is subtracted before the FFT and its exact hat-weighted time
+//! function added back, which removes the band-limit (Gibbs) error of the jump.
+//!
+//! ## The Green's matrix (per speed, built from the grid in milliseconds)
+//! At speed V the wheel at phase `x` of its bay sees, j steps back, the force it applied at
+//! `x - V j dt`. For every receiver phase `a h` the kernel `K_a[j]` interpolates the grid
+//! linearly in the source position within its bay (the stencil never straddles a support,
+//! where g is kinked in the source position), so every tap is exact in time. Between two
+//! receiver phases the solver interpolates the two kernels linearly.
+
+use super::periodic::{FloquetWaves, PeriodicError};
+use super::Track;
+use nalgebra::Matrix4;
+use num_complex::Complex64;
+use rayon::prelude::*;
+use rustfft::FftPlanner;
+use std::f64::consts::PI;
+
+/// Numerical settings of the rail Green's functions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GreenSettings {
+    /// Solver sample rate [Hz].
+    pub sample_rate: f64,
+    /// Highest receptance frequency used [Hz] (<= sample_rate / 2).
+    pub band_limit: f64,
+    /// Receptance frequency spacing [Hz]; its inverse is the FFT period.
+    pub frequency_step: f64,
+    /// Length of the kept Green's functions [s].
+    pub memory: f64,
+    /// Grid points per sleeper bay.
+    pub points_per_bay: usize,
+    /// Highest speed the grid must serve [m/s].
+    pub max_speed: f64,
+}
+
+impl GreenSettings {
+    pub fn from_config(n: &crate::config::NumericsConfig) -> Self {
+        Self {
+            sample_rate: n.sample_rate,
+            band_limit: n.band_limit,
+            frequency_step: n.frequency_step,
+            memory: n.memory,
+            points_per_bay: n.points_per_bay,
+            max_speed: n.max_speed,
+        }
+    }
+
+    pub fn time_step(&self) -> f64 {
+        1.0 / self.sample_rate
+    }
+
+    /// Number of kept taps (the current step included).
+    pub fn taps(&self) -> usize {
+        (self.memory * self.sample_rate).round() as usize
+    }
+}
+
+/// Errors building the Green's functions.
+#[derive(Debug, thiserror::Error)]
+pub enum GreenError {
+    #[error(transparent)]
+    Periodic(#[from] PeriodicError),
+    #[error("speed {speed} m/s is outside [0, {max}] m/s served by the Green's function grid")]
+    SpeedOutOfRange { speed: f64, max: f64 },
+}
+
+/// Decay rate of the regularised asymptote exp(-eps t)/Z_s [1/s]; any value with
+/// exp(-eps T_fft) negligible works, since the asymptote is removed and added back exactly.
+const ASYMPTOTE_DECAY: f64 = 100.0;
+
+/// The speed-independent grid of step weights W (f32 to halve the memory; 7 significant
+/// digits are far below the model's accuracy).
+#[derive(Debug, Clone)]
+pub struct RailGreenGrid {
+    pub track: Track,
+    pub settings: GreenSettings,
+    points: usize,
+    bays: usize,
+    taps: usize,
+    fft_len: usize,
+    /// data[((m * P + a) * P + b) * taps + j]
+    data: Vec<f32>,
+    /// Largest |W| at negative times (the last quarter of the FFT period, where a causal g
+    /// vanishes) relative to the largest |W| of the grid.
+    pub causality_error: f64,
+    /// Receptance at 0 Hz at the support point (source and receiver at 0) [m/N].
+    pub static_compliance_support: f64,
+    /// Sum of W over the whole FFT period for that pair (equals the static compliance).
+    pub integral_support: f64,
+}
+
+/// Hat-weighted time function of the asymptote exp(-eps (t - t0)) H(t - t0) / Z at time t,
+/// periodised with the FFT period (the shifts by one period either way; further ones are
+/// below exp(-eps T)).
+fn asymptote_weight(t: f64, t0: f64, dt: f64, z: f64, period: f64) -> f64 {
+    use crate::timoshenko::GAUSS5;
+    let eps = ASYMPTOTE_DECAY;
+    let single = |t: f64| {
+        let u = t - t0;
+        if u <= -dt {
+            return 0.0;
+        }
+        if u >= dt {
+            // int (1 - |s|/dt) exp(eps s) ds over [-dt, dt] = dt 2 (cosh(eps dt) - 1)/(eps dt)^2
+            let x = eps * dt;
+            return (-eps * u).exp() * dt * 2.0 * (x.cosh() - 1.0) / (x * x) / z;
+        }
+        // int_{-dt}^{min(dt, u)} (1 - |s|/dt) exp(-eps (u - s)) ds, split at the kink s = 0.
+        let mut acc = 0.0;
+        for (lo, hi) in [(-dt, u.min(0.0)), (0.0, u.min(dt))] {
+            if hi <= lo {
+                continue;
+            }
+            for (xg, wg) in GAUSS5 {
+                let s = lo + 0.5 * (hi - lo) * (xg + 1.0);
+                acc += 0.5 * (hi - lo) * wg * (1.0 - s.abs() / dt) * (-eps * (u - s)).exp();
+            }
+        }
+        acc / z
+    };
+    single(t - period) + single(t) + single(t + period)
+}
+
+impl RailGreenGrid {
+    /// Builds the grid: Floquet receptances on the grid for every frequency, then one inverse
+    /// FFT per (receiver, source) pair. Parallel over frequencies and sources (rayon).
+    pub fn build(track: &Track, settings: GreenSettings) -> Result<Self, GreenError> {
+        let dt = settings.time_step();
+        let p = settings.points_per_bay;
+        let taps = settings.taps();
+        let d = track.spacing;
+        let h = d / p as f64;
+        // Bays a source can lie behind the receiver within the memory, plus the stencil.
+        let bays = ((settings.max_speed * taps as f64 * dt) / d).floor() as usize + 2;
+        let fft_len = {
+            let n = (settings.sample_rate / settings.frequency_step).round() as usize;
+            n + n % 2
+        };
+        let df = settings.sample_rate / fft_len as f64;
+        let bins = fft_len / 2 + 1;
+        let rail = track.rail;
+
+        // Stage 1: per frequency, the waves and the field transfers T(a h), a = 0..=P.
+        struct Bin {
+            waves: FloquetWaves,
+            transfers: Vec<Matrix4<f64>>,
+            /// e1^T T(a h) J Psi_R for a = 0..P.
+            right_rows: Vec<nalgebra::Vector2<Complex64>>,
+        }
+        let per_bin: Vec<Option<Bin>> = (0..bins)
+            .into_par_iter()
+            .map(|k| {
+                let f = k as f64 * df;
+                if f > settings.band_limit + 1e-9 {
+                    return Ok(None);
+                }
+                let omega = 2.0 * PI * f;
+                let waves = FloquetWaves::new(track, omega)?;
+                let transfers: Vec<Matrix4<f64>> = (0..=p)
+                    .map(|a| rail.field_transfer(omega, a as f64 * h))
+                    .collect();
+                let right_rows = transfers[..p]
+                    .iter()
+                    .map(|t| waves.right_wave_row(t))
+                    .collect();
+                Ok(Some(Bin {
+                    waves,
+                    transfers,
+                    right_rows,
+                }))
+            })
+            .collect::<Result<_, GreenError>>()?;
+
+        // Stage 2: per source point, all receivers, all frequencies, then the IFFTs.
+        let z_s = rail.shear_impedance();
+        let c_s = rail.shear_wave_speed();
+        let period = 1.0 / df;
+        let fft = FftPlanner::<f64>::new().plan_fft_inverse(fft_len);
+        let block = bays * p * taps;
+        struct SourceResult {
+            weights: Vec<f32>,
+            /// Largest |W| at negative times and at kept times, over this source's pairs.
+            negative: f64,
+            peak: f64,
+            integral_at_self: f64,
+        }
+        let sources: Vec<SourceResult> = (0..p)
+            .into_par_iter()
+            .map(|b| -> Result<SourceResult, GreenError> {
+                let mut spectra = vec![Complex64::new(0.0, 0.0); bays * p * bins];
+                for (k, bin) in per_bin.iter().enumerate() {
+                    let Some(bin) = bin else { continue };
+                    let src = bin.waves.point_force(
+                        b as f64 * h,
+                        &bin.transfers[b],
+                        &bin.transfers[p - b],
+                    )?;
+                    for m in 0..bays {
+                        let amp = (m >= 1).then(|| src.right_amplitudes(&bin.waves, m as i64));
+                        for a in 0..p {
+                            let value = match amp {
+                                Some(amp) => {
+                                    let row = bin.right_rows[a];
+                                    row[0] * amp[0] + row[1] * amp[1]
+                                }
+                                None if a >= b => src.displacement_after(&bin.transfers[a - b]),
+                                None => continue,
+                            };
+                            spectra[(m * p + a) * bins + k] = value;
+                        }
+                    }
+                }
+                let mut weights = vec![0.0f32; block];
+                let mut buffer = vec![Complex64::new(0.0, 0.0); fft_len];
+                let mut scratch = vec![Complex64::new(0.0, 0.0); fft.get_inplace_scratch_len()];
+                let mut negative_max: f64 = 0.0;
+                let mut peak_max: f64 = 0.0;
+                let mut integral_at_self = 0.0;
+                for m in 0..bays {
+                    for a in 0..p {
+                        if m == 0 && a < b {
+                            continue;
+                        }
+                        let r = (m * p + a - b) as f64 * h;
+                        let t0 = r / c_s;
+                        // The shear-wave front exp(-i w r/c_s)/(i w Z_s) is the receptance's
+                        // limit beyond the band (within 4-8 % at 40 kHz also across supports,
+                        // whose pads pass most of it): it is removed within the band, stands
+                        // for the receptance above it, and its exact time function is added
+                        // back. This takes the band-limit ringing of the jump out of g.
+                        let spectrum = &spectra[(m * p + a) * bins..(m * p + a + 1) * bins];
+                        for (k, x) in spectrum.iter().enumerate() {
+                            let omega = 2.0 * PI * k as f64 * df;
+                            let half = 0.5 * omega * dt;
+                            let sinc = if half == 0.0 { 1.0 } else { half.sin() / half };
+                            let mut v = *x * (dt * sinc * sinc);
+                            if per_bin[k].is_some() {
+                                let phase = Complex64::new(0.0, -omega * t0).exp();
+                                v -= phase * (dt * sinc * sinc)
+                                    / (Complex64::new(ASYMPTOTE_DECAY, omega) * z_s);
+                            }
+                            buffer[k] = v;
+                        }
+                        buffer[bins - 1] = Complex64::new(buffer[bins - 1].re, 0.0);
+                        for k in 1..bins - 1 {
+                            buffer[fft_len - k] = buffer[k].conj();
+                        }
+                        fft.process_with_scratch(&mut buffer, &mut scratch);
+                        let value = |j: usize| {
+                            let t = j as f64 * dt;
+                            buffer[j].re * df + asymptote_weight(t, t0, dt, z_s, period)
+                        };
+                        let base = (m * p + a) * taps;
+                        for j in 0..taps {
+                            let w = value(j);
+                            peak_max = peak_max.max(w.abs());
+                            weights[base + j] = w as f32;
+                        }
+                        // Negative times: the last quarter of the period.
+                        let negative = (fft_len - fft_len / 4..fft_len)
+                            .map(|j| value(j).abs())
+                            .fold(0.0, f64::max);
+                        negative_max = negative_max.max(negative);
+                        if m == 0 && a == 0 && b == 0 {
+                            integral_at_self = (0..fft_len).map(value).sum();
+                        }
+                    }
+                }
+                Ok(SourceResult {
+                    weights,
+                    negative: negative_max,
+                    peak: peak_max,
+                    integral_at_self,
+                })
+            })
+            .collect::<Result<_, GreenError>>()?;
+
+        // Reorder [b][m][a][j] into [m][a][b][j].
+        let mut data = vec![0.0f32; bays * p * p * taps];
+        let negative = sources.iter().map(|s| s.negative).fold(0.0, f64::max);
+        let peak = sources.iter().map(|s| s.peak).fold(0.0, f64::max);
+        let causality_error = negative / peak;
+        for (b, s) in sources.iter().enumerate() {
+            for m in 0..bays {
+                for a in 0..p {
+                    let from = (m * p + a) * taps;
+                    let to = ((m * p + a) * p + b) * taps;
+                    data[to..to + taps].copy_from_slice(&s.weights[from..from + taps]);
+                }
+            }
+        }
+        let static_compliance_support = super::PeriodicTrack::new(*track)
+            .receptance(0.0, 0.0, 0.0)?
+            .re;
+        Ok(Self {
+            track: *track,
+            settings,
+            points: p,
+            bays,
+            taps,
+            fft_len,
+            data,
+            causality_error,
+            static_compliance_support,
+            integral_support: sources[0].integral_at_self,
+        })
+    }
+
+    /// Step weight W_j [m/N] for a receiver at `m d + a h`, source at `b h`.
+    pub fn weight(&self, m: usize, a: usize, b: usize, j: usize) -> f64 {
+        let p = self.points;
+        self.data[((m * p + a) * p + b) * self.taps + j] as f64
+    }
+
+    pub fn points_per_bay(&self) -> usize {
+        self.points
+    }
+
+    pub fn taps(&self) -> usize {
+        self.taps
+    }
+
+    pub fn bays(&self) -> usize {
+        self.bays
+    }
+
+    pub fn fft_len(&self) -> usize {
+        self.fft_len
+    }
+
+    /// Memory held by the grid [bytes].
+    pub fn memory_bytes(&self) -> usize {
+        self.data.len() * std::mem::size_of::<f32>()
+    }
+
+    /// The Green's matrix of the track for a constant speed (eq 20).
+    pub fn greens_matrix(&self, speed: f64) -> Result<GreensMatrix, GreenError> {
+        let max = self.settings.max_speed;
+        if !(0.0..=max).contains(&speed) || !speed.is_finite() {
+            return Err(GreenError::SpeedOutOfRange { speed, max });
+        }
+        let p = self.points;
+        let taps = self.taps;
+        let d = self.track.spacing;
+        let h = d / p as f64;
+        let dt = self.settings.time_step();
+        let mut kernels = vec![0.0; p * taps];
+        for a in 0..p {
+            let x = a as f64 * h;
+            for j in 0..taps {
+                let xi = x - speed * j as f64 * dt;
+                let cell = (xi / d).floor();
+                let m = (-cell) as usize;
+                let phase = (xi - cell * d) / h;
+                // Snap rounding noise onto the grid (j = 0 is exactly on it).
+                let nearest = phase.round();
+                let phase = if (phase - nearest).abs() < 1e-9 { nearest } else { phase };
+                let (m, b) = if phase >= p as f64 { (m - 1, 0) } else { (m, phase.floor() as usize) };
+                let f = if b == 0 && phase >= p as f64 { 0.0 } else { phase - b as f64 };
+                let mut w = (1.0 - f) * self.weight(m, a, b, j);
+                if f > 0.0 {
+                    w += if b + 1 < p {
+                        f * self.weight(m, a, b + 1, j)
+                    } else {
+                        f * self.weight(m - 1, a, 0, j)
+                    };
+                }
+                // Stored reversed: kernel[taps - 1 - j] multiplies Q_{n-j}.
+                kernels[a * taps + taps - 1 - j] = w;
+            }
+        }
+        Ok(GreensMatrix {
+            speed,
+            spacing: d,
+            points: p,
+            taps,
+            kernels,
+        })
+    }
+}
+
+/// The Green's matrix of the track for one speed: for each receiver phase a (of P), the
+/// step weights of the rail displacement at the contact point due to the past contact forces,
+/// stored oldest first so that it dots with a history slice.
+///
+/// What lies beyond the memory is dropped. For a moving wheel that part is small: the
+/// moving-load deflection under a constant force agrees with the direct FE integration to
+/// 0.04 % at 62 m/s and 0.3 % at 20 m/s with 50 ms kept (`tests/greens_matrix.rs`). For a
+/// wheel at standstill it is not: the ballast block and the Maxwell subgrade creep for
+/// ~0.1 s, so 50 ms keep only 90 % of the static compliance. (A quasi-static tail, static
+/// compliance minus the kept weights, is wrong at speed: it reduced the sleeper-passing
+/// lines by 25 % against the FE oracle, so it is not used.)
+#[derive(Debug, Clone)]
+pub struct GreensMatrix {
+    pub speed: f64,
+    spacing: f64,
+    points: usize,
+    taps: usize,
+    kernels: Vec<f64>,
+}
+
+impl GreensMatrix {
+    pub fn taps(&self) -> usize {
+        self.taps
+    }
+
+    /// Rail displacement at the wheel at `position` (eq 20) split as
+    /// (response to the past forces, weight of the current force).
+    /// `history` holds the last `taps - 1` forces, oldest first.
+    pub fn response(&self, position: f64, history: &[f64]) -> (f64, f64) {
+        let phase = position.rem_euclid(self.spacing) / self.spacing * self.points as f64;
+        let a = (phase.floor() as usize).min(self.points - 1);
+        let f = phase - a as f64;
+        let next = (a + 1) % self.points;
+        let lower = &self.kernels[a * self.taps..(a + 1) * self.taps];
+        let upper = &self.kernels[next * self.taps..(next + 1) * self.taps];
+        let n = self.taps - 1;
+        let (mut sl, mut su) = (0.0, 0.0);
+        for ((l, u), q) in lower[..n].iter().zip(&upper[..n]).zip(&history[..n]) {
+            sl += l * q;
+            su += u * q;
+        }
+        let past = (1.0 - f) * sl + f * su;
+        let current = (1.0 - f) * lower[n] + f * upper[n];
+        (past, current)
+    }
+}

@@ -1,0 +1,141 @@
+//! The ballasted track (eqs 1-9): an infinite Timoshenko rail on periodic discrete supports.
+//!
+//! - [`support`]: the support's dynamic stiffness (eqs 5-7) reduced to the rail's (w, phi);
+//! - [`periodic`]: the receptance of the *infinite* periodic track by Floquet waves (exact: no
+//!   truncation to a finite number of supports);
+//! - [`fe`]: a finite track of Timoshenko elements with every support DOF, used as an
+//!   independent check of the receptance and as the time-domain oracle solver;
+//! - [`green`]: time-domain rail Green's functions g(x, xi, t) on a grid along the bay and the
+//!   Green's matrix of the track for a speed and a sample rate (eq 20).
+
+pub mod fe;
+pub mod green;
+pub mod periodic;
+pub mod support;
+
+use crate::config::TrackConfig;
+use crate::timoshenko::BeamSection;
+
+pub use green::{GreensMatrix, RailGreenGrid};
+pub use periodic::PeriodicTrack;
+pub use support::SupportStiffness;
+
+/// Parameters of one periodic support (Table 2) plus the rail-foot lever arm h.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SupportParameters {
+    pub foot_distance: f64,
+    pub pad_k_longitudinal: f64,
+    pub pad_k_vertical: f64,
+    pub pad_k_rotational: f64,
+    pub pad_c_longitudinal: f64,
+    pub pad_c_vertical: f64,
+    pub pad_c_rotational: f64,
+    pub sleeper_mass: f64,
+    pub sleeper_inertia: f64,
+    pub pad_height: f64,
+    pub ballast_k_longitudinal: f64,
+    pub ballast_k_vertical: f64,
+    pub ballast_k_rotational: f64,
+    pub ballast_c_longitudinal: f64,
+    pub ballast_c_vertical: f64,
+    pub ballast_c_rotational: f64,
+    pub ballast_mass: f64,
+    pub subgrade_k_kelvin: f64,
+    pub subgrade_k_maxwell: f64,
+    pub subgrade_c_kelvin: f64,
+    pub subgrade_c_maxwell: f64,
+}
+
+impl SupportParameters {
+    pub fn from_config(t: &TrackConfig) -> Self {
+        Self {
+            foot_distance: t.rail.foot_distance,
+            pad_k_longitudinal: t.pad.k_longitudinal,
+            pad_k_vertical: t.pad.k_vertical,
+            pad_k_rotational: t.pad.k_rotational,
+            pad_c_longitudinal: t.pad.c_longitudinal,
+            pad_c_vertical: t.pad.c_vertical,
+            pad_c_rotational: t.pad.c_rotational,
+            sleeper_mass: t.sleeper.mass,
+            sleeper_inertia: t.sleeper.inertia,
+            pad_height: t.sleeper.pad_height,
+            ballast_k_longitudinal: t.ballast.k_longitudinal,
+            ballast_k_vertical: t.ballast.k_vertical,
+            ballast_k_rotational: t.ballast.k_rotational,
+            ballast_c_longitudinal: t.ballast.c_longitudinal,
+            ballast_c_vertical: t.ballast.c_vertical,
+            ballast_c_rotational: t.ballast.c_rotational,
+            ballast_mass: t.ballast.mass,
+            subgrade_k_kelvin: t.subgrade.k_kelvin,
+            subgrade_k_maxwell: t.subgrade.k_maxwell,
+            subgrade_c_kelvin: t.subgrade.c_kelvin,
+            subgrade_c_maxwell: t.subgrade.c_maxwell,
+        }
+    }
+}
+
+/// How the support acts on the rail: the full model of eqs 5-7, or (for analytic checks) a
+/// given frequency-independent complex stiffness.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SupportModel {
+    Ballasted(SupportParameters),
+    Fixed(SupportStiffness),
+}
+
+impl SupportModel {
+    pub fn stiffness(&self, omega: f64) -> SupportStiffness {
+        match self {
+            SupportModel::Ballasted(p) => p.dynamic_stiffness(omega),
+            SupportModel::Fixed(k) => *k,
+        }
+    }
+}
+
+/// The track: rail section, sleeper bay and support.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Track {
+    pub rail: BeamSection,
+    /// Sleeper bay d [m].
+    pub spacing: f64,
+    pub support: SupportModel,
+}
+
+impl Track {
+    pub fn from_config(t: &TrackConfig) -> Self {
+        let r = &t.rail;
+        Self {
+            rail: BeamSection {
+                youngs_modulus: r.youngs_modulus,
+                shear_modulus: r.shear_modulus,
+                shear_coefficient: r.shear_coefficient,
+                area: r.area,
+                second_moment: r.second_moment,
+                mass_per_length: r.mass_per_length,
+                rotary_inertia: r.density * r.second_moment,
+            },
+            spacing: t.sleeper.spacing,
+            support: SupportModel::Ballasted(SupportParameters::from_config(t)),
+        }
+    }
+
+    /// Pinned-pinned frequency of one bay of the Timoshenko rail [Hz]: the lower root of the
+    /// Timoshenko dispersion relation at the wavenumber pi/d, where a simply supported span has
+    /// its first mode (Timoshenko 1921; Mead, J Sound Vib 190 (1996) for its role as the edge of
+    /// the first pass band of a beam on periodic rigid supports).
+    pub fn pinned_pinned_frequency(&self) -> f64 {
+        let r = &self.rail;
+        let k = std::f64::consts::PI / self.spacing;
+        let (ga, ei, m, ri) = (
+            r.shear_stiffness(),
+            r.bending_stiffness(),
+            r.mass_per_length,
+            r.rotary_inertia,
+        );
+        // (ga k^2 - m w^2)(ei k^2 + ga - ri w^2) - (ga k)^2 = 0, a quadratic in w^2.
+        let a = m * ri;
+        let b = -(ga * k * k * ri + m * (ei * k * k + ga));
+        let c = ga * k * k * (ei * k * k + ga) - ga * ga * k * k;
+        let w2 = (-b - (b * b - 4.0 * a * c).sqrt()) / (2.0 * a);
+        w2.sqrt() / (2.0 * std::f64::consts::PI)
+    }
+}

@@ -1,0 +1,295 @@
+//! Modal description of the wheelset at the wheel (eq 18): receptances, Green's functions,
+//! and an exact recursive time stepper for the contact solver.
+//!
+//! A symmetric pair of forces F (each wheel, positive downwards like the displacement) drives
+//! the rigid translation with 1/M and each bending mode i with 1/M_i:
+//! `z = q_0 + sum_i q_i`, `q_0'' = F/M`, `q_i'' + 2 zeta w_i q_i' + w_i^2 q_i = F/M_i`.
+//! The axle box moves as `q_0 + sum_i r_i q_i` with r_i the axle-box ratio of mode i.
+
+use super::SymmetricMode;
+use nalgebra::{Matrix2, Matrix4, Vector2};
+use num_complex::Complex64;
+use std::f64::consts::PI;
+
+/// The wheelset as the contact sees it: half mass, symmetric modes, modal damping.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModalWheelset {
+    /// M of eq 18: half the wheelset mass [kg].
+    pub half_mass: f64,
+    /// Symmetric bending modes, ascending.
+    pub modes: Vec<SymmetricMode>,
+    /// Modal damping ratio zeta_i, the same for every mode [-].
+    pub damping: f64,
+}
+
+impl ModalWheelset {
+    /// A rigid wheelset: the half mass alone.
+    pub fn rigid(half_mass: f64) -> Self {
+        Self {
+            half_mass,
+            modes: Vec::new(),
+            damping: 0.0,
+        }
+    }
+
+    fn modal_term(&self, mode: &SymmetricMode, omega: f64) -> Complex64 {
+        let wi = 2.0 * PI * mode.frequency_hz;
+        1.0 / (mode.modal_mass
+            * Complex64::new(wi * wi - omega * omega, 2.0 * self.damping * wi * omega))
+    }
+
+    /// Wheel receptance [m/N]: wheel displacement per unit force on each wheel (the Fourier
+    /// transform of eq 18). Infinite at omega = 0 (free rigid translation).
+    pub fn wheel_receptance(&self, omega: f64) -> Complex64 {
+        let rigid = Complex64::new(-1.0 / (self.half_mass * omega * omega), 0.0);
+        self.modes
+            .iter()
+            .fold(rigid, |acc, m| acc + self.modal_term(m, omega))
+    }
+
+    /// Axle-box receptance [m/N]: axle-box displacement per unit force on each wheel.
+    pub fn axle_box_receptance(&self, omega: f64) -> Complex64 {
+        let rigid = Complex64::new(-1.0 / (self.half_mass * omega * omega), 0.0);
+        self.modes.iter().fold(rigid, |acc, m| {
+            acc + self.modal_term(m, omega) * m.axle_box_ratio
+        })
+    }
+
+    /// Elastic part of eq 18 for mode i at time t >= 0, per unit impulse.
+    fn modal_impulse(&self, mode: &SymmetricMode, t: f64) -> f64 {
+        let wi = 2.0 * PI * mode.frequency_hz;
+        let wd = wi * (1.0 - self.damping * self.damping).sqrt();
+        (-self.damping * wi * t).exp() * (wd * t).sin() / (mode.modal_mass * wd)
+    }
+
+    /// h(t) of eq 18: wheel displacement after unit impulses on both wheels at t = 0 [m/(N s)].
+    pub fn wheel_green(&self, t: f64) -> f64 {
+        if t < 0.0 {
+            return 0.0;
+        }
+        t / self.half_mass
+            + self
+                .modes
+                .iter()
+                .map(|m| self.modal_impulse(m, t))
+                .sum::<f64>()
+    }
+
+    /// The axle-box cross Green's function: axle-box displacement after unit impulses on both
+    /// wheels at t = 0 [m/(N s)].
+    pub fn axle_box_green(&self, t: f64) -> f64 {
+        if t < 0.0 {
+            return 0.0;
+        }
+        t / self.half_mass
+            + self
+                .modes
+                .iter()
+                .map(|m| m.axle_box_ratio * self.modal_impulse(m, t))
+                .sum::<f64>()
+    }
+
+    /// Elastic part of h(t) (eq 18 without the rigid term t/M).
+    pub fn wheel_green_elastic(&self, t: f64) -> f64 {
+        self.wheel_green(t) - t.max(0.0) / self.half_mass
+    }
+}
+
+/// One mode (or the rigid translation) stepped exactly over a time step with the force
+/// linear within the step: x_{n+1} = Phi x_n + G0 F_n + G1 F_{n+1}, x = [q, q'].
+#[derive(Debug, Clone)]
+struct ModeFilter {
+    phi: Matrix2<f64>,
+    g0: Vector2<f64>,
+    g1: Vector2<f64>,
+    inv_mass: f64,
+    omega: f64,
+    zeta: f64,
+    axle_box_ratio: f64,
+    state: Vector2<f64>,
+}
+
+impl ModeFilter {
+    fn new(omega: f64, zeta: f64, mass: f64, axle_box_ratio: f64, dt: f64) -> Self {
+        // Augmented state [q, q', F, F'] with F' constant over the step (Van Loan 1978).
+        let mut a = Matrix4::zeros();
+        a[(0, 1)] = 1.0;
+        a[(1, 0)] = -omega * omega;
+        a[(1, 1)] = -2.0 * zeta * omega;
+        a[(1, 2)] = 1.0 / mass;
+        a[(2, 3)] = 1.0;
+        let e = (a * dt).exp();
+        let phi = Matrix2::new(e[(0, 0)], e[(0, 1)], e[(1, 0)], e[(1, 1)]);
+        let ramp = Vector2::new(e[(0, 3)], e[(1, 3)]) / dt;
+        let step = Vector2::new(e[(0, 2)], e[(1, 2)]);
+        Self {
+            phi,
+            g0: step - ramp,
+            g1: ramp,
+            inv_mass: 1.0 / mass,
+            omega,
+            zeta,
+            axle_box_ratio,
+            state: Vector2::zeros(),
+        }
+    }
+
+    fn acceleration(&self, force: f64) -> f64 {
+        force * self.inv_mass
+            - 2.0 * self.zeta * self.omega * self.state[1]
+            - self.omega * self.omega * self.state[0]
+    }
+}
+
+/// Exact recursive stepping of the wheelset under the wheel force F = Q0 - Q (eq 19):
+/// equivalent to the convolution with h(t) of eq 18 but O(modes) per step.
+#[derive(Debug, Clone)]
+pub struct WheelsetStepper {
+    filters: Vec<ModeFilter>,
+    force: f64,
+    compliance: f64,
+}
+
+impl WheelsetStepper {
+    /// At rest, under zero force, for the time step `dt`.
+    pub fn new(model: &ModalWheelset, dt: f64) -> Self {
+        let mut filters = vec![ModeFilter::new(0.0, 0.0, model.half_mass, 1.0, dt)];
+        for m in &model.modes {
+            filters.push(ModeFilter::new(
+                2.0 * PI * m.frequency_hz,
+                model.damping,
+                m.modal_mass,
+                m.axle_box_ratio,
+                dt,
+            ));
+        }
+        let compliance = filters.iter().map(|f| f.g1[0]).sum();
+        Self {
+            filters,
+            force: 0.0,
+            compliance,
+        }
+    }
+
+    /// Wheel displacement at the next step per unit force at the next step [m/N]
+    /// (the current-step weight of the convolution, eq 19).
+    pub fn compliance(&self) -> f64 {
+        self.compliance
+    }
+
+    /// Wheel displacement the next step would have if the force there were zero [m].
+    pub fn free_displacement(&self) -> f64 {
+        self.filters
+            .iter()
+            .map(|f| (f.phi * f.state + f.g0 * self.force)[0])
+            .sum()
+    }
+
+    /// Advances one step, the force going linearly from the current value to `next_force`.
+    pub fn advance(&mut self, next_force: f64) {
+        let force = self.force;
+        for f in &mut self.filters {
+            f.state = f.phi * f.state + f.g0 * force + f.g1 * next_force;
+        }
+        self.force = next_force;
+    }
+
+    /// Wheel displacement z [m].
+    pub fn wheel_displacement(&self) -> f64 {
+        self.filters.iter().map(|f| f.state[0]).sum()
+    }
+
+    /// Axle-box displacement [m].
+    pub fn axle_box_displacement(&self) -> f64 {
+        self.filters
+            .iter()
+            .map(|f| f.axle_box_ratio * f.state[0])
+            .sum()
+    }
+
+    /// Axle-box velocity [m/s].
+    pub fn axle_box_velocity(&self) -> f64 {
+        self.filters
+            .iter()
+            .map(|f| f.axle_box_ratio * f.state[1])
+            .sum()
+    }
+
+    /// Axle-box acceleration [m/s^2] (downwards positive).
+    pub fn axle_box_acceleration(&self) -> f64 {
+        self.filters
+            .iter()
+            .map(|f| f.axle_box_ratio * f.acceleration(self.force))
+            .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn two_mode() -> ModalWheelset {
+        ModalWheelset {
+            half_mass: 726.7,
+            modes: vec![
+                SymmetricMode {
+                    frequency_hz: 60.0,
+                    modal_mass: 500.0,
+                    axle_box_ratio: -0.5,
+                },
+                SymmetricMode {
+                    frequency_hz: 400.0,
+                    modal_mass: 900.0,
+                    axle_box_ratio: 0.3,
+                },
+            ],
+            damping: 0.02,
+        }
+    }
+
+    /// The recursive stepper is the convolution with h(t): under a force that is linear
+    /// between samples, both must agree to rounding (the stepper is exact, the convolution is
+    /// integrated here with a fine sub-grid).
+    #[test]
+    fn stepper_equals_convolution_with_green_function() {
+        let model = two_mode();
+        let dt = 5e-5;
+        let mut stepper = WheelsetStepper::new(&model, dt);
+        let force = |n: usize| ((n as f64) * 0.01).sin() * 1000.0;
+        let steps = 400;
+        for n in 1..=steps {
+            stepper.advance(force(n));
+        }
+        // z(t) = int_0^t h(t - tau) F(tau) d tau with F piecewise linear, F(0) = 0.
+        let t_end = steps as f64 * dt;
+        let sub = 40;
+        let mut z = 0.0;
+        for n in 0..steps {
+            for s in 0..sub {
+                let frac = (s as f64 + 0.5) / sub as f64;
+                let tau = (n as f64 + frac) * dt;
+                let f = force(n) * (1.0 - frac) + force(n + 1) * frac;
+                z += model.wheel_green(t_end - tau) * f * dt / sub as f64;
+            }
+        }
+        let zs = stepper.wheel_displacement();
+        assert!((zs - z).abs() < 1e-4 * z.abs(), "{zs} vs {z}");
+    }
+
+    /// Rigid wheelset: a constant force F for time t moves the wheel by F t^2 / (2 M).
+    #[test]
+    fn rigid_wheelset_is_newtonian() {
+        let model = ModalWheelset::rigid(700.0);
+        let dt = 1e-4;
+        let mut s = WheelsetStepper::new(&model, dt);
+        for _ in 0..1000 {
+            s.advance(70.0);
+        }
+        // The force ramps from 0 to 70 N over the first step: z = F t^2/(2M) - F dt t/(2M) + F dt^2/(6M)
+        let t = 0.1;
+        let expected = 70.0 * t * t / (2.0 * 700.0) - 70.0 * dt * t / (2.0 * 700.0)
+            + 70.0 * dt * dt / (6.0 * 700.0);
+        assert!((s.wheel_displacement() - expected).abs() < 1e-12 * expected.abs().max(1e-9));
+        assert!((s.axle_box_acceleration() - 0.1).abs() < 1e-12);
+    }
+}
