@@ -16,6 +16,7 @@ pub mod config;
 pub mod contact;
 pub mod engine;
 pub mod excitation;
+pub mod plot;
 pub mod timoshenko;
 pub mod track;
 pub mod wheelset;

@@ -1,1 +1,57 @@
-fn main() {}
+//! `wheelrail`: the command line. Every subcommand runs on the embedded default configuration
+//! (the paper's case) unless `--config FILE` is given.
+
+mod cli;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(
+    name = "wheelrail",
+    version,
+    about = "Wheel/rail vibration from out-of-round wheels: an elastic wheelset on a ballasted \
+             track, solved with the Green's matrix of the track",
+    long_about = None
+)]
+struct Cli {
+    /// Configuration file (TOML, the layout of config/default.toml); default: the embedded
+    /// paper case.
+    #[arg(long, global = true, value_name = "FILE")]
+    config: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Symmetric modes of the wheelset: frequencies, modal masses (eq 18), axle-box ratios.
+    Modes(cli::modes::ModesArgs),
+    /// Track and wheel receptances (magnitude and phase) at mid-span and above a support.
+    Receptance(cli::receptance::ReceptanceArgs),
+    /// One run at constant speed: summary table, JSON, CSV time series, figures.
+    Simulate(cli::simulate::SimulateArgs),
+    /// A parameter sweep (speed or defect amplitude), parallel over the cores.
+    Sweep(cli::sweep::SweepArgs),
+    /// The paper's section-4 cases, our figures beside the paper's, and its five figures.
+    Paper(cli::paper::PaperArgs),
+    /// Timings: Green's function grid, Green's matrix per speed, solvers, sweep.
+    Bench(cli::bench::BenchArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = cli::load_config(cli.config.as_deref()).and_then(|config| match cli.command {
+        None => cli::simulate::run(&config, &cli::simulate::SimulateArgs::default()),
+        Some(Command::Modes(a)) => cli::modes::run(&config, &a),
+        Some(Command::Receptance(a)) => cli::receptance::run(&config, &a),
+        Some(Command::Simulate(a)) => cli::simulate::run(&config, &a),
+        Some(Command::Sweep(a)) => cli::sweep::run(&config, &a),
+        Some(Command::Paper(a)) => cli::paper::run(&config, &a),
+        Some(Command::Bench(a)) => cli::bench::run(&config, &a),
+    });
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(2);
+    }
+}

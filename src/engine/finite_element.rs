@@ -14,7 +14,7 @@ use crate::track::fe::{FiniteTrack, FiniteTrackError, RailPoint};
 use crate::wheelset::WheelsetStepper;
 
 /// Mesh and extent of the oracle.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FiniteElementSettings {
     /// Rail elements per sleeper bay.
     pub elements_per_bay: usize,
@@ -25,7 +25,10 @@ pub struct FiniteElementSettings {
 impl Default for FiniteElementSettings {
     fn default() -> Self {
         Self {
-            elements_per_bay: 12,
+            // 48: the extremes converge slowly with the mesh (the contact point between nodes
+            // misses the shear kink under the load): at 62 m/s the maximum force is 2.4 %,
+            // 1.1 % and 0.6 % above the Green's-matrix result with 12, 24 and 48 elements.
+            elements_per_bay: 48,
             margin_bays: 30,
         }
     }

@@ -297,3 +297,77 @@ impl Profile {
         value
     }
 }
+
+/// Which solver integrates the interaction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolverKind {
+    /// The Green's matrix of the track (eqs 19-21).
+    GreensMatrix,
+    /// Direct FE time integration (the oracle).
+    FiniteElement(finite_element::FiniteElementSettings),
+}
+
+/// Either solver behind one interface.
+pub enum Solver {
+    GreensMatrix(Box<GreensMatrixSolver>),
+    FiniteElement(Box<FiniteElementSolver>),
+}
+
+impl Solver {
+    /// A solver for a run of at most `travel` metres (the FE rail is sized by it); `grid`
+    /// shares a Green's function grid between Green's-matrix solvers.
+    pub fn new(
+        kind: SolverKind,
+        model: Model,
+        excitation: Excitation,
+        speed: f64,
+        travel: f64,
+        grid: Option<std::sync::Arc<crate::track::RailGreenGrid>>,
+    ) -> Result<Self, EngineError> {
+        Ok(match kind {
+            SolverKind::GreensMatrix => Solver::GreensMatrix(Box::new(match grid {
+                Some(g) => GreensMatrixSolver::with_grid(model, g, excitation, speed)?,
+                None => GreensMatrixSolver::new(model, excitation, speed)?,
+            })),
+            SolverKind::FiniteElement(settings) => Solver::FiniteElement(Box::new(
+                FiniteElementSolver::new(model, excitation, speed, travel, settings)?,
+            )),
+        })
+    }
+
+    pub fn advance(&mut self, n: usize) -> Result<Chunk, EngineError> {
+        match self {
+            Solver::GreensMatrix(s) => s.advance(n),
+            Solver::FiniteElement(s) => s.advance(n),
+        }
+    }
+
+    pub fn set_target_speed(&mut self, speed: f64) -> Result<(), EngineError> {
+        match self {
+            Solver::GreensMatrix(s) => s.set_target_speed(speed),
+            Solver::FiniteElement(s) => s.set_target_speed(speed),
+        }
+    }
+
+    pub fn set_excitation(&mut self, excitation: Excitation) {
+        match self {
+            Solver::GreensMatrix(s) => s.set_excitation(excitation),
+            Solver::FiniteElement(s) => s.set_excitation(excitation),
+        }
+    }
+}
+
+/// Runs a constant-speed case for `duration` seconds and returns every sample.
+pub fn run_constant_speed(
+    kind: SolverKind,
+    model: &Model,
+    excitation: &Excitation,
+    speed: f64,
+    duration: f64,
+    grid: Option<std::sync::Arc<crate::track::RailGreenGrid>>,
+) -> Result<Chunk, EngineError> {
+    let samples = (duration * model.numerics.sample_rate).round() as usize;
+    let travel = speed * duration + model.track.spacing;
+    let mut solver = Solver::new(kind, model.clone(), excitation.clone(), speed, travel, grid)?;
+    solver.advance(samples)
+}

@@ -1,0 +1,115 @@
+//! `wheelrail bench`: the speed figures the issues ask for, measured in one run.
+
+use super::simulate::{run_case, CaseArgs, SolverChoice};
+use super::sweep::{sweep, Parameter};
+use anyhow::Result;
+use clap::Args;
+use std::sync::Arc;
+use std::time::Instant;
+use wheelrail::config::Config;
+use wheelrail::engine::{GreensMatrixSolver, Model};
+use wheelrail::track::RailGreenGrid;
+use wheelrail::wheelset::Wheelset;
+
+#[derive(Args)]
+pub struct BenchArgs {
+    /// Skip the 81-point sweep.
+    #[arg(long)]
+    pub no_sweep: bool,
+    /// Skip the FE oracle comparison (slow).
+    #[arg(long)]
+    pub no_fe: bool,
+}
+
+fn one_core<T: Send>(f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("thread pool")
+        .install(f)
+}
+
+pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
+    let model = Model::from_config(config);
+    println!("wheelrail bench (default case; one core unless said otherwise)");
+
+    let t = Instant::now();
+    let ws = Wheelset::from_config(&config.wheelset);
+    let modal = ws.modal(config.wheelset.modal_damping, config.wheelset.mode_band);
+    println!(
+        "  wheelset modes + h(t) filters ({} modes < {} Hz):        {:8.2} ms",
+        modal.modes.len(),
+        config.wheelset.mode_band,
+        t.elapsed().as_secs_f64() * 1e3
+    );
+
+    let t = Instant::now();
+    let grid = one_core(|| RailGreenGrid::build(&model.track, model.numerics))?;
+    let grid_s = t.elapsed().as_secs_f64();
+    println!(
+        "  rail Green's function grid (speed-independent, cached):  {:8.2} s  ({} points/bay, {} bays, {} taps, {:.0} MB)",
+        grid_s,
+        grid.points_per_bay(),
+        grid.bays(),
+        grid.taps(),
+        grid.memory_bytes() as f64 / 1e6
+    );
+    let t = Instant::now();
+    let _ = rayon::ThreadPoolBuilder::new().build()?.install(|| RailGreenGrid::build(&model.track, model.numerics))?;
+    println!("  the same grid on all cores:                               {:8.2} s", t.elapsed().as_secs_f64());
+    let grid = Arc::new(grid);
+    let t = Instant::now();
+    let reps = 20;
+    for k in 0..reps {
+        let _ = grid.greens_matrix(62.0 + 0.01 * k as f64)?;
+    }
+    let gm_s = t.elapsed().as_secs_f64() / reps as f64;
+    println!("  Green's matrix for one speed (from the grid):             {:8.2} ms  (target < 500 ms with h(t))", gm_s * 1e3);
+
+    let excitation = wheelrail::engine::excitation_from_config(config, None)?;
+    let mut solver = GreensMatrixSolver::with_grid(model.clone(), grid.clone(), excitation, 62.0)?;
+    let _ = solver.advance(2000)?;
+    let steps = 200_000;
+    let t = Instant::now();
+    let _ = solver.advance(steps)?;
+    let per_step = t.elapsed().as_secs_f64() / steps as f64;
+    let rtf = 1.0 / (per_step * model.numerics.sample_rate);
+    println!(
+        "  Green's-matrix solver: {:6.3} us/step = {:7.1} x real time at {} Hz (target >= 200 x)",
+        per_step * 1e6,
+        rtf,
+        model.numerics.sample_rate
+    );
+
+    if !args.no_fe {
+        let base = CaseArgs { duration: Some(0.6), ..CaseArgs::default() };
+        let gm = base.resolve(config)?;
+        let (_, sg, tg) = run_case(&gm, Some(grid.clone()))?;
+        let fe = CaseArgs { solver: SolverChoice::Fe, ..base }.resolve(config)?;
+        let (_, sf, tf) = run_case(&fe, None)?;
+        println!(
+            "  0.6 s at 62 m/s: Green's matrix {:.3} s, FE oracle ({} elements/bay) {:.2} s: {:.0} x faster; \
+             max force {:.2} / {:.2} kN, effective {:.3} / {:.3} kN",
+            tg,
+            super::simulate::CaseArgs::default().fe_elements,
+            tf,
+            tf / tg,
+            sg.max_force_n / 1e3,
+            sf.max_force_n / 1e3,
+            sg.effective_force_n / 1e3,
+            sf.effective_force_n / 1e3
+        );
+    }
+
+    if !args.no_sweep {
+        let speeds: Vec<f64> = (20..=100).map(f64::from).collect();
+        let t = Instant::now();
+        let _ = sweep(config, Parameter::Speed, &speeds, &CaseArgs::default(), false)?;
+        println!(
+            "  81-point speed sweep, 1 s each, all cores ({}), incl. grid: {:6.2} s (target < 30 s)",
+            rayon::current_num_threads(),
+            t.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,58 @@
+//! Subcommands of the `wheelrail` binary. The physics lives in the library; these modules read
+//! files, parse flags, print and plot.
+
+pub mod bench;
+pub mod modes;
+pub mod paper;
+pub mod receptance;
+pub mod simulate;
+pub mod sweep;
+
+use anyhow::{Context, Result};
+use std::path::Path;
+use wheelrail::config::Config;
+
+/// The embedded default or the given file.
+pub fn load_config(path: Option<&Path>) -> Result<Config> {
+    match path {
+        Some(p) => Ok(Config::from_file(p)?),
+        None => Ok(Config::paper_default()),
+    }
+}
+
+/// Writes JSON to stdout, pretty-printed.
+pub fn print_json<T: serde::Serialize>(value: &T) -> Result<()> {
+    println!("{}", serde_json::to_string_pretty(value).context("serialising JSON")?);
+    Ok(())
+}
+
+/// Parses `a,b,c` into numbers, naming the flag on error.
+pub fn parse_list(flag: &str, text: &str) -> Result<Vec<f64>> {
+    text.split(',')
+        .map(|s| {
+            let v: f64 = s
+                .trim()
+                .parse()
+                .with_context(|| format!("{flag}: '{s}' is not a number"))?;
+            anyhow::ensure!(v.is_finite(), "{flag}: {v} is not finite");
+            Ok(v)
+        })
+        .collect()
+}
+
+/// Parses `start:stop:step` (inclusive) into points, naming the flag on error.
+pub fn parse_range(flag: &str, text: &str) -> Result<Vec<f64>> {
+    let parts = parse_list(flag, &text.replace(':', ","))?;
+    anyhow::ensure!(
+        parts.len() == 3,
+        "{flag}: expected start:stop:step, found '{text}'"
+    );
+    let (a, b, s) = (parts[0], parts[1], parts[2]);
+    anyhow::ensure!(
+        s > 0.0 && b >= a,
+        "{flag}: needs stop >= start and step > 0, found start {a}, stop {b}, step {s}"
+    );
+    let n = ((b - a) / s + 1e-9).floor() as usize;
+    anyhow::ensure!(n < 100_000, "{flag}: {n} points is too many (at most 100000)");
+    Ok((0..=n).map(|k| a + k as f64 * s).collect())
+}
