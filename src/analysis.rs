@@ -211,7 +211,10 @@ pub fn amplitude_spectrum(signal: &[f64], sample_rate: f64, max_hz: f64) -> Vec<
         return Vec::new();
     }
     let mean = signal.iter().sum::<f64>() / n as f64;
-    let mut buf: Vec<Complex64> = signal.iter().map(|&x| Complex64::new(x - mean, 0.0)).collect();
+    let mut buf: Vec<Complex64> = signal
+        .iter()
+        .map(|&x| Complex64::new(x - mean, 0.0))
+        .collect();
     rustfft::FftPlanner::new()
         .plan_fft_forward(n)
         .process(&mut buf);
@@ -231,7 +234,12 @@ mod tests {
     /// common wavelength of 4.8 m (section 4: "modulated with the wavelength of 4800 mm").
     #[test]
     fn common_wavelength_of_the_paper() {
-        let e = Excitation::new(vec![Harmonic { order: 3, amplitude: 1e-4, phase: 0.0 }]).unwrap();
+        let e = Excitation::new(vec![Harmonic {
+            order: 3,
+            amplitude: 1e-4,
+            phase: 0.0,
+        }])
+        .unwrap();
         let l = common_wavelength(0.6, 2.88 / (2.0 * PI), &e);
         assert!((l - 4.8).abs() < 1e-9, "{l}");
         assert_eq!(common_wavelength(0.6, 0.46, &Excitation::round()), 0.6);
@@ -252,7 +260,9 @@ mod tests {
         };
         for i in 0..n {
             let t = (i + 1) as f64 / fs;
-            chunk.force.push(70e3 + 28e3 * (2.0 * PI * f1 * t).cos() + 2.5e3 * (2.0 * PI * f2 * t).sin());
+            chunk
+                .force
+                .push(70e3 + 28e3 * (2.0 * PI * f1 * t).cos() + 2.5e3 * (2.0 * PI * f2 * t).sin());
             chunk.speed.push(speed);
             chunk.in_contact.push(true);
             chunk.axle_box_acceleration.push(0.0);

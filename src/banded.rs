@@ -42,7 +42,11 @@ impl<T: ComplexField<RealField = f64> + Copy> SymmetricBand<T> {
     pub fn add(&mut self, i: usize, j: usize, value: T) {
         let (r, c) = if i >= j { (i, j) } else { (j, i) };
         let k = r - c;
-        assert!(k <= self.bw, "entry ({i}, {j}) outside half-bandwidth {}", self.bw);
+        assert!(
+            k <= self.bw,
+            "entry ({i}, {j}) outside half-bandwidth {}",
+            self.bw
+        );
         self.band[r * (self.bw + 1) + k] += value;
     }
 
@@ -135,8 +139,8 @@ impl<T: ComplexField<RealField = f64> + Copy> BandLdl<T> {
             }
             b[i] = s;
         }
-        for i in 0..n {
-            b[i] /= self.d[i];
+        for (x, d) in b.iter_mut().zip(&self.d) {
+            *x /= *d;
         }
         for i in (0..n).rev() {
             let mut s = b[i];
@@ -160,7 +164,9 @@ mod tests {
         let mut a = SymmetricBand::<f64>::zeros(n, bw);
         let mut seed = 1u64;
         let mut rnd = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
         };
         for i in 0..n {

@@ -275,7 +275,12 @@ impl Config {
                 w.length,
             )?;
             check_range(&format!("wheelset.bodies[{i}].mass"), b.mass, 0.0, 1e5)?;
-            check_range(&format!("wheelset.bodies[{i}].inertia"), b.inertia, 0.0, 1e4)?;
+            check_range(
+                &format!("wheelset.bodies[{i}].inertia"),
+                b.inertia,
+                0.0,
+                1e4,
+            )?;
         }
         self.check_wheelset_symmetry()?;
         for kind in [BodyKind::Wheel, BodyKind::AxleBox] {
@@ -292,7 +297,12 @@ impl Config {
         positive("track.rail.mass_per_length", r.mass_per_length, 1e4)?;
         positive("track.rail.area", r.area, 1.0)?;
         positive("track.rail.second_moment", r.second_moment, 1.0)?;
-        check_range("track.rail.shear_coefficient", r.shear_coefficient, 0.01, 1.0)?;
+        check_range(
+            "track.rail.shear_coefficient",
+            r.shear_coefficient,
+            0.01,
+            1.0,
+        )?;
         check_range("track.rail.foot_distance", r.foot_distance, 0.0, 1.0)?;
         positive("track.rail.youngs_modulus", r.youngs_modulus, 1e13)?;
         positive("track.rail.shear_modulus", r.shear_modulus, 1e13)?;
@@ -323,10 +333,20 @@ impl Config {
         check_range("track.subgrade.c_kelvin", g.c_kelvin, 0.0, 1e10)?;
         positive("track.subgrade.c_maxwell", g.c_maxwell, 1e10)?;
 
-        check_range("contact.hertz_constant", self.contact.hertz_constant, 1e8, 1e13)?;
+        check_range(
+            "contact.hertz_constant",
+            self.contact.hertz_constant,
+            1e8,
+            1e13,
+        )?;
         check_range("wheel.radius", self.wheel.radius, 0.1, 2.0)?;
         for (i, h) in self.excitation.harmonics.iter().enumerate() {
-            check_harmonic(&format!("excitation.harmonics[{i}]"), h.order, h.amplitude, h.phase)?;
+            check_harmonic(
+                &format!("excitation.harmonics[{i}]"),
+                h.order,
+                h.amplitude,
+                h.phase,
+            )?;
         }
         check_range(
             "excitation.profile_max_order",
@@ -337,10 +357,20 @@ impl Config {
 
         let n = &self.numerics;
         check_range("numerics.sample_rate", n.sample_rate, 1000.0, 200_000.0)?;
-        check_range("numerics.band_limit", n.band_limit, 100.0, n.sample_rate / 2.0)?;
+        check_range(
+            "numerics.band_limit",
+            n.band_limit,
+            100.0,
+            n.sample_rate / 2.0,
+        )?;
         check_range("numerics.frequency_step", n.frequency_step, 0.1, 50.0)?;
         check_range("numerics.memory", n.memory, 1e-3, 0.5 / n.frequency_step)?;
-        check_range("numerics.points_per_bay", n.points_per_bay as f64, 4.0, 512.0)?;
+        check_range(
+            "numerics.points_per_bay",
+            n.points_per_bay as f64,
+            4.0,
+            512.0,
+        )?;
         check_range("numerics.max_speed", n.max_speed, 1.0, 150.0)?;
 
         let run = &self.run;
@@ -384,7 +414,12 @@ impl Config {
 }
 
 /// Validates one harmonic of the out-of-roundness (order >= 1, amplitude >= 0, finite phase).
-pub fn check_harmonic(key: &str, order: u32, amplitude: f64, phase: f64) -> Result<(), ConfigError> {
+pub fn check_harmonic(
+    key: &str,
+    order: u32,
+    amplitude: f64,
+    phase: f64,
+) -> Result<(), ConfigError> {
     check_range(&format!("{key}.order"), order as f64, 1.0, 100.0)?;
     check_range(&format!("{key}.amplitude"), amplitude, 0.0, 5e-3)?;
     check_range(&format!("{key}.phase"), phase, -1e3, 1e3)?;

@@ -11,7 +11,12 @@ pub struct HertzContact {
 /// Hertz constant (4/3) E* sqrt(R_e) for two bodies of the same material (Johnson, Contact
 /// Mechanics, 1985, eq 4.22 with the equivalent radius R_e = sqrt(R_1 R_2) of two crossed
 /// cylinders; ellipticity correction omitted, below 0.5 % for R_1/R_2 < 2).
-pub fn hertz_constant(youngs_modulus: f64, poisson: f64, wheel_radius: f64, rail_head_radius: f64) -> f64 {
+pub fn hertz_constant(
+    youngs_modulus: f64,
+    poisson: f64,
+    wheel_radius: f64,
+    rail_head_radius: f64,
+) -> f64 {
     let e_star = youngs_modulus / (2.0 * (1.0 - poisson * poisson));
     let r_e = (wheel_radius * rail_head_radius).sqrt();
     4.0 / 3.0 * e_star * r_e.sqrt()
@@ -77,7 +82,10 @@ mod tests {
     fn default_hertz_constant_follows_from_hertz_theory() {
         let c = crate::config::Config::paper_default();
         let expected = hertz_constant(210e9, 0.3, 0.46, 0.30);
-        assert!((c.contact.hertz_constant - expected).abs() < 2e-3 * expected, "{expected}");
+        assert!(
+            (c.contact.hertz_constant - expected).abs() < 2e-3 * expected,
+            "{expected}"
+        );
     }
 
     #[test]

@@ -92,7 +92,9 @@ impl Excitation {
         pts.insert(0, (last.0 - 2.0 * PI, last.1));
         pts.push((first.0 + 2.0 * PI, first.1));
         let value_at = |theta: f64| {
-            let i = pts.partition_point(|p| p.0 <= theta).clamp(1, pts.len() - 1);
+            let i = pts
+                .partition_point(|p| p.0 <= theta)
+                .clamp(1, pts.len() - 1);
             let (a, b) = (pts[i - 1], pts[i]);
             let span = b.0 - a.0;
             if span <= 0.0 {
@@ -128,16 +130,21 @@ impl Excitation {
     /// lines starting with '#' are skipped.
     pub fn parse_profile_csv(text: &str) -> Result<Vec<(f64, f64)>, ExcitationError> {
         let mut out = Vec::new();
+        let mut first_content = true;
         for (i, line) in text.lines().enumerate() {
             let t = line.trim();
             if t.is_empty() || t.starts_with('#') {
                 continue;
             }
+            let is_first = std::mem::replace(&mut first_content, false);
             let fields: Vec<&str> = t.split(',').map(str::trim).collect();
             if fields.len() != 2 {
                 return Err(ExcitationError::Csv {
                     line: i + 1,
-                    reason: format!("expected 2 fields (angle_rad, deviation_m), found {}", fields.len()),
+                    reason: format!(
+                        "expected 2 fields (angle_rad, deviation_m), found {}",
+                        fields.len()
+                    ),
                 });
             }
             match (fields[0].parse::<f64>(), fields[1].parse::<f64>()) {
@@ -148,7 +155,7 @@ impl Excitation {
                         reason: "values must be finite".into(),
                     })
                 }
-                _ if out.is_empty() && i == 0 => continue, // header
+                _ if is_first => continue, // header
                 _ => {
                     return Err(ExcitationError::Csv {
                         line: i + 1,
@@ -176,10 +183,38 @@ mod tests {
     #[test]
     fn invalid_harmonics_are_refused_with_the_field() {
         for (h, key) in [
-            (Harmonic { order: 0, amplitude: 1e-4, phase: 0.0 }, "order"),
-            (Harmonic { order: 3, amplitude: -1e-4, phase: 0.0 }, "amplitude"),
-            (Harmonic { order: 3, amplitude: f64::NAN, phase: 0.0 }, "amplitude"),
-            (Harmonic { order: 3, amplitude: 1e-4, phase: f64::INFINITY }, "phase"),
+            (
+                Harmonic {
+                    order: 0,
+                    amplitude: 1e-4,
+                    phase: 0.0,
+                },
+                "order",
+            ),
+            (
+                Harmonic {
+                    order: 3,
+                    amplitude: -1e-4,
+                    phase: 0.0,
+                },
+                "amplitude",
+            ),
+            (
+                Harmonic {
+                    order: 3,
+                    amplitude: f64::NAN,
+                    phase: 0.0,
+                },
+                "amplitude",
+            ),
+            (
+                Harmonic {
+                    order: 3,
+                    amplitude: 1e-4,
+                    phase: f64::INFINITY,
+                },
+                "phase",
+            ),
         ] {
             let err = Excitation::new(vec![h]).unwrap_err().to_string();
             assert!(err.contains(key), "{err}");
@@ -189,9 +224,21 @@ mod tests {
     #[test]
     fn profile_decomposition_recovers_harmonics() {
         let truth = Excitation::new(vec![
-            Harmonic { order: 1, amplitude: 50e-6, phase: 0.3 },
-            Harmonic { order: 3, amplitude: 100e-6, phase: -1.0 },
-            Harmonic { order: 7, amplitude: 10e-6, phase: 2.0 },
+            Harmonic {
+                order: 1,
+                amplitude: 50e-6,
+                phase: 0.3,
+            },
+            Harmonic {
+                order: 3,
+                amplitude: 100e-6,
+                phase: -1.0,
+            },
+            Harmonic {
+                order: 7,
+                amplitude: 10e-6,
+                phase: 2.0,
+            },
         ])
         .unwrap();
         // 720 samples in scrambled order, as a measurement file might have them.
@@ -204,7 +251,10 @@ mod tests {
         let fit = Excitation::from_profile(&samples, 10).unwrap();
         for h in &truth.harmonics {
             let f = fit.harmonics[h.order as usize - 1];
-            assert!((f.amplitude - h.amplitude).abs() < 1e-3 * h.amplitude, "{f:?} vs {h:?}");
+            assert!(
+                (f.amplitude - h.amplitude).abs() < 1e-3 * h.amplitude,
+                "{f:?} vs {h:?}"
+            );
             let dphi = (f.phase - h.phase + PI).rem_euclid(2.0 * PI) - PI;
             assert!(dphi.abs() < 2e-3, "{f:?} vs {h:?}");
         }
@@ -218,7 +268,9 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("line 3"), "{err}");
-        let ok = Excitation::parse_profile_csv("# measured\nangle_rad,deviation_m\n0,1e-5\n1,2e-5\n").unwrap();
+        let ok =
+            Excitation::parse_profile_csv("# measured\nangle_rad,deviation_m\n0,1e-5\n1,2e-5\n")
+                .unwrap();
         assert_eq!(ok.len(), 2);
     }
 }

@@ -104,8 +104,14 @@ fn draw<DB: DrawingBackend>(
     root.fill(&WHITE)?;
     let areas = root.split_evenly((panels.len(), 1));
     for (area, panel) in areas.iter().zip(panels) {
-        let xs = panel.series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
-        let ys = panel.series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
+        let xs = panel
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.0));
+        let ys = panel
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.1));
         let (x0, x1) = range(xs, panel.log_x);
         let (mut y0, y1) = range(ys, panel.log_y);
         if panel.series.iter().any(|s| s.stems) && !panel.log_y {
@@ -140,7 +146,10 @@ fn draw<DB: DrawingBackend>(
                             });
                     } else {
                         chart
-                            .draw_series(LineSeries::new(s.points.iter().copied(), color.stroke_width(2)))?
+                            .draw_series(LineSeries::new(
+                                s.points.iter().copied(),
+                                color.stroke_width(2),
+                            ))?
                             .label(s.name)
                             .legend(move |(x, y)| {
                                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
@@ -168,7 +177,9 @@ fn draw<DB: DrawingBackend>(
             }};
         }
         match (panel.log_x, panel.log_y) {
-            (true, true) => finish!(builder.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())?),
+            (true, true) => {
+                finish!(builder.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())?)
+            }
             (true, false) => finish!(builder.build_cartesian_2d((x0..x1).log_scale(), y0..y1)?),
             (false, true) => finish!(builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?),
             (false, false) => finish!(builder.build_cartesian_2d(x0..x1, y0..y1)?),

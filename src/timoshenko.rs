@@ -190,7 +190,12 @@ mod tests {
         let mv = a.lu().solve(&rhs).unwrap();
         let tip = t * Vector4::new(0.0, 0.0, mv[0], mv[1]);
         let expected = f * l.powi(3) / (3.0 * b.bending_stiffness()) + f * l / b.shear_stiffness();
-        assert!((tip[0] - expected).abs() < 1e-9 * expected, "{} vs {}", tip[0], expected);
+        assert!(
+            (tip[0] - expected).abs() < 1e-9 * expected,
+            "{} vs {}",
+            tip[0],
+            expected
+        );
     }
 
     /// The element's rigid-body translation carries the element mass m L.

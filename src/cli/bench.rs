@@ -55,8 +55,13 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
         grid.memory_bytes() as f64 / 1e6
     );
     let t = Instant::now();
-    let _ = rayon::ThreadPoolBuilder::new().build()?.install(|| RailGreenGrid::build(&model.track, model.numerics))?;
-    println!("  the same grid on all cores:                               {:8.2} s", t.elapsed().as_secs_f64());
+    let _ = rayon::ThreadPoolBuilder::new()
+        .build()?
+        .install(|| RailGreenGrid::build(&model.track, model.numerics))?;
+    println!(
+        "  the same grid on all cores:                               {:8.2} s",
+        t.elapsed().as_secs_f64()
+    );
     let grid = Arc::new(grid);
     let t = Instant::now();
     let reps = 20;
@@ -82,10 +87,17 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
     );
 
     if !args.no_fe {
-        let base = CaseArgs { duration: Some(0.6), ..CaseArgs::default() };
+        let base = CaseArgs {
+            duration: Some(0.6),
+            ..CaseArgs::default()
+        };
         let gm = base.resolve(config)?;
         let (_, sg, tg) = run_case(&gm, Some(grid.clone()))?;
-        let fe = CaseArgs { solver: SolverChoice::Fe, ..base }.resolve(config)?;
+        let fe = CaseArgs {
+            solver: SolverChoice::Fe,
+            ..base
+        }
+        .resolve(config)?;
         let (_, sf, tf) = run_case(&fe, None)?;
         println!(
             "  0.6 s at 62 m/s: Green's matrix {:.3} s, FE oracle ({} elements/bay) {:.2} s: {:.0} x faster; \
@@ -104,7 +116,13 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
     if !args.no_sweep {
         let speeds: Vec<f64> = (20..=100).map(f64::from).collect();
         let t = Instant::now();
-        let _ = sweep(config, Parameter::Speed, &speeds, &CaseArgs::default(), false)?;
+        let _ = sweep(
+            config,
+            Parameter::Speed,
+            &speeds,
+            &CaseArgs::default(),
+            false,
+        )?;
         println!(
             "  81-point speed sweep, 1 s each, all cores ({}), incl. grid: {:6.2} s (target < 30 s)",
             rayon::current_num_threads(),

@@ -22,7 +22,10 @@ pub fn load_config(path: Option<&Path>) -> Result<Config> {
 
 /// Writes JSON to stdout, pretty-printed.
 pub fn print_json<T: serde::Serialize>(value: &T) -> Result<()> {
-    println!("{}", serde_json::to_string_pretty(value).context("serialising JSON")?);
+    println!(
+        "{}",
+        serde_json::to_string_pretty(value).context("serialising JSON")?
+    );
     Ok(())
 }
 
@@ -53,6 +56,9 @@ pub fn parse_range(flag: &str, text: &str) -> Result<Vec<f64>> {
         "{flag}: needs stop >= start and step > 0, found start {a}, stop {b}, step {s}"
     );
     let n = ((b - a) / s + 1e-9).floor() as usize;
-    anyhow::ensure!(n < 100_000, "{flag}: {n} points is too many (at most 100000)");
+    anyhow::ensure!(
+        n < 100_000,
+        "{flag}: {n} points is too many (at most 100000)"
+    );
     Ok((0..=n).map(|k| a + k as f64 * s).collect())
 }

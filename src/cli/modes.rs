@@ -55,10 +55,11 @@ pub fn run(config: &Config, args: &ModesArgs) -> Result<()> {
             frequency_hz: m.frequency_hz,
             modal_mass_kg: m.modal_mass,
             axle_box_ratio: m.axle_box_ratio,
-            fe_frequency_hz: fe_modes
-                .iter()
-                .map(|f| f.frequency_hz)
-                .min_by(|a, b| (a - m.frequency_hz).abs().total_cmp(&(b - m.frequency_hz).abs())),
+            fe_frequency_hz: fe_modes.iter().map(|f| f.frequency_hz).min_by(|a, b| {
+                (a - m.frequency_hz)
+                    .abs()
+                    .total_cmp(&(b - m.frequency_hz).abs())
+            }),
         })
         .collect();
     if args.json {
@@ -70,7 +71,10 @@ pub fn run(config: &Config, args: &ModesArgs) -> Result<()> {
         })?;
     } else {
         println!("Wheelset: symmetric bending modes (equal forces on both wheels, eq 18)");
-        println!("half mass M = {:.1} kg, modal damping zeta = {}", modal.half_mass, modal.damping);
+        println!(
+            "half mass M = {:.1} kg, modal damping zeta = {}",
+            modal.half_mass, modal.damping
+        );
         println!(
             "{:>4} {:>14} {:>14} {:>16} {:>14}",
             "mode", "f [Hz]", "f FE [Hz]", "M_i at wheel [kg]", "axle box/wheel"

@@ -52,34 +52,109 @@ pub fn run(config: &Config, args: &PaperArgs) -> Result<()> {
     let (chunk, s, _) = run_case(&elastic, grid.clone())?;
     let (_, r, _) = run_case(&rigid, grid.clone())?;
     plot_case(&fig("fig3_fig4_62ms_100um.png"), &chunk, &s)?;
-    let line = |x: &wheelrail::analysis::Summary, f: f64| x.line_near(f).map_or(f64::NAN, |l| l.amplitude_n / 1e3);
+    let line = |x: &wheelrail::analysis::Summary, f: f64| {
+        x.line_near(f).map_or(f64::NAN, |l| l.amplitude_n / 1e3)
+    };
     let rows = [
-        Row { what: "maximum contact force", paper: 102.0, ours: s.max_force_n / 1e3, rigid: r.max_force_n / 1e3, unit: "kN" },
-        Row { what: "minimum contact force", paper: 39.7, ours: s.min_force_n / 1e3, rigid: r.min_force_n / 1e3, unit: "kN" },
-        Row { what: "effective contact force", paper: 20.16, ours: s.effective_force_n / 1e3, rigid: r.effective_force_n / 1e3, unit: "kN" },
-        Row { what: "line at 64.58 Hz (polygon, 3V/(2 pi R0))", paper: 28.4, ours: line(&s, 64.58), rigid: line(&r, 64.58), unit: "kN" },
-        Row { what: "line at 103.33 Hz (sleepers, V/d)", paper: 2.53, ours: line(&s, 103.33), rigid: line(&r, 103.33), unit: "kN" },
-        Row { what: "line at 206.7 Hz (sleepers, 2V/d)", paper: 0.96, ours: line(&s, 206.67), rigid: line(&r, 206.67), unit: "kN" },
-        Row { what: "modulation frequency V/4.8 m", paper: 12.92, ours: s.modulation_frequency_hz, rigid: r.modulation_frequency_hz, unit: "Hz" },
+        Row {
+            what: "maximum contact force",
+            paper: 102.0,
+            ours: s.max_force_n / 1e3,
+            rigid: r.max_force_n / 1e3,
+            unit: "kN",
+        },
+        Row {
+            what: "minimum contact force",
+            paper: 39.7,
+            ours: s.min_force_n / 1e3,
+            rigid: r.min_force_n / 1e3,
+            unit: "kN",
+        },
+        Row {
+            what: "effective contact force",
+            paper: 20.16,
+            ours: s.effective_force_n / 1e3,
+            rigid: r.effective_force_n / 1e3,
+            unit: "kN",
+        },
+        Row {
+            what: "line at 64.58 Hz (polygon, 3V/(2 pi R0))",
+            paper: 28.4,
+            ours: line(&s, 64.58),
+            rigid: line(&r, 64.58),
+            unit: "kN",
+        },
+        Row {
+            what: "line at 103.33 Hz (sleepers, V/d)",
+            paper: 2.53,
+            ours: line(&s, 103.33),
+            rigid: line(&r, 103.33),
+            unit: "kN",
+        },
+        Row {
+            what: "line at 206.7 Hz (sleepers, 2V/d)",
+            paper: 0.96,
+            ours: line(&s, 206.67),
+            rigid: line(&r, 206.67),
+            unit: "kN",
+        },
+        Row {
+            what: "modulation frequency V/4.8 m",
+            paper: 12.92,
+            ours: s.modulation_frequency_hz,
+            rigid: r.modulation_frequency_hz,
+            unit: "Hz",
+        },
     ];
     println!("The paper's case (section 4): 62 m/s, 3rd-order polygon, 100 um");
-    println!("{:<44} {:>10} {:>12} {:>12} {:>6}", "quantity", "paper", "ours", "ours rigid", "");
+    println!(
+        "{:<44} {:>10} {:>12} {:>12} {:>6}",
+        "quantity", "paper", "ours", "ours rigid", ""
+    );
     for row in &rows {
-        println!("{:<44} {:>10.2} {:>12.2} {:>12.2} {:>6}", row.what, row.paper, row.ours, row.rigid, row.unit);
+        println!(
+            "{:<44} {:>10.2} {:>12.2} {:>12.2} {:>6}",
+            row.what, row.paper, row.ours, row.rigid, row.unit
+        );
     }
 
     // Sensitivity of the 62 m/s case to the wheelset's first bending mode.
     println!("\nSensitivity at 62 m/s, 100 um (the first symmetric bending mode sits near the 64.58 Hz excitation):");
-    println!("{:<34} {:>10} {:>10} {:>10} {:>12}", "wheelset", "max [kN]", "min [kN]", "eff [kN]", "64.58 Hz [kN]");
+    println!(
+        "{:<34} {:>10} {:>10} {:>10} {:>12}",
+        "wheelset", "max [kN]", "min [kN]", "eff [kN]", "64.58 Hz [kN]"
+    );
     for zeta in [0.005, 0.01, 0.02, 0.05, 0.1] {
-        let case = CaseArgs { zeta: Some(zeta), ..base.clone() }.resolve(config)?;
+        let case = CaseArgs {
+            zeta: Some(zeta),
+            ..base.clone()
+        }
+        .resolve(config)?;
         let (_, x, _) = run_case(&case, grid.clone())?;
-        println!("{:<34} {:>10.2} {:>10.2} {:>10.3} {:>12.2}", format!("elastic, zeta = {zeta}"), x.max_force_n / 1e3, x.min_force_n / 1e3, x.effective_force_n / 1e3, line(&x, 64.58));
+        println!(
+            "{:<34} {:>10.2} {:>10.2} {:>10.3} {:>12.2}",
+            format!("elastic, zeta = {zeta}"),
+            x.max_force_n / 1e3,
+            x.min_force_n / 1e3,
+            x.effective_force_n / 1e3,
+            line(&x, 64.58)
+        );
     }
-    println!("{:<34} {:>10.2} {:>10.2} {:>10.3} {:>12.2}", "rigid (half mass only)", r.max_force_n / 1e3, r.min_force_n / 1e3, r.effective_force_n / 1e3, line(&r, 64.58));
+    println!(
+        "{:<34} {:>10.2} {:>10.2} {:>10.3} {:>12.2}",
+        "rigid (half mass only)",
+        r.max_force_n / 1e3,
+        r.min_force_n / 1e3,
+        r.effective_force_n / 1e3,
+        line(&r, 64.58)
+    );
 
     // Fig 6: 260 um, contact loss.
-    let big = CaseArgs { amplitude: Some(260e-6), ..base.clone() }.resolve(config)?;
+    let big = CaseArgs {
+        amplitude: Some(260e-6),
+        ..base.clone()
+    }
+    .resolve(config)?;
     let (chunk6, s6, _) = run_case(&big, grid)?;
     plot_case(&fig("fig6_62ms_260um.png"), &chunk6, &s6)?;
     println!("\n62 m/s, 260 um (Fig. 6): paper: periodic shocks, maximum about twice the static load (140 kN)");
@@ -95,13 +170,24 @@ pub fn run(config: &Config, args: &PaperArgs) -> Result<()> {
         eprintln!("Fig. 5: speed sweep 20..100 m/s...");
         let speeds: Vec<f64> = (20..=100).map(f64::from).collect();
         let v = sweep(config, Parameter::Speed, &speeds, &base, true)?;
-        plot_sweep(&fig("fig5_effective_force_vs_speed.png"), Parameter::Speed, &speeds, &v)?;
+        plot_sweep(
+            &fig("fig5_effective_force_vs_speed.png"),
+            Parameter::Speed,
+            &speeds,
+            &v,
+        )?;
         let peaks: Vec<String> = (1..v.len() - 1)
             .filter(|&i| {
                 let e = |j: usize| v[j].summary.effective_force_n;
                 e(i) > e(i - 1) && e(i) > e(i + 1)
             })
-            .map(|i| format!("{} m/s ({:.2} kN)", speeds[i], v[i].summary.effective_force_n / 1e3))
+            .map(|i| {
+                format!(
+                    "{} m/s ({:.2} kN)",
+                    speeds[i],
+                    v[i].summary.effective_force_n / 1e3
+                )
+            })
             .collect();
         println!("\nFig. 5, effective force vs speed: paper: peaks at 62 and 76 m/s");
         println!("  ours: local maxima at {}", peaks.join(", "));
@@ -109,14 +195,21 @@ pub fn run(config: &Config, args: &PaperArgs) -> Result<()> {
         eprintln!("Fig. 7: amplitude sweep 0..400 um at 62 m/s...");
         let amps: Vec<f64> = (0..=40).map(|k| k as f64 * 10e-6).collect();
         let a = sweep(config, Parameter::Amplitude, &amps, &base, true)?;
-        plot_sweep(&fig("fig7_extreme_force_vs_amplitude.png"), Parameter::Amplitude, &amps, &a)?;
+        plot_sweep(
+            &fig("fig7_extreme_force_vs_amplitude.png"),
+            Parameter::Amplitude,
+            &amps,
+            &a,
+        )?;
         let onset = amps
             .iter()
             .zip(&a)
             .find(|(_, r)| r.summary.contact_loss_fraction > 0.0)
             .map(|(x, _)| format!("{:.0} um", x * 1e6))
             .unwrap_or_else(|| "none up to 400 um".into());
-        println!("\nFig. 7, extreme forces vs amplitude at 62 m/s: paper: contact loss above 250 um");
+        println!(
+            "\nFig. 7, extreme forces vs amplitude at 62 m/s: paper: contact loss above 250 um"
+        );
         println!("  ours: contact loss from {onset}");
     }
     println!(

@@ -134,7 +134,9 @@ pub fn run(config: &Config, args: &ReceptanceArgs) -> Result<()> {
             sleeper_spacing_m: d,
         })?;
     } else {
-        println!("Rail receptance of the infinite periodic track (Floquet), vertical force on the rail");
+        println!(
+            "Rail receptance of the infinite periodic track (Floquet), vertical force on the rail"
+        );
         println!(
             "static deflection under Q0 = {:.0} N: mid-span {:.4} mm, above a support {:.4} mm; \
              pinned-pinned frequency {:.1} Hz",
@@ -181,9 +183,21 @@ pub fn run(config: &Config, args: &ReceptanceArgs) -> Result<()> {
                     log_x: true,
                     log_y: true,
                     series: vec![
-                        Series { name: "rail, mid-span", points: pts(&mids, &|c| c.norm()), stems: false },
-                        Series { name: "rail, above support", points: pts(&sups, &|c| c.norm()), stems: false },
-                        Series { name: "wheel", points: pts(&wheels, &|c| c.norm()), stems: false },
+                        Series {
+                            name: "rail, mid-span",
+                            points: pts(&mids, &|c| c.norm()),
+                            stems: false,
+                        },
+                        Series {
+                            name: "rail, above support",
+                            points: pts(&sups, &|c| c.norm()),
+                            stems: false,
+                        },
+                        Series {
+                            name: "wheel",
+                            points: pts(&wheels, &|c| c.norm()),
+                            stems: false,
+                        },
                     ],
                     markers: marker.clone(),
                 },
@@ -194,9 +208,21 @@ pub fn run(config: &Config, args: &ReceptanceArgs) -> Result<()> {
                     log_x: true,
                     log_y: false,
                     series: vec![
-                        Series { name: "rail, mid-span", points: pts(&mids, &|c| c.arg().to_degrees()), stems: false },
-                        Series { name: "rail, above support", points: pts(&sups, &|c| c.arg().to_degrees()), stems: false },
-                        Series { name: "wheel", points: pts(&wheels, &|c| c.arg().to_degrees()), stems: false },
+                        Series {
+                            name: "rail, mid-span",
+                            points: pts(&mids, &|c| c.arg().to_degrees()),
+                            stems: false,
+                        },
+                        Series {
+                            name: "rail, above support",
+                            points: pts(&sups, &|c| c.arg().to_degrees()),
+                            stems: false,
+                        },
+                        Series {
+                            name: "wheel",
+                            points: pts(&wheels, &|c| c.arg().to_degrees()),
+                            stems: false,
+                        },
                     ],
                     markers: marker,
                 },

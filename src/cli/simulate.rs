@@ -100,7 +100,12 @@ impl CaseArgs {
         check_range("--duration", duration, 1e-3, 1e5)?;
         let settle = self.settle.unwrap_or(config.run.settle_time.min(duration));
         check_range("--settle", settle, 0.0, duration)?;
-        check_range("--lines-up-to", self.lines_up_to, 1.0, config.numerics.sample_rate / 2.0)?;
+        check_range(
+            "--lines-up-to",
+            self.lines_up_to,
+            1.0,
+            config.numerics.sample_rate / 2.0,
+        )?;
         let profile = match &self.profile {
             Some(p) => {
                 let text = std::fs::read_to_string(p)
@@ -210,7 +215,11 @@ pub fn run_case(
         grid,
     )?;
     let seconds = started.elapsed().as_secs_f64();
-    let lc = common_wavelength(case.model.track.spacing, case.model.wheel_radius, &case.excitation);
+    let lc = common_wavelength(
+        case.model.track.spacing,
+        case.model.wheel_radius,
+        &case.excitation,
+    );
     let summary = summarize(&chunk, case.settle, lc, case.lines_up_to)?;
     Ok((chunk, summary, seconds))
 }
@@ -271,8 +280,17 @@ pub fn print_summary(case: &Case, s: &Summary, seconds: f64) {
         s.common_wavelength_m,
         seconds
     );
-    println!("  contact force   max {:9.2} kN   min {:9.2} kN   mean {:9.2} kN", s.max_force_n / 1e3, s.min_force_n / 1e3, s.mean_force_n / 1e3);
-    println!("  effective force {:9.2} kN   contact loss {:.2} % of the time", s.effective_force_n / 1e3, 100.0 * s.contact_loss_fraction);
+    println!(
+        "  contact force   max {:9.2} kN   min {:9.2} kN   mean {:9.2} kN",
+        s.max_force_n / 1e3,
+        s.min_force_n / 1e3,
+        s.mean_force_n / 1e3
+    );
+    println!(
+        "  effective force {:9.2} kN   contact loss {:.2} % of the time",
+        s.effective_force_n / 1e3,
+        100.0 * s.contact_loss_fraction
+    );
     println!(
         "  axle box        rms {:9.2} m/s^2  max {:9.2} m/s^2  min {:9.2} m/s^2",
         s.axle_box.rms_m_per_s2, s.axle_box.max_m_per_s2, s.axle_box.min_m_per_s2
@@ -281,12 +299,17 @@ pub fn print_summary(case: &Case, s: &Summary, seconds: f64) {
     strongest.sort_by(|a, b| b.amplitude_n.total_cmp(&a.amplitude_n));
     println!("  strongest lines of the contact force:");
     for l in strongest.iter().take(6) {
-        println!("    {:9.2} Hz  {:9.3} kN", l.frequency_hz, l.amplitude_n / 1e3);
+        println!(
+            "    {:9.2} Hz  {:9.3} kN",
+            l.frequency_hz,
+            l.amplitude_n / 1e3
+        );
     }
 }
 
 fn write_csv(path: &std::path::Path, c: &Chunk) -> Result<()> {
-    let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = std::io::BufWriter::new(file);
     writeln!(
         w,
@@ -321,7 +344,9 @@ pub fn plot_case(path: &std::path::Path, c: &Chunk, s: &Summary) -> Result<()> {
     let window = (s.window_s * c.sample_rate).round() as usize;
     let t0 = c.time(n - shown);
     let series = |v: &[f64], scale: f64| -> Vec<(f64, f64)> {
-        (n - shown..n).map(|i| (c.time(i) - t0, v[i] * scale)).collect()
+        (n - shown..n)
+            .map(|i| (c.time(i) - t0, v[i] * scale))
+            .collect()
     };
     let spectrum = amplitude_spectrum(&c.force[n - window.min(n)..], c.sample_rate, 500.0)
         .into_iter()
@@ -338,8 +363,16 @@ pub fn plot_case(path: &std::path::Path, c: &Chunk, s: &Summary) -> Result<()> {
                 log_x: false,
                 log_y: false,
                 series: vec![
-                    Series { name: "rail at contact point", points: series(&c.rail_displacement, 1e3), stems: false },
-                    Series { name: "wheel", points: series(&c.wheel_displacement, 1e3), stems: false },
+                    Series {
+                        name: "rail at contact point",
+                        points: series(&c.rail_displacement, 1e3),
+                        stems: false,
+                    },
+                    Series {
+                        name: "wheel",
+                        points: series(&c.wheel_displacement, 1e3),
+                        stems: false,
+                    },
                 ],
                 markers: vec![],
             },
@@ -349,16 +382,27 @@ pub fn plot_case(path: &std::path::Path, c: &Chunk, s: &Summary) -> Result<()> {
                 y_label: "Q [kN]",
                 log_x: false,
                 log_y: false,
-                series: vec![Series { name: "contact force", points: series(&c.force, 1e-3), stems: false }],
+                series: vec![Series {
+                    name: "contact force",
+                    points: series(&c.force, 1e-3),
+                    stems: false,
+                }],
                 markers: vec![],
             },
             Panel {
-                title: &format!("Contact-force spectrum, {title} ({:.3} s window)", s.window_s),
+                title: &format!(
+                    "Contact-force spectrum, {title} ({:.3} s window)",
+                    s.window_s
+                ),
                 x_label: "frequency [Hz]",
                 y_label: "amplitude [kN]",
                 log_x: false,
                 log_y: false,
-                series: vec![Series { name: "single-sided amplitude", points: spectrum, stems: true }],
+                series: vec![Series {
+                    name: "single-sided amplitude",
+                    points: spectrum,
+                    stems: true,
+                }],
                 markers: vec![],
             },
         ],

@@ -64,9 +64,11 @@ pub fn sweep(
     let bar = if progress {
         let b = ProgressBar::new(values.len() as u64);
         b.set_style(
-            ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} points, {elapsed} elapsed, ETA {eta}")
-                .expect("valid template")
-                .progress_chars("=> "),
+            ProgressStyle::with_template(
+                "{msg} [{bar:40}] {pos}/{len} points, {elapsed} elapsed, ETA {eta}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
         );
         b.set_message(format!("sweep {parameter:?}"));
         b
@@ -95,13 +97,25 @@ pub fn sweep(
 
 pub fn run(config: &Config, args: &SweepArgs) -> Result<()> {
     let values = super::parse_range("range", &args.range)?;
-    let results = sweep(config, args.parameter, &values, &args.case, !args.quiet && !args.json)?;
+    let results = sweep(
+        config,
+        args.parameter,
+        &values,
+        &args.case,
+        !args.quiet && !args.json,
+    )?;
     if args.json {
         super::print_json(&results)?;
     } else {
         println!(
             "{:>12} {:>12} {:>12} {:>12} {:>12} {:>10} {:>14}",
-            "speed [m/s]", "amp [um]", "max [kN]", "min [kN]", "eff [kN]", "loss [%]", "axle box rms"
+            "speed [m/s]",
+            "amp [um]",
+            "max [kN]",
+            "min [kN]",
+            "eff [kN]",
+            "loss [%]",
+            "axle box rms"
         );
         for (v, r) in values.iter().zip(&results) {
             let amp = if args.parameter == Parameter::Amplitude {
@@ -131,8 +145,13 @@ pub fn run(config: &Config, args: &SweepArgs) -> Result<()> {
             writeln!(
                 w,
                 "{v},{},{},{},{},{},{},{}",
-                s.speed_m_per_s, s.max_force_n, s.min_force_n, s.mean_force_n, s.effective_force_n,
-                s.contact_loss_fraction, s.axle_box.rms_m_per_s2
+                s.speed_m_per_s,
+                s.max_force_n,
+                s.min_force_n,
+                s.mean_force_n,
+                s.effective_force_n,
+                s.contact_loss_fraction,
+                s.axle_box.rms_m_per_s2
             )?;
         }
         w.flush()?;
@@ -152,7 +171,11 @@ pub fn plot_sweep(
     results: &[CaseJson],
 ) -> Result<()> {
     let pts = |f: &dyn Fn(&CaseJson) -> f64, scale: f64| -> Vec<(f64, f64)> {
-        values.iter().zip(results).map(|(v, r)| (v * scale, f(r) / 1e3)).collect()
+        values
+            .iter()
+            .zip(results)
+            .map(|(v, r)| (v * scale, f(r) / 1e3))
+            .collect()
     };
     let panel = match parameter {
         Parameter::Speed => Panel {
@@ -161,7 +184,11 @@ pub fn plot_sweep(
             y_label: "effective force [kN]",
             log_x: false,
             log_y: false,
-            series: vec![Series { name: "effective force", points: pts(&|r| r.summary.effective_force_n, 1.0), stems: false }],
+            series: vec![Series {
+                name: "effective force",
+                points: pts(&|r| r.summary.effective_force_n, 1.0),
+                stems: false,
+            }],
             markers: vec![],
         },
         Parameter::Amplitude => Panel {
@@ -171,8 +198,16 @@ pub fn plot_sweep(
             log_x: false,
             log_y: false,
             series: vec![
-                Series { name: "maximum", points: pts(&|r| r.summary.max_force_n, 1e6), stems: false },
-                Series { name: "minimum", points: pts(&|r| r.summary.min_force_n, 1e6), stems: false },
+                Series {
+                    name: "maximum",
+                    points: pts(&|r| r.summary.max_force_n, 1e6),
+                    stems: false,
+                },
+                Series {
+                    name: "minimum",
+                    points: pts(&|r| r.summary.min_force_n, 1e6),
+                    stems: false,
+                },
             ],
             markers: vec![],
         },

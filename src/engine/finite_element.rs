@@ -150,7 +150,11 @@ impl FiniteElementSolver {
     pub fn advance(&mut self, n: usize) -> Result<Chunk, EngineError> {
         let dt = self.model.time_step();
         let q0 = self.model.static_load;
-        let (c0, c1, c2) = (1.0 / (BETA * dt * dt), GAMMA / (BETA * dt), 1.0 / (BETA * dt));
+        let (c0, c1, c2) = (
+            1.0 / (BETA * dt * dt),
+            GAMMA / (BETA * dt),
+            1.0 / (BETA * dt),
+        );
         let (c3, c4, c5) = (
             1.0 / (2.0 * BETA) - 1.0,
             GAMMA / BETA - 1.0,

@@ -162,11 +162,7 @@ impl GreensMatrixSolver {
         self.build_seconds += started.elapsed().as_secs_f64();
         if self.cache.len() >= CACHE_CAPACITY {
             // Forget the matrix furthest from the current speed.
-            if let Some(&far) = self
-                .cache
-                .keys()
-                .max_by_key(|&&k| (k - key).abs())
-            {
+            if let Some(&far) = self.cache.keys().max_by_key(|&&k| (k - key).abs()) {
                 self.cache.remove(&far);
             }
         }

@@ -81,7 +81,8 @@ pub fn excitation_from_config(
         })
         .collect();
     if let Some(samples) = profile {
-        harmonics.extend(Excitation::from_profile(samples, c.excitation.profile_max_order)?.harmonics);
+        harmonics
+            .extend(Excitation::from_profile(samples, c.excitation.profile_max_order)?.harmonics);
     }
     Excitation::new(harmonics)
 }

@@ -182,7 +182,9 @@ impl FiniteTrack {
     /// The w DOF of the rail node nearest to `position`.
     pub fn rail_node_dof(&self, position: f64) -> usize {
         let le = self.track.spacing / self.elements_per_bay as f64;
-        let i = (position / le).round().clamp(0.0, (self.rail_dof.len() - 1) as f64) as usize;
+        let i = (position / le)
+            .round()
+            .clamp(0.0, (self.rail_dof.len() - 1) as f64) as usize;
         self.rail_dof[i]
     }
 

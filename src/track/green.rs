@@ -369,9 +369,21 @@ impl RailGreenGrid {
                 let phase = (xi - cell * d) / h;
                 // Snap rounding noise onto the grid (j = 0 is exactly on it).
                 let nearest = phase.round();
-                let phase = if (phase - nearest).abs() < 1e-9 { nearest } else { phase };
-                let (m, b) = if phase >= p as f64 { (m - 1, 0) } else { (m, phase.floor() as usize) };
-                let f = if b == 0 && phase >= p as f64 { 0.0 } else { phase - b as f64 };
+                let phase = if (phase - nearest).abs() < 1e-9 {
+                    nearest
+                } else {
+                    phase
+                };
+                let (m, b) = if phase >= p as f64 {
+                    (m - 1, 0)
+                } else {
+                    (m, phase.floor() as usize)
+                };
+                let f = if b == 0 && phase >= p as f64 {
+                    0.0
+                } else {
+                    phase - b as f64
+                };
                 let mut w = (1.0 - f) * self.weight(m, a, b, j);
                 if f > 0.0 {
                     w += if b + 1 < p {
@@ -430,13 +442,30 @@ impl GreensMatrix {
         let lower = &self.kernels[a * self.taps..(a + 1) * self.taps];
         let upper = &self.kernels[next * self.taps..(next + 1) * self.taps];
         let n = self.taps - 1;
-        let (mut sl, mut su) = (0.0, 0.0);
-        for ((l, u), q) in lower[..n].iter().zip(&upper[..n]).zip(&history[..n]) {
-            sl += l * q;
-            su += u * q;
-        }
+        let sl = dot(&lower[..n], &history[..n]);
+        let su = dot(&upper[..n], &history[..n]);
         let past = (1.0 - f) * sl + f * su;
         let current = (1.0 - f) * lower[n] + f * upper[n];
         (past, current)
     }
+}
+
+/// Dot product with eight independent accumulators, so that the compiler vectorises it
+/// (a single running sum is a serial dependency chain).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    const LANES: usize = 8;
+    let mut acc = [0.0; LANES];
+    let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for k in 0..LANES {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    acc.iter().sum::<f64>() + tail
 }

@@ -81,7 +81,12 @@ fn complex(m: &Matrix4<f64>) -> C4 {
 
 /// Unit downward force: the shear force drops by 1 across it (V(xi+) - V(xi-) = -1).
 fn unit_force_jump() -> Vector4<Complex64> {
-    Vector4::new(0.0.into(), 0.0.into(), 0.0.into(), Complex64::new(-1.0, 0.0))
+    Vector4::new(
+        0.0.into(),
+        0.0.into(),
+        0.0.into(),
+        Complex64::new(-1.0, 0.0),
+    )
 }
 
 /// Eigenvector of `a` for the (simple) eigenvalue `lambda`: the right singular vector of
@@ -94,7 +99,10 @@ fn eigenvector(a: &C4, lambda: Complex64) -> Vector4<Complex64> {
         .singular_values
         .iter()
         .enumerate()
-        .fold((0, f64::INFINITY), |acc, (i, &s)| if s < acc.1 { (i, s) } else { acc });
+        .fold(
+            (0, f64::INFINITY),
+            |acc, (i, &s)| if s < acc.1 { (i, s) } else { acc },
+        );
     v_t.row(k).transpose().map(|c| c.conj())
 }
 
@@ -123,9 +131,7 @@ impl FloquetWaves {
         }
         let mut right = Matrix4x2::zeros();
         let mut left = Matrix4x2::zeros();
-        let unscale = |v: Vector4<Complex64>| {
-            Vector4::from_fn(|i, _| v[i] * scale[i])
-        };
+        let unscale = |v: Vector4<Complex64>| Vector4::from_fn(|i, _| v[i] * scale[i]);
         for i in 0..2 {
             right.set_column(i, &unscale(eigenvector(&phi_hat, eig[i])));
             left.set_column(i, &unscale(eigenvector(&phi_hat, eig[i + 2])));
@@ -251,7 +257,7 @@ impl PeriodicTrack {
         omega: f64,
     ) -> Result<Complex64, PeriodicError> {
         let waves = FloquetWaves::new(&self.track, omega)?;
-        Ok(self.receptance_with(&waves, source, receiver)?)
+        self.receptance_with(&waves, source, receiver)
     }
 
     /// As [`Self::receptance`] with the Floquet waves of this frequency already computed.

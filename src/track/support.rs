@@ -77,7 +77,9 @@ impl SupportParameters {
         );
         let lu = c.lu();
         let reduce = |a: Complex64, b: &Vector5<Complex64>| {
-            let y = lu.solve(b).expect("support matrix C is regular for omega >= 0");
+            let y = lu
+                .solve(b)
+                .expect("support matrix C is regular for omega >= 0");
             a - b.dot(&y)
         };
         SupportStiffness {
@@ -99,7 +101,11 @@ mod tests {
     fn static_vertical_stiffness_is_the_series_connection() {
         let p = SupportParameters::from_config(&Config::paper_default().track);
         let k = p.dynamic_stiffness(0.0);
-        assert!((k.vertical.re - 35.0e6).abs() < 1e-6 * 35.0e6, "{}", k.vertical);
+        assert!(
+            (k.vertical.re - 35.0e6).abs() < 1e-6 * 35.0e6,
+            "{}",
+            k.vertical
+        );
         assert!(k.vertical.im.abs() < 1e-9);
     }
 }

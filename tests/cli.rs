@@ -1,0 +1,134 @@
+//! The binary's public behaviour: JSON fields, errors that name the key, value and range.
+
+use std::process::Command;
+
+fn wheelrail(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_wheelrail"))
+        .args(args)
+        .output()
+        .expect("run wheelrail");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn json(args: &[&str]) -> serde_json::Value {
+    let (ok, stdout, stderr) = wheelrail(args);
+    assert!(ok, "{args:?}: {stderr}");
+    serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("{args:?}: {e}\n{stdout}"))
+}
+
+#[test]
+fn modes_json_has_the_documented_fields() {
+    let v = json(&["modes", "--json"]);
+    assert!((v["half_mass_kg"].as_f64().unwrap() - 726.7).abs() < 1e-9);
+    let modes = v["modes"].as_array().unwrap();
+    assert!(modes.len() >= 5);
+    let f: Vec<f64> = modes
+        .iter()
+        .map(|m| m["frequency_hz"].as_f64().unwrap())
+        .collect();
+    assert!(f.windows(2).all(|w| w[0] < w[1]), "ascending: {f:?}");
+    for m in modes {
+        assert!(m["modal_mass_kg"].as_f64().unwrap() > 0.0);
+        assert!(m["axle_box_ratio"].as_f64().is_some());
+    }
+}
+
+#[test]
+fn receptance_json_has_the_documented_fields() {
+    let v = json(&["receptance", "--json", "--freqs", "10,64.58,1000"]);
+    assert_eq!(v["frequency_hz"].as_array().unwrap().len(), 3);
+    for key in ["mid_span", "above_support", "wheel"] {
+        assert_eq!(
+            v[key]["magnitude_m_per_n"].as_array().unwrap().len(),
+            3,
+            "{key}"
+        );
+        assert_eq!(v[key]["phase_deg"].as_array().unwrap().len(), 3, "{key}");
+    }
+    // Static deflection under Q0 = 70 kN: about 0.76 mm above a support (35 MN/m supports every
+    // 0.6 m under a 60 kg/m rail); mid-span deflects more.
+    let sup = v["static_deflection_m"]["above_support"].as_f64().unwrap();
+    let mid = v["static_deflection_m"]["mid_span"].as_f64().unwrap();
+    assert!(sup > 5e-4 && sup < 1e-3 && mid > sup, "{sup} {mid}");
+    assert_eq!(v["load_n"].as_f64().unwrap(), 70e3);
+}
+
+#[test]
+fn simulate_json_has_the_documented_fields() {
+    let v = json(&["simulate", "--json", "--duration", "0.5"]);
+    for key in [
+        "speed_m_per_s",
+        "max_force_n",
+        "min_force_n",
+        "mean_force_n",
+        "effective_force_n",
+        "contact_loss_fraction",
+        "solver",
+        "sample_rate_hz",
+        "window_s",
+    ] {
+        assert!(!v[key].is_null(), "{key} missing");
+    }
+    let lines = v["lines"].as_array().unwrap();
+    assert!(lines.last().unwrap()["frequency_hz"].as_f64().unwrap() >= 500.0);
+    for key in ["rms_m_per_s2", "max_m_per_s2", "min_m_per_s2"] {
+        assert!(v["axle_box"][key].as_f64().is_some(), "axle_box.{key}");
+    }
+}
+
+#[test]
+fn bad_input_names_the_key_value_and_range() {
+    let (ok, _, err) = wheelrail(&["simulate", "--speed=-5"]);
+    assert!(!ok);
+    assert!(
+        err.contains("--speed") && err.contains("-5") && err.contains("[0, 100]"),
+        "{err}"
+    );
+    let (ok, _, err) = wheelrail(&["simulate", "--order", "0"]);
+    assert!(
+        !ok && err.contains("order") && err.contains("[1, 100]"),
+        "{err}"
+    );
+    let dir = std::env::temp_dir().join(format!("wheelrail-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.toml");
+    let text = wheelrail::config::DEFAULT_TOML.replace("k_vertical = 120.0e6", "k_vertical = 1e20");
+    std::fs::write(&bad, text).unwrap();
+    let (ok, _, err) = wheelrail(&["modes", "--config", bad.to_str().unwrap()]);
+    assert!(
+        !ok && err.contains("track.ballast.k_vertical") && err.contains("100000000000000000000"),
+        "{err}"
+    );
+    let unknown = dir.join("unknown.toml");
+    std::fs::write(
+        &unknown,
+        wheelrail::config::DEFAULT_TOML.replace("[wheel]", "[wheel]\nradious = 1.0"),
+    )
+    .unwrap();
+    let (ok, _, err) = wheelrail(&["modes", "--config", unknown.to_str().unwrap()]);
+    assert!(!ok && err.contains("radious"), "{err}");
+}
+
+#[test]
+fn plots_are_written() {
+    let dir = std::env::temp_dir().join(format!("wheelrail-plots-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (args, name) in [
+        (vec!["modes", "--plot"], "modes.png"),
+        (
+            vec!["receptance", "--points", "40", "--plot"],
+            "receptance.svg",
+        ),
+    ] {
+        let path = dir.join(name);
+        let mut a = args.clone();
+        a.push(path.to_str().unwrap());
+        let (ok, _, err) = wheelrail(&a);
+        assert!(ok, "{err}");
+        assert!(std::fs::metadata(&path).unwrap().len() > 1000);
+    }
+}

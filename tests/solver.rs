@@ -1,0 +1,267 @@
+//! The contact solvers: kinematics of the spectrum, Green's matrix against the independent FE
+//! oracle, convergence, the linear limit, contact loss, speed changes.
+
+use std::f64::consts::PI;
+use std::sync::Arc;
+use wheelrail::analysis::{common_wavelength, summarize, Summary};
+use wheelrail::config::Config;
+use wheelrail::engine::finite_element::FiniteElementSettings;
+use wheelrail::engine::{run_constant_speed, GreensMatrixSolver, Model, SolverKind};
+use wheelrail::excitation::{Excitation, Harmonic};
+use wheelrail::track::{PeriodicTrack, RailGreenGrid};
+
+fn polygon(amplitude: f64) -> Excitation {
+    Excitation::new(vec![Harmonic {
+        order: 3,
+        amplitude,
+        phase: 0.0,
+    }])
+    .unwrap()
+}
+
+fn run(
+    model: &Model,
+    kind: SolverKind,
+    speed: f64,
+    amplitude: f64,
+    duration: f64,
+    grid: Option<Arc<RailGreenGrid>>,
+) -> Summary {
+    let e = polygon(amplitude);
+    let chunk = run_constant_speed(kind, model, &e, speed, duration, grid).unwrap();
+    assert!(chunk.force.iter().all(|q| q.is_finite() && *q >= 0.0));
+    let lc = common_wavelength(model.track.spacing, model.wheel_radius, &e);
+    summarize(&chunk, 0.25, lc, 500.0).unwrap()
+}
+
+fn close(a: f64, b: f64, tol: f64, what: &str) {
+    assert!(
+        (a - b).abs() <= tol * b.abs(),
+        "{what}: {a} vs {b} ({:.2} %)",
+        100.0 * (a / b - 1.0)
+    );
+}
+
+/// Section 4: at 62 m/s the lines sit at 64.58 Hz (3 V / (2 pi R0)), 103.33 Hz (V/d),
+/// 206.7 Hz (2 V/d) and the modulation at 12.92 Hz (V / 4.8 m), to the resolution.
+#[test]
+fn spectral_lines_sit_at_the_kinematic_frequencies() {
+    let model = Model::from_config(&Config::paper_default());
+    let s = run(&model, SolverKind::GreensMatrix, 62.0, 100e-6, 1.0, None);
+    let resolution = 1.0 / s.window_s;
+    close(s.modulation_frequency_hz, 12.92, 1e-3, "modulation");
+    // The strongest line is the polygon; the next two are the sleepers.
+    let mut lines = s.lines.clone();
+    lines.sort_by(|a, b| b.amplitude_n.total_cmp(&a.amplitude_n));
+    for (line, f) in lines.iter().zip([64.58, 103.33, 206.67]) {
+        assert!(
+            (line.frequency_hz - f).abs() < resolution,
+            "{line:?} vs {f}"
+        );
+    }
+}
+
+/// The Green's-matrix solver agrees with the direct FE integration (48 elements per bay,
+/// Newmark) within 2 % on the extremes, the effective force and the main lines.
+#[test]
+fn greens_matrix_agrees_with_the_fe_oracle() {
+    let config = Config::paper_default();
+    let elastic = Model::from_config(&config);
+    let rigid = elastic.clone().with_rigid_wheelset();
+    let grid = Arc::new(RailGreenGrid::build(&elastic.track, elastic.numerics).unwrap());
+    let fe = SolverKind::FiniteElement(FiniteElementSettings::default());
+    for (model, speed, amp, name) in [
+        (&elastic, 62.0, 100e-6, "62 m/s 100 um"),
+        (&elastic, 76.0, 100e-6, "76 m/s 100 um"),
+        (&elastic, 62.0, 260e-6, "62 m/s 260 um"),
+        (&rigid, 62.0, 100e-6, "rigid 62 m/s 100 um"),
+    ] {
+        // Settle time plus two periods of the 4.8 m common wavelength.
+        let duration = 0.25 + 2.0 * 4.8 / speed + 0.002;
+        let g = run(
+            model,
+            SolverKind::GreensMatrix,
+            speed,
+            amp,
+            duration,
+            Some(grid.clone()),
+        );
+        let f = run(model, fe, speed, amp, duration, None);
+        close(g.max_force_n, f.max_force_n, 0.02, &format!("{name} max"));
+        close(
+            g.min_force_n.max(1e3),
+            f.min_force_n.max(1e3),
+            0.02,
+            &format!("{name} min"),
+        );
+        close(
+            g.effective_force_n,
+            f.effective_force_n,
+            0.02,
+            &format!("{name} effective"),
+        );
+        for fr in [3.0 * speed / 2.88, speed / 0.6] {
+            let (a, b) = (g.line_near(fr).unwrap(), f.line_near(fr).unwrap());
+            close(
+                a.amplitude_n,
+                b.amplitude_n,
+                0.02,
+                &format!("{name} line {fr:.2} Hz"),
+            );
+        }
+    }
+}
+
+/// Convergence of the Green's-matrix figures: halving the time step, doubling the memory or
+/// doubling the grid points per bay changes max/min/effective and the main lines by < 0.5 %.
+#[test]
+fn greens_matrix_converges() {
+    let config = Config::paper_default();
+    let base = Model::from_config(&config);
+    let reference = run(&base, SolverKind::GreensMatrix, 62.0, 100e-6, 0.6, None);
+    type Change = fn(&mut Model);
+    let variants: [(&str, Change); 3] = [
+        ("time step / 2", |m: &mut Model| {
+            m.numerics.sample_rate = 40_000.0;
+            m.numerics.band_limit = 20_000.0;
+        }),
+        ("memory x 2", |m: &mut Model| m.numerics.memory = 0.1),
+        ("points per bay x 2", |m: &mut Model| {
+            m.numerics.points_per_bay = 96
+        }),
+    ];
+    for (name, change) in variants {
+        let mut m = base.clone();
+        m.numerics.max_speed = 70.0;
+        change(&mut m);
+        let s = run(&m, SolverKind::GreensMatrix, 62.0, 100e-6, 0.6, None);
+        close(
+            s.max_force_n,
+            reference.max_force_n,
+            0.005,
+            &format!("{name}: max"),
+        );
+        close(
+            s.min_force_n,
+            reference.min_force_n,
+            0.005,
+            &format!("{name}: min"),
+        );
+        close(
+            s.effective_force_n,
+            reference.effective_force_n,
+            0.005,
+            &format!("{name}: effective"),
+        );
+        for f in [64.58, 103.33, 206.67] {
+            let (a, b) = (s.line_near(f).unwrap(), reference.line_near(f).unwrap());
+            close(
+                a.amplitude_n,
+                b.amplitude_n,
+                0.005,
+                &format!("{name}: line {f}"),
+            );
+        }
+    }
+}
+
+/// Linear limit: for small defects the dynamic force scales with the amplitude and matches
+/// the frequency-domain estimate |dr / (alpha_wheel + alpha_rail + alpha_contact)|, with the
+/// rail receptance averaged along the bay (the wheel samples every phase). At 15 m/s the
+/// load moves little during the rail's response; at 40 m/s the moving-load receptance already
+/// departs from the stationary one by 4.6 % (measured), so the estimate holds only slowly.
+#[test]
+fn small_defects_follow_the_linear_frequency_domain_estimate() {
+    let config = Config::paper_default();
+    let model = Model::from_config(&config);
+    let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics).unwrap());
+    let speed = 15.0;
+    let a1 = run(
+        &model,
+        SolverKind::GreensMatrix,
+        speed,
+        2e-6,
+        1.0,
+        Some(grid.clone()),
+    );
+    let a2 = run(
+        &model,
+        SolverKind::GreensMatrix,
+        speed,
+        4e-6,
+        1.0,
+        Some(grid),
+    );
+    let f = 3.0 * speed / (2.0 * PI * model.wheel_radius);
+    let l1 = a1.line_near(f).unwrap().amplitude_n;
+    let l2 = a2.line_near(f).unwrap().amplitude_n;
+    close(l2 / l1, 2.0, 1e-3, "scaling with amplitude");
+    let w = 2.0 * PI * f;
+    let periodic = PeriodicTrack::new(model.track);
+    let n = 24;
+    let rail = (0..n)
+        .map(|k| {
+            let x = k as f64 * model.track.spacing / n as f64;
+            periodic.receptance(x, x, w).unwrap()
+        })
+        .sum::<num_complex::Complex64>()
+        / n as f64;
+    let contact = 1.0 / model.contact.stiffness(model.static_load);
+    let estimate = 2e-6 / (model.wheelset.wheel_receptance(w) + rail + contact).norm();
+    close(l1, estimate, 0.02, "linear estimate");
+}
+
+/// Contact loss appears once the dynamic force would exceed the static load, and only then;
+/// the force never goes negative (checked in `run`).
+#[test]
+fn contact_loss_only_when_the_dynamic_force_exceeds_the_static_load() {
+    let model = Model::from_config(&Config::paper_default()).with_rigid_wheelset();
+    let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics).unwrap());
+    let small = run(
+        &model,
+        SolverKind::GreensMatrix,
+        62.0,
+        100e-6,
+        0.6,
+        Some(grid.clone()),
+    );
+    assert!(small.min_force_n > 0.0 && small.contact_loss_fraction == 0.0);
+    let big = run(
+        &model,
+        SolverKind::GreensMatrix,
+        62.0,
+        400e-6,
+        0.6,
+        Some(grid),
+    );
+    assert!(big.contact_loss_fraction > 0.0, "{big:?}");
+    assert_eq!(big.min_force_n, 0.0);
+    assert!(big.max_force_n > 1.5 * model.static_load);
+}
+
+/// A speed step 62 -> 62.5 m/s (followed at 1 m/s^2, with new Green's matrices on the way)
+/// leaves no spike: the largest sample-to-sample change of the force during the ramp is no
+/// larger than at constant speed (+10 %), and the history carries over.
+#[test]
+fn speed_change_has_no_spike() {
+    let model = Model::from_config(&Config::paper_default());
+    let mut s = GreensMatrixSolver::new(model, polygon(100e-6), 62.0).unwrap();
+    let steady = s.advance(10_000).unwrap();
+    s.set_target_speed(62.5).unwrap();
+    let ramp = s.advance(12_000).unwrap();
+    let jump = |q: &[f64]| {
+        q.windows(2)
+            .map(|w| (w[1] - w[0]).abs())
+            .fold(0.0, f64::max)
+    };
+    let before = jump(&steady.force[5000..]);
+    let during = jump(&ramp.force);
+    assert!(
+        during <= 1.1 * before,
+        "ramp {during} N/step vs steady {before} N/step"
+    );
+    let across = (ramp.force[0] - steady.force[steady.len() - 1]).abs();
+    assert!(across <= 1.1 * before);
+    assert!((ramp.speed[ramp.len() - 1] - 62.5).abs() < 1e-9);
+    assert!(s.cached_matrices() >= 50, "{}", s.cached_matrices());
+}
