@@ -7,7 +7,7 @@
 //! Hertz iteration: per step, one band solve for the load history and one for the unit force
 //! at the contact point.
 
-use super::{Chunk, EngineError, Kinematics, Model, Profile, Sample};
+use super::{check_speed, Chunk, EngineError, Kinematics, Model, Profile, Sample};
 use crate::banded::{BandLdl, SymmetricBand};
 use crate::excitation::Excitation;
 use crate::track::fe::{FiniteTrack, FiniteTrackError, RailPoint};
@@ -71,10 +71,7 @@ impl FiniteElementSolver {
         travel: f64,
         settings: FiniteElementSettings,
     ) -> Result<Self, EngineError> {
-        let max = model.numerics.max_speed;
-        if !(0.0..=max).contains(&speed) || !speed.is_finite() {
-            return Err(EngineError::Speed { value: speed, max });
-        }
+        check_speed(speed, model.numerics.max_speed)?;
         let d = model.track.spacing;
         let bays = (travel / d).ceil() as usize + 2 * settings.margin_bays + 1;
         let rail = FiniteTrack::new(&model.track, bays, settings.elements_per_bay)?;
@@ -134,10 +131,7 @@ impl FiniteElementSolver {
     }
 
     pub fn set_target_speed(&mut self, speed: f64) -> Result<(), EngineError> {
-        let max = self.model.numerics.max_speed;
-        if !(0.0..=max).contains(&speed) || !speed.is_finite() {
-            return Err(EngineError::Speed { value: speed, max });
-        }
+        check_speed(speed, self.model.numerics.max_speed)?;
         self.kinematics.target = speed;
         Ok(())
     }

@@ -14,7 +14,7 @@
 //! the Green's matrix of the new speed (quantised to [`SPEED_QUANTUM`]) is taken from a cache or
 //! built from the speed-independent grid in milliseconds, and the force history carries over.
 
-use super::{Chunk, EngineError, Kinematics, Model, Profile, Sample};
+use super::{check_speed, Chunk, EngineError, Kinematics, Model, Profile, Sample};
 use crate::excitation::Excitation;
 use crate::track::green::{GreensMatrix, RailGreenGrid};
 use crate::wheelset::WheelsetStepper;
@@ -62,10 +62,7 @@ impl GreensMatrixSolver {
         excitation: Excitation,
         speed: f64,
     ) -> Result<Self, EngineError> {
-        let max = model.numerics.max_speed;
-        if !(0.0..=max).contains(&speed) || !speed.is_finite() {
-            return Err(EngineError::Speed { value: speed, max });
-        }
+        check_speed(speed, model.numerics.max_speed)?;
         let dt = model.time_step();
         let started = std::time::Instant::now();
         let matrix = Arc::new(grid.greens_matrix(speed)?);
@@ -109,10 +106,7 @@ impl GreensMatrixSolver {
 
     /// Sets the speed to follow from now on (with the model's maximum acceleration).
     pub fn set_target_speed(&mut self, speed: f64) -> Result<(), EngineError> {
-        let max = self.model.numerics.max_speed;
-        if !(0.0..=max).contains(&speed) || !speed.is_finite() {
-            return Err(EngineError::Speed { value: speed, max });
-        }
+        check_speed(speed, self.model.numerics.max_speed)?;
         self.kinematics.target = speed;
         Ok(())
     }

@@ -98,6 +98,15 @@ pub enum EngineError {
     FiniteTrack(#[from] crate::track::fe::FiniteTrackError),
 }
 
+/// Refuses a speed outside [0, max_speed] (or not finite), naming the value and the range.
+fn check_speed(speed: f64, max: f64) -> Result<(), EngineError> {
+    if speed.is_finite() && (0.0..=max).contains(&speed) {
+        Ok(())
+    } else {
+        Err(EngineError::Speed { value: speed, max })
+    }
+}
+
 /// Per-sample channels of a stretch of simulation. Displacements are downwards positive and
 /// include the static deflection; the wheel's is that of its centre.
 #[derive(Debug, Clone, Default, PartialEq)]
