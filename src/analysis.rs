@@ -193,14 +193,6 @@ impl Summary {
                 .total_cmp(&(b.frequency_hz - frequency_hz).abs())
         })
     }
-
-    /// The strongest line.
-    pub fn dominant_line(&self) -> Option<Line> {
-        self.lines
-            .iter()
-            .copied()
-            .max_by(|a, b| a.amplitude_n.total_cmp(&b.amplitude_n))
-    }
 }
 
 /// Single-sided amplitude spectrum of the last `n` samples (rectangular window: use a window

@@ -112,3 +112,49 @@ fn green_function_transforms_to_the_receptance() {
         );
     }
 }
+
+/// The axle-box cross Green's function transforms to the axle-box receptance (the virtual
+/// accelerometer's transfer function), and the exact stepper's axle-box displacement equals
+/// its convolution with a force that is linear between samples.
+#[test]
+fn axle_box_green_function_matches_receptance_and_stepper() {
+    let modal = wheelset().modal(0.02, 2000.0);
+    let dt = 1e-5;
+    let n = 800_000;
+    for f in [30.0, 64.0, 400.0] {
+        let w = 2.0 * PI * f;
+        let mut acc = num_complex::Complex64::new(0.0, 0.0);
+        for k in 0..n {
+            let t = k as f64 * dt;
+            let elastic = modal.axle_box_green(t) - t / modal.half_mass;
+            acc += num_complex::Complex64::from_polar(elastic * dt, -w * t);
+        }
+        let elastic = modal.axle_box_receptance(w) + 1.0 / (modal.half_mass * w * w);
+        assert!(
+            (acc - elastic).norm() < 2e-3 * elastic.norm(),
+            "{f} Hz: {acc} vs {elastic}"
+        );
+    }
+    let step = 5e-5;
+    let mut s = wheelrail::wheelset::WheelsetStepper::new(&modal, step);
+    let force = |k: usize| 1000.0 * (k as f64 * 0.05).sin();
+    let steps = 600;
+    for k in 1..=steps {
+        s.advance(force(k));
+    }
+    let t_end = steps as f64 * step;
+    let sub = 20;
+    let mut z = 0.0;
+    for k in 0..steps {
+        for j in 0..sub {
+            let frac = (j as f64 + 0.5) / sub as f64;
+            let q = force(k) * (1.0 - frac) + force(k + 1) * frac;
+            z += modal.axle_box_green(t_end - (k as f64 + frac) * step) * q * step / sub as f64;
+        }
+    }
+    assert!(
+        (s.axle_box_displacement() - z).abs() < 1e-3 * z.abs(),
+        "{} vs {z}",
+        s.axle_box_displacement()
+    );
+}

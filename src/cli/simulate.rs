@@ -37,7 +37,7 @@ pub struct CaseArgs {
     #[arg(long)]
     pub phase: Option<f64>,
     /// Measured radius-deviation profile: CSV of angle_rad, deviation_m (added to the
-    /// harmonics).
+    /// harmonics; replaces the config's excitation.profile_csv).
     #[arg(long, value_name = "CSV")]
     pub profile: Option<PathBuf>,
     /// Simulated time [s].
@@ -106,7 +106,11 @@ impl CaseArgs {
             1.0,
             config.numerics.sample_rate / 2.0,
         )?;
-        let profile = match &self.profile {
+        let profile_path = self
+            .profile
+            .clone()
+            .or_else(|| config.excitation.profile_csv.as_ref().map(PathBuf::from));
+        let profile = match &profile_path {
             Some(p) => {
                 let text = std::fs::read_to_string(p)
                     .with_context(|| format!("reading profile {}", p.display()))?;

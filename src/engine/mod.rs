@@ -168,29 +168,6 @@ impl Chunk {
     pub fn time(&self, i: usize) -> f64 {
         (self.first_index + i as u64) as f64 / self.sample_rate
     }
-
-    /// Appends another chunk that follows this one.
-    pub fn extend(&mut self, other: &Chunk) {
-        if self.is_empty() {
-            self.first_index = other.first_index;
-            self.sample_rate = other.sample_rate;
-        }
-        self.position.extend_from_slice(&other.position);
-        self.speed.extend_from_slice(&other.speed);
-        self.force.extend_from_slice(&other.force);
-        self.wheel_displacement
-            .extend_from_slice(&other.wheel_displacement);
-        self.rail_displacement
-            .extend_from_slice(&other.rail_displacement);
-        self.deflection.extend_from_slice(&other.deflection);
-        self.in_contact.extend_from_slice(&other.in_contact);
-        self.axle_box_displacement
-            .extend_from_slice(&other.axle_box_displacement);
-        self.axle_box_velocity
-            .extend_from_slice(&other.axle_box_velocity);
-        self.axle_box_acceleration
-            .extend_from_slice(&other.axle_box_acceleration);
-    }
 }
 
 /// One sample of all channels, as a solver produces it.

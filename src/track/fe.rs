@@ -34,8 +34,6 @@ pub struct FiniteTrack {
     pub elements_per_bay: usize,
     /// First DOF (w) of every rail node; phi is the next one.
     rail_dof: Vec<usize>,
-    /// First DOF (x) of the support under every support node.
-    support_dof: Vec<Option<usize>>,
     pub stiffness: SymmetricBand<f64>,
     pub damping: SymmetricBand<f64>,
     pub mass: SymmetricBand<f64>,
@@ -162,7 +160,6 @@ impl FiniteTrack {
             bays,
             elements_per_bay,
             rail_dof,
-            support_dof,
             stiffness: k,
             damping: c,
             mass: m,
@@ -233,10 +230,5 @@ impl FiniteTrack {
             .iter()
             .map(|&r| f[self.rail_node_dof(r)])
             .collect())
-    }
-
-    /// Whether the rail node `i` sits on a support.
-    pub fn has_support(&self, node: usize) -> bool {
-        self.support_dof[node].is_some()
     }
 }

@@ -92,7 +92,6 @@ pub struct RailGreenGrid {
     points: usize,
     bays: usize,
     taps: usize,
-    fft_len: usize,
     /// data[((m * P + a) * P + b) * taps + j]
     data: Vec<f32>,
     /// Largest |W| at negative times (the last quarter of the FFT period, where a causal g
@@ -313,7 +312,6 @@ impl RailGreenGrid {
             points: p,
             bays,
             taps,
-            fft_len,
             data,
             causality_error,
             static_compliance_support,
@@ -337,10 +335,6 @@ impl RailGreenGrid {
 
     pub fn bays(&self) -> usize {
         self.bays
-    }
-
-    pub fn fft_len(&self) -> usize {
-        self.fft_len
     }
 
     /// Memory held by the grid [bytes].
@@ -374,15 +368,11 @@ impl RailGreenGrid {
                 } else {
                     phase
                 };
-                let (m, b) = if phase >= p as f64 {
-                    (m - 1, 0)
+                // A source snapped onto the next support belongs to the next cell.
+                let (m, b, f) = if phase >= p as f64 {
+                    (m - 1, 0, 0.0)
                 } else {
-                    (m, phase.floor() as usize)
-                };
-                let f = if b == 0 && phase >= p as f64 {
-                    0.0
-                } else {
-                    phase - b as f64
+                    (m, phase.floor() as usize, phase - phase.floor())
                 };
                 let mut w = (1.0 - f) * self.weight(m, a, b, j);
                 if f > 0.0 {
@@ -412,7 +402,7 @@ impl RailGreenGrid {
 ///
 /// What lies beyond the memory is dropped. For a moving wheel that part is small: the
 /// moving-load deflection under a constant force agrees with the direct FE integration to
-/// 0.04 % at 62 m/s and 0.3 % at 20 m/s with 50 ms kept (`tests/greens_matrix.rs`). For a
+/// 0.22 % at 62 m/s and 0.46 % at 20 m/s with 50 ms kept (`tests/greens_matrix.rs`). For a
 /// wheel at standstill it is not: the ballast block and the Maxwell subgrade creep for
 /// ~0.1 s, so 50 ms keep only 90 % of the static compliance. (A quasi-static tail, static
 /// compliance minus the kept weights, is wrong at speed: it reduced the sleeper-passing
