@@ -269,3 +269,125 @@ mod tests {
         assert!((s.effective_force_n - rms).abs() < 1e-3 * rms);
     }
 }
+
+/// Contact-force statistics over a rolling window of whole chunks (the node's `status`).
+#[derive(Debug, Clone)]
+pub struct RollingStats {
+    chunks: std::collections::VecDeque<ChunkStats>,
+    capacity: usize,
+}
+
+/// Count, mean, sum of squared deviations, extremes and samples out of contact of one chunk.
+#[derive(Debug, Clone, Copy)]
+struct ChunkStats {
+    n: f64,
+    mean: f64,
+    m2: f64,
+    min: f64,
+    max: f64,
+    lost: f64,
+}
+
+/// The statistics of a window.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindowStats {
+    pub max: f64,
+    pub min: f64,
+    /// RMS of (Q - mean Q).
+    pub effective: f64,
+    pub contact_loss_fraction: f64,
+}
+
+impl RollingStats {
+    /// A window of `capacity` chunks.
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            chunks: Default::default(),
+            capacity: capacity.max(1),
+        }
+    }
+
+    pub fn push(&mut self, force: &[f64], in_contact: &[bool]) {
+        if force.is_empty() {
+            return;
+        }
+        let n = force.len() as f64;
+        let mean = force.iter().sum::<f64>() / n;
+        let m2 = force.iter().map(|q| (q - mean).powi(2)).sum();
+        let min = force.iter().copied().fold(f64::INFINITY, f64::min);
+        let max = force.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let lost = in_contact.iter().filter(|c| !**c).count() as f64;
+        if self.chunks.len() == self.capacity {
+            self.chunks.pop_front();
+        }
+        self.chunks.push_back(ChunkStats {
+            n,
+            mean,
+            m2,
+            min,
+            max,
+            lost,
+        });
+    }
+
+    /// Combines the chunks of the window (Chan et al.'s pairwise update of mean and M2).
+    pub fn stats(&self) -> WindowStats {
+        let mut acc: Option<ChunkStats> = None;
+        for c in &self.chunks {
+            acc = Some(match acc {
+                None => *c,
+                Some(a) => {
+                    let n = a.n + c.n;
+                    let delta = c.mean - a.mean;
+                    ChunkStats {
+                        n,
+                        mean: a.mean + delta * c.n / n,
+                        m2: a.m2 + c.m2 + delta * delta * a.n * c.n / n,
+                        min: a.min.min(c.min),
+                        max: a.max.max(c.max),
+                        lost: a.lost + c.lost,
+                    }
+                }
+            });
+        }
+        match acc {
+            None => WindowStats {
+                max: 0.0,
+                min: 0.0,
+                effective: 0.0,
+                contact_loss_fraction: 0.0,
+            },
+            Some(a) => WindowStats {
+                max: a.max,
+                min: a.min,
+                effective: (a.m2 / a.n).sqrt(),
+                contact_loss_fraction: a.lost / a.n,
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod rolling_tests {
+    use super::*;
+
+    #[test]
+    fn rolling_window_equals_the_direct_statistics_of_its_samples() {
+        let q: Vec<f64> = (0..5000)
+            .map(|i| 70e3 + 5e3 * (i as f64 * 0.013).sin() + (i % 7) as f64)
+            .collect();
+        let contact: Vec<bool> = (0..5000).map(|i| i % 10 != 0).collect();
+        let mut r = RollingStats::new(3);
+        for (f, c) in q.chunks(1000).zip(contact.chunks(1000)) {
+            r.push(f, c);
+        }
+        let window = &q[2000..];
+        let mean = window.iter().sum::<f64>() / 3000.0;
+        let rms = (window.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / 3000.0).sqrt();
+        let s = r.stats();
+        assert!((s.effective - rms).abs() < 1e-9 * rms);
+        assert_eq!(s.max, window.iter().copied().fold(f64::MIN, f64::max));
+        assert_eq!(s.min, window.iter().copied().fold(f64::MAX, f64::min));
+        assert!((s.contact_loss_fraction - 0.1).abs() < 1e-12);
+    }
+}

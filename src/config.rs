@@ -38,6 +38,7 @@ pub struct Config {
     pub excitation: ExcitationConfig,
     pub run: RunConfig,
     pub numerics: NumericsConfig,
+    pub node: NodeConfig,
 }
 
 /// Table 1 of the paper, plus modal damping and the modal band.
@@ -213,6 +214,156 @@ pub fn check_range(key: &str, value: f64, min: f64, max: f64) -> Result<(), Conf
     }
 }
 
+/// The ROS 2 node (`[node]`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NodeConfig {
+    pub name: String,
+    pub namespace: String,
+    pub chunk: f64,
+    pub rate_factor: f64,
+    pub duration: f64,
+    pub localhost_only: bool,
+    pub frame_id: String,
+    pub status_window: f64,
+    pub qos_depth: u32,
+    pub signal_max_samples: u32,
+    pub limits: NodeLimits,
+    pub imu: ImuConfig,
+    pub record: RecordConfig,
+}
+
+/// What the node's inputs may ask for (`[node.limits]`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NodeLimits {
+    pub max_speed: f64,
+    pub max_order: u32,
+    pub max_amplitude: f64,
+    pub max_harmonics: u32,
+    pub min_wheel_radius: f64,
+    pub max_wheel_radius: f64,
+}
+
+/// The virtual accelerometer and decimated outputs (`[node.imu]`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ImuConfig {
+    pub rate: f64,
+    pub passband: f64,
+    pub frame_id: String,
+    pub contact_frame_id: String,
+    pub gravity: f64,
+    pub sensor: SensorConfig,
+}
+
+/// `[node.imu.sensor]`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SensorConfig {
+    pub enabled: bool,
+    pub noise_density: f64,
+    pub bandwidth: f64,
+    pub range: f64,
+    pub resolution: f64,
+    pub seed: u64,
+}
+
+/// `[node.record]`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RecordConfig {
+    pub enabled: bool,
+    pub directory: String,
+    pub name: String,
+    pub chunk_size: u64,
+    pub flush_interval: f64,
+    pub split_size: u64,
+    pub split_duration: f64,
+    pub compression_level: u32,
+}
+
+impl NodeConfig {
+    /// Samples per chunk and IMU decimation factor, checked against the sample rate.
+    pub fn validate(&self, numerics: &NumericsConfig) -> Result<(), ConfigError> {
+        let fs = numerics.sample_rate;
+        check_range("node.chunk", self.chunk, 1e-3, 1.0)?;
+        whole_multiple("node.chunk", self.chunk * fs, "numerics.sample_rate * node.chunk")?;
+        check_range("node.rate_factor", self.rate_factor, 0.0, 1000.0)?;
+        check_range("node.duration", self.duration, 0.0, 1e7)?;
+        check_range("node.status_window", self.status_window, self.chunk, 60.0)?;
+        check_range("node.qos_depth", self.qos_depth as f64, 1.0, 1000.0)?;
+        check_range(
+            "node.signal_max_samples",
+            self.signal_max_samples as f64,
+            16.0,
+            1024.0,
+        )?;
+        if !self.namespace.starts_with('/') {
+            return Err(ConfigError::Invalid {
+                key: "node.namespace".into(),
+                reason: format!("{:?} must start with '/'", self.namespace),
+            });
+        }
+        let l = &self.limits;
+        check_range("node.limits.max_speed", l.max_speed, 0.0, numerics.max_speed)?;
+        check_range("node.limits.max_order", l.max_order as f64, 1.0, 1000.0)?;
+        check_range("node.limits.max_amplitude", l.max_amplitude, 0.0, 0.05)?;
+        check_range("node.limits.max_harmonics", l.max_harmonics as f64, 1.0, 1000.0)?;
+        check_range(
+            "node.limits.min_wheel_radius",
+            l.min_wheel_radius,
+            crate::engine::WHEEL_RADIUS_RANGE.0,
+            crate::engine::WHEEL_RADIUS_RANGE.1,
+        )?;
+        check_range(
+            "node.limits.max_wheel_radius",
+            l.max_wheel_radius,
+            l.min_wheel_radius,
+            crate::engine::WHEEL_RADIUS_RANGE.1,
+        )?;
+        let imu = &self.imu;
+        check_range("node.imu.rate", imu.rate, 1.0, fs / 2.0)?;
+        whole_multiple("node.imu.rate", fs / imu.rate, "numerics.sample_rate / node.imu.rate")?;
+        check_range("node.imu.passband", imu.passband, 0.05, 0.49)?;
+        check_range("node.imu.gravity", imu.gravity, 0.0, 100.0)?;
+        let s = &imu.sensor;
+        check_range("node.imu.sensor.noise_density", s.noise_density, 0.0, 100.0)?;
+        check_range("node.imu.sensor.bandwidth", s.bandwidth, 0.0, 1e6)?;
+        check_range("node.imu.sensor.range", s.range, 0.0, 1e6)?;
+        check_range("node.imu.sensor.resolution", s.resolution, 0.0, 100.0)?;
+        let r = &self.record;
+        check_range("node.record.chunk_size", r.chunk_size as f64, 1024.0, 1e9)?;
+        check_range("node.record.flush_interval", r.flush_interval, 0.01, 3600.0)?;
+        check_range("node.record.split_duration", r.split_duration, 0.0, 1e7)?;
+        check_range(
+            "node.record.compression_level",
+            r.compression_level as f64,
+            1.0,
+            19.0,
+        )?;
+        if r.name.contains('/') {
+            return Err(ConfigError::Invalid {
+                key: "node.record.name".into(),
+                reason: format!("{:?} must be a plain directory name", r.name),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Checks that `value` is a whole number (>= 1), naming the key and the quantity.
+fn whole_multiple(key: &str, value: f64, what: &str) -> Result<(), ConfigError> {
+    if value >= 1.0 && (value - value.round()).abs() < 1e-9 * value.max(1.0) {
+        Ok(())
+    } else {
+        Err(ConfigError::Invalid {
+            key: key.into(),
+            reason: format!("{what} = {value} must be a whole number >= 1"),
+        })
+    }
+}
+
 fn positive(key: &str, value: f64, max: f64) -> Result<(), ConfigError> {
     if value.is_finite() && value > 0.0 && value <= max {
         Ok(())
@@ -231,9 +382,24 @@ impl Config {
         Self::from_toml_str(DEFAULT_TOML).expect("embedded default config is valid")
     }
 
-    /// Parses and validates a TOML text.
+    /// Parses and validates a TOML text. Keys of `[node]` left out take the embedded defaults
+    /// (the physics sections must be complete).
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
-        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        let parse = |t: &str| -> Result<toml::Table, ConfigError> {
+            t.parse::<toml::Table>()
+                .map_err(|e| ConfigError::Parse(e.to_string()))
+        };
+        let mut table = parse(text)?;
+        let mut node = parse(DEFAULT_TOML)?
+            .remove("node")
+            .expect("the embedded default has [node]");
+        if let Some(user) = table.remove("node") {
+            merge(&mut node, user);
+        }
+        table.insert("node".into(), node);
+        let config: Config = table
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Parse(e.to_string()))?;
         config.validate()?;
         Ok(config)
     }
@@ -339,7 +505,12 @@ impl Config {
             1e8,
             1e13,
         )?;
-        check_range("wheel.radius", self.wheel.radius, 0.1, 2.0)?;
+        check_range(
+            "wheel.radius",
+            self.wheel.radius,
+            crate::engine::WHEEL_RADIUS_RANGE.0,
+            crate::engine::WHEEL_RADIUS_RANGE.1,
+        )?;
         for (i, h) in self.excitation.harmonics.iter().enumerate() {
             check_harmonic(
                 &format!("excitation.harmonics[{i}]"),
@@ -378,6 +549,7 @@ impl Config {
         positive("run.duration", run.duration, 1e6)?;
         check_range("run.settle_time", run.settle_time, 0.0, run.duration)?;
         positive("run.max_acceleration", run.max_acceleration, 100.0)?;
+        self.node.validate(n)?;
         Ok(())
     }
 
@@ -410,6 +582,23 @@ impl Config {
             }
         }
         Ok(())
+    }
+}
+
+/// Overlays `user` on `base`, table by table (values of `user` win).
+fn merge(base: &mut toml::Value, user: toml::Value) {
+    match (base, user) {
+        (toml::Value::Table(b), toml::Value::Table(u)) => {
+            for (k, v) in u {
+                match b.get_mut(&k) {
+                    Some(existing) => merge(existing, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (b, u) => *b = u,
     }
 }
 

@@ -8,7 +8,8 @@
 //!
 //! The layout follows the physics: [`wheelset`], [`track`], [`contact`], [`excitation`], and the
 //! [`engine`] that puts them together; [`analysis`] reads the results. None of these modules
-//! does I/O; the CLI and the ROS 2 node live at the edge.
+//! does I/O; the CLI, the recorder ([`record`]) and the ROS 2 node ([`ros`]) live at the edge.
+//! [`sensor`] is the virtual axle-box accelerometer (anti-alias decimation, sensor model).
 
 pub mod analysis;
 pub mod banded;
@@ -17,6 +18,9 @@ pub mod contact;
 pub mod engine;
 pub mod excitation;
 pub mod plot;
+pub mod record;
+pub mod ros;
+pub mod sensor;
 pub mod timoshenko;
 pub mod track;
 pub mod wheelset;

@@ -25,6 +25,9 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The ROS 2 node (the default): speed and defect in, signals, virtual axle-box
+    /// accelerometer, contact force and status out, everything recorded to MCAP.
+    Node(cli::node::NodeArgs),
     /// Symmetric modes of the wheelset: frequencies, modal masses (eq 18), axle-box ratios.
     Modes(cli::modes::ModesArgs),
     /// Track and wheel receptances (magnitude and phase) at mid-span and above a support.
@@ -42,7 +45,8 @@ enum Command {
 fn main() {
     let cli = Cli::parse();
     let result = cli::load_config(cli.config.as_deref()).and_then(|config| match cli.command {
-        None => cli::simulate::run(&config, &cli::simulate::SimulateArgs::default()),
+        None => cli::node::run(&config, &cli::node::NodeArgs::default()),
+        Some(Command::Node(a)) => cli::node::run(&config, &a),
         Some(Command::Modes(a)) => cli::modes::run(&config, &a),
         Some(Command::Receptance(a)) => cli::receptance::run(&config, &a),
         Some(Command::Simulate(a)) => cli::simulate::run(&config, &a),

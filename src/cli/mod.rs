@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod modes;
+pub mod node;
 pub mod paper;
 pub mod receptance;
 pub mod simulate;

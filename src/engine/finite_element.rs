@@ -107,7 +107,7 @@ impl FiniteElementSolver {
         let wheel_offset = static_deflection + dot_point(&point, &u);
         Ok(Self {
             wheelset: WheelsetStepper::new(&model.wheelset, dt),
-            kinematics: Kinematics::new(speed, model.max_acceleration, dt),
+            kinematics: Kinematics::new(speed, model.max_acceleration, dt, model.wheel_radius),
             profile: Profile::new(excitation, dt),
             model,
             effective,
@@ -138,6 +138,15 @@ impl FiniteElementSolver {
 
     pub fn set_excitation(&mut self, excitation: Excitation) {
         self.profile.set(excitation);
+    }
+
+    /// A new nominal rolling radius [m] from now on (the rolled angle stays continuous; the
+    /// Hertz constant is not changed).
+    pub fn set_wheel_radius(&mut self, radius: f64) -> Result<(), EngineError> {
+        super::check_wheel_radius(radius)?;
+        self.kinematics.set_radius(radius);
+        self.model.wheel_radius = radius;
+        Ok(())
     }
 
     /// Advances `n` samples and returns them.
@@ -182,7 +191,7 @@ impl FiniteElementSolver {
 
             let alpha_w = self.wheelset.compliance();
             let z_free = self.wheel_offset + self.wheelset.free_displacement() + alpha_w * q0;
-            let roughness = self.profile.deviation(x / self.model.wheel_radius);
+            let roughness = self.profile.deviation(self.kinematics.rolled_angle());
             let (q, deflection) = self.model.contact.solve_step(
                 z_free - w_past + roughness,
                 alpha_w + w_now,

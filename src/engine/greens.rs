@@ -80,7 +80,7 @@ impl GreensMatrixSolver {
         let wheel_offset = static_deflection + w_past + w_now * q0;
         Ok(Self {
             wheelset: WheelsetStepper::new(&model.wheelset, dt),
-            kinematics: Kinematics::new(speed, model.max_acceleration, dt),
+            kinematics: Kinematics::new(speed, model.max_acceleration, dt, model.wheel_radius),
             model,
             grid,
             cache,
@@ -114,6 +114,15 @@ impl GreensMatrixSolver {
     /// Replaces the wheel profile (cross-faded over [`super::PROFILE_FADE_TIME`]).
     pub fn set_excitation(&mut self, excitation: Excitation) {
         self.profile.set(excitation);
+    }
+
+    /// A new nominal rolling radius [m] from now on (the rolled angle stays continuous; the
+    /// Hertz constant is not changed).
+    pub fn set_wheel_radius(&mut self, radius: f64) -> Result<(), EngineError> {
+        super::check_wheel_radius(radius)?;
+        self.kinematics.set_radius(radius);
+        self.model.wheel_radius = radius;
+        Ok(())
     }
 
     /// Current speed [m/s].
@@ -179,7 +188,7 @@ impl GreensMatrixSolver {
             let (w_past, w_now) = self.matrix.response(x, window);
             let alpha_w = self.wheelset.compliance();
             let z_free = self.wheel_offset + self.wheelset.free_displacement() + alpha_w * q0;
-            let roughness = self.profile.deviation(x / self.model.wheel_radius);
+            let roughness = self.profile.deviation(self.kinematics.rolled_angle());
             let free = z_free - w_past + roughness;
             let (q, deflection) =
                 self.model

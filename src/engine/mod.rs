@@ -96,7 +96,18 @@ pub enum EngineError {
     Green(#[from] crate::track::green::GreenError),
     #[error(transparent)]
     FiniteTrack(#[from] crate::track::fe::FiniteTrackError),
+    #[error(transparent)]
+    Invalid(#[from] crate::config::ConfigError),
 }
+
+/// Refuses a rolling radius outside the range the config accepts for `wheel.radius`.
+fn check_wheel_radius(radius: f64) -> Result<(), EngineError> {
+    crate::config::check_range("wheel_radius", radius, WHEEL_RADIUS_RANGE.0, WHEEL_RADIUS_RANGE.1)?;
+    Ok(())
+}
+
+/// Accepted nominal rolling radii [m] (also the range of the config's `wheel.radius`).
+pub const WHEEL_RADIUS_RANGE: (f64, f64) = (0.1, 2.0);
 
 /// Refuses a speed outside [0, max_speed] (or not finite), naming the value and the range.
 fn check_speed(speed: f64, max: f64) -> Result<(), EngineError> {
@@ -197,7 +208,8 @@ impl Chunk {
     }
 }
 
-/// Position and speed of the wheelset: follows a target speed with a bounded acceleration.
+/// Position, speed and rolled angle of the wheelset: follows a target speed with a bounded
+/// acceleration; rolls without slip on its nominal radius.
 #[derive(Debug, Clone, Copy)]
 struct Kinematics {
     position: f64,
@@ -205,17 +217,36 @@ struct Kinematics {
     target: f64,
     max_acceleration: f64,
     dt: f64,
+    radius: f64,
+    /// Rolled angle at `radius_since` (the angle stays continuous when the radius changes).
+    angle_at_change: f64,
+    radius_since: f64,
 }
 
 impl Kinematics {
-    fn new(speed: f64, max_acceleration: f64, dt: f64) -> Self {
+    fn new(speed: f64, max_acceleration: f64, dt: f64, radius: f64) -> Self {
         Self {
             position: 0.0,
             speed,
             target: speed,
             max_acceleration,
             dt,
+            radius,
+            angle_at_change: 0.0,
+            radius_since: 0.0,
         }
+    }
+
+    /// Rolled angle of the wheel [rad]: x / R0 for a radius that never changed.
+    fn rolled_angle(&self) -> f64 {
+        self.angle_at_change + (self.position - self.radius_since) / self.radius
+    }
+
+    /// A new nominal rolling radius from the current position on.
+    fn set_radius(&mut self, radius: f64) {
+        self.angle_at_change = self.rolled_angle();
+        self.radius_since = self.position;
+        self.radius = radius;
     }
 
     /// Moves one time step: the speed approaches the target, the position advances with the
@@ -340,6 +371,13 @@ impl Solver {
         match self {
             Solver::GreensMatrix(s) => s.set_excitation(excitation),
             Solver::FiniteElement(s) => s.set_excitation(excitation),
+        }
+    }
+
+    pub fn set_wheel_radius(&mut self, radius: f64) -> Result<(), EngineError> {
+        match self {
+            Solver::GreensMatrix(s) => s.set_wheel_radius(radius),
+            Solver::FiniteElement(s) => s.set_wheel_radius(radius),
         }
     }
 }

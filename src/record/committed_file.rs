@@ -1,0 +1,109 @@
+//! An MCAP file that is valid after every commit: what the MCAP writer produced since the last
+//! commit is appended, followed by a provisional Data End and Footer (summary offset 0, which
+//! readers treat as "no summary: scan the data section"); the next commit overwrites the
+//! provisional end. A process killed between commits leaves a readable file holding everything
+//! up to the last commit.
+
+use std::fs::File;
+use std::io::{self, Seek, SeekFrom, Write};
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+
+/// MCAP magic bytes.
+const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+
+/// Data End record (opcode 0x0F, data section CRC 0 = not computed) + Footer record
+/// (opcode 0x02, summary start 0, summary offset start 0, summary CRC 0) + magic.
+fn provisional_end() -> Vec<u8> {
+    let mut end = Vec::with_capacity(13 + 29 + 8);
+    end.push(0x0F);
+    end.extend(4u64.to_le_bytes());
+    end.extend(0u32.to_le_bytes());
+    end.push(0x02);
+    end.extend(20u64.to_le_bytes());
+    end.extend([0u8; 20]);
+    end.extend(MAGIC);
+    end
+}
+
+#[derive(Debug)]
+struct Inner {
+    file: File,
+    /// Bytes of the file that belong to the MCAP stream (the provisional end excluded).
+    committed: u64,
+    pending: Vec<u8>,
+}
+
+/// The shared file: one handle is the MCAP writer's output, another commits.
+#[derive(Debug, Clone)]
+pub struct CommittedFile(Arc<Mutex<Inner>>);
+
+impl CommittedFile {
+    pub fn create(path: &Path) -> io::Result<Self> {
+        let file = File::create(path)?;
+        Ok(Self(Arc::new(Mutex::new(Inner {
+            file,
+            committed: 0,
+            pending: Vec::new(),
+        }))))
+    }
+
+    fn inner(&self) -> std::sync::MutexGuard<'_, Inner> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Writes what is pending and, unless `last`, a provisional end. Returns the file size.
+    pub fn commit(&self, last: bool) -> io::Result<u64> {
+        let mut inner = self.inner();
+        let mut block = std::mem::take(&mut inner.pending);
+        let stream_len = inner.committed + block.len() as u64;
+        if !last {
+            block.extend(provisional_end());
+        }
+        let at = inner.committed;
+        inner.file.seek(SeekFrom::Start(at))?;
+        // One write of the whole block: the old provisional end is replaced in a single step.
+        inner.file.write_all(&block)?;
+        inner.file.set_len(at + block.len() as u64)?;
+        inner.file.flush()?;
+        inner.committed = stream_len;
+        Ok(at + block.len() as u64)
+    }
+
+    /// Bytes of MCAP stream so far (committed or not).
+    pub fn len(&self) -> u64 {
+        let inner = self.inner();
+        inner.committed + inner.pending.len() as u64
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+impl Write for CommittedFile {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        self.inner().pending.extend_from_slice(buf);
+        Ok(buf.len())
+    }
+
+    /// Commits are explicit ([`CommittedFile::commit`]).
+    fn flush(&mut self) -> io::Result<()> {
+        Ok(())
+    }
+}
+
+impl Seek for CommittedFile {
+    /// Only position queries: the MCAP writer is run with seeking disabled.
+    fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
+        let len = self.len();
+        match pos {
+            SeekFrom::Current(0) | SeekFrom::End(0) => Ok(len),
+            SeekFrom::Start(p) if p == len => Ok(len),
+            _ => Err(io::Error::new(
+                io::ErrorKind::Unsupported,
+                "append-only MCAP output cannot seek",
+            )),
+        }
+    }
+}

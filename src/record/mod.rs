@@ -1,0 +1,428 @@
+//! Recording to MCAP in the layout rosbag2 writes: a bag directory with `metadata.yaml` and
+//! `<name>_<i>.mcap` files (profile `ros2`, `ros2msg` schemas, `cdr` messages, channel metadata
+//! `offered_qos_profiles`, zstd chunks, a `rosbag2` metadata record with the bag's metadata).
+//!
+//! Written incrementally: every commit (at the latest each `flush_interval` of log time) closes
+//! the open MCAP chunk, leaves the file valid (see [`committed_file`]) and rewrites
+//! `metadata.yaml` with the committed counts, so a crash loses at most the open chunk. Optional
+//! split by size or by duration. Knows nothing of ROS beyond the byte layout.
+
+pub mod committed_file;
+mod metadata;
+
+use committed_file::CommittedFile;
+pub use metadata::{BagMetadata, FileInfo, QosProfile, TopicInfo};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Errors of the recorder.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error("bag directory {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("bag directory {0} already exists and is not empty: choose another name")]
+    Exists(String),
+    #[error("MCAP: {0}")]
+    Mcap(#[from] mcap::McapError),
+}
+
+/// How a bag is written.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BagOptions {
+    /// Uncompressed MCAP chunk size [bytes] at which a chunk is closed.
+    pub chunk_size: u64,
+    /// zstd level.
+    pub compression_level: u32,
+    /// Commit at least this often [s of log time].
+    pub flush_interval: f64,
+    /// Start a new file when the current one reaches this size [bytes] (0 = never).
+    pub split_size: u64,
+    /// Start a new file after this much log time [s] (0 = never).
+    pub split_duration: f64,
+    /// ROS distribution named in the metadata.
+    pub ros_distro: String,
+}
+
+/// Index of a topic of the bag.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TopicId(usize);
+
+struct Topic {
+    info: TopicInfo,
+    schema_text: String,
+    /// Messages committed to finished files and to the current file.
+    committed: u64,
+    pending: u64,
+    sequence: u32,
+}
+
+struct OpenFile {
+    writer: mcap::Writer<CommittedFile>,
+    file: CommittedFile,
+    channels: Vec<u16>,
+    info: FileInfo,
+    pending_messages: u64,
+    pending_end: u64,
+    opened_at: u64,
+}
+
+/// A rosbag2-layout MCAP bag being written.
+pub struct BagWriter {
+    directory: PathBuf,
+    name: String,
+    options: BagOptions,
+    topics: Vec<Topic>,
+    files: Vec<FileInfo>,
+    current: Option<OpenFile>,
+    last_commit: u64,
+    finished_bytes: u64,
+}
+
+impl BagWriter {
+    /// Creates the bag directory (it must not exist, or be empty).
+    pub fn create(directory: &Path, options: BagOptions) -> Result<Self, RecordError> {
+        let io = |source| RecordError::Io {
+            path: directory.display().to_string(),
+            source,
+        };
+        if directory.exists()
+            && std::fs::read_dir(directory)
+                .map_err(io)?
+                .next()
+                .is_some()
+        {
+            return Err(RecordError::Exists(directory.display().to_string()));
+        }
+        std::fs::create_dir_all(directory).map_err(io)?;
+        let name = directory
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "bag".into());
+        Ok(Self {
+            directory: directory.to_path_buf(),
+            name,
+            options,
+            topics: Vec::new(),
+            files: Vec::new(),
+            current: None,
+            last_commit: 0,
+            finished_bytes: 0,
+        })
+    }
+
+    pub fn directory(&self) -> &Path {
+        &self.directory
+    }
+
+    /// Declares a topic; `schema_text` is its `ros2msg` definition with dependencies.
+    pub fn add_topic(&mut self, info: TopicInfo, schema_text: String) -> TopicId {
+        self.topics.push(Topic {
+            info,
+            schema_text,
+            committed: 0,
+            pending: 0,
+            sequence: 0,
+        });
+        TopicId(self.topics.len() - 1)
+    }
+
+    /// Records one CDR payload (with its encapsulation header); times in ns since the epoch.
+    pub fn write(
+        &mut self,
+        topic: TopicId,
+        log_time: u64,
+        publish_time: u64,
+        payload: &[u8],
+    ) -> Result<(), RecordError> {
+        if self.should_split(log_time) {
+            self.close_file()?;
+        }
+        if self.current.is_none() {
+            self.open_file(log_time)?;
+        }
+        let t = &mut self.topics[topic.0];
+        let file = self.current.as_mut().expect("opened above");
+        file.writer.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: file.channels[topic.0],
+                sequence: t.sequence,
+                log_time,
+                publish_time,
+            },
+            payload,
+        )?;
+        t.sequence = t.sequence.wrapping_add(1);
+        t.pending += 1;
+        file.pending_messages += 1;
+        file.pending_end = file.pending_end.max(log_time);
+        file.info.start = file.info.start.min(log_time);
+        if log_time.saturating_sub(self.last_commit) as f64 >= self.options.flush_interval * 1e9
+        {
+            self.commit()?;
+        }
+        Ok(())
+    }
+
+    /// Closes the open chunk, makes the file valid up to here and rewrites `metadata.yaml`.
+    pub fn commit(&mut self) -> Result<(), RecordError> {
+        if let Some(file) = &mut self.current {
+            file.writer.flush()?;
+            file.file.commit(false).map_err(|source| RecordError::Io {
+                path: self.directory.display().to_string(),
+                source,
+            })?;
+            file.info.message_count += file.pending_messages;
+            file.info.end = file.info.end.max(file.pending_end);
+            file.pending_messages = 0;
+            self.last_commit = file.info.end;
+            for t in &mut self.topics {
+                t.committed += t.pending;
+                t.pending = 0;
+            }
+        }
+        self.write_metadata()
+    }
+
+    /// Bytes written so far (all files).
+    pub fn bytes(&self) -> u64 {
+        self.finished_bytes + self.current.as_ref().map_or(0, |f| f.file.len())
+    }
+
+    /// Finishes the open file (summary, indexes) and writes the final `metadata.yaml`.
+    pub fn finish(mut self) -> Result<BagMetadata, RecordError> {
+        self.close_file()?;
+        self.write_metadata()?;
+        Ok(self.metadata())
+    }
+
+    /// The bag's metadata as committed so far.
+    pub fn metadata(&self) -> BagMetadata {
+        let mut files = self.files.clone();
+        if let Some(f) = &self.current {
+            files.push(f.info.clone());
+        }
+        BagMetadata {
+            topics: self
+                .topics
+                .iter()
+                .map(|t| (t.info.clone(), t.committed))
+                .collect(),
+            files,
+            ros_distro: self.options.ros_distro.clone(),
+        }
+    }
+
+    fn should_split(&self, log_time: u64) -> bool {
+        let Some(f) = &self.current else {
+            return false;
+        };
+        let by_size = self.options.split_size > 0 && f.file.len() >= self.options.split_size;
+        let by_time = self.options.split_duration > 0.0
+            && log_time.saturating_sub(f.opened_at) as f64 >= self.options.split_duration * 1e9;
+        by_size || by_time
+    }
+
+    fn open_file(&mut self, log_time: u64) -> Result<(), RecordError> {
+        let file_name = format!("{}_{}.mcap", self.name, self.files.len());
+        let path = self.directory.join(&file_name);
+        let file = CommittedFile::create(&path).map_err(|source| RecordError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        let mut writer = mcap::WriteOptions::new()
+            .profile("ros2")
+            .library(concat!("wheelrail ", env!("CARGO_PKG_VERSION")))
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_level(self.options.compression_level)
+            .chunk_size(Some(self.options.chunk_size))
+            .disable_seeking(true)
+            .create(file.clone())?;
+        let mut channels = Vec::with_capacity(self.topics.len());
+        for t in &self.topics {
+            let schema = writer.add_schema(
+                &t.info.type_name,
+                "ros2msg",
+                t.schema_text.as_bytes(),
+            )?;
+            let mut meta = BTreeMap::new();
+            meta.insert(
+                "offered_qos_profiles".to_string(),
+                metadata::qos_yaml(&t.info.qos, ""),
+            );
+            channels.push(writer.add_channel(schema, &t.info.name, "cdr", &meta)?);
+        }
+        self.current = Some(OpenFile {
+            writer,
+            file,
+            channels,
+            info: FileInfo {
+                path: file_name,
+                start: log_time,
+                end: log_time,
+                message_count: 0,
+            },
+            pending_messages: 0,
+            pending_end: log_time,
+            opened_at: log_time,
+        });
+        Ok(())
+    }
+
+    fn close_file(&mut self) -> Result<(), RecordError> {
+        self.commit()?;
+        let Some(mut f) = self.current.take() else {
+            return Ok(());
+        };
+        let mut bag = self.metadata();
+        bag.files.push(f.info.clone());
+        let mut meta = BTreeMap::new();
+        meta.insert("serialized_metadata".to_string(), bag.to_yaml());
+        f.writer.write_metadata(&mcap::records::Metadata {
+            name: "rosbag2".into(),
+            metadata: meta,
+        })?;
+        f.writer.finish()?;
+        let size = f.file.commit(true).map_err(|source| RecordError::Io {
+            path: self.directory.display().to_string(),
+            source,
+        })?;
+        self.finished_bytes += size;
+        self.files.push(f.info);
+        Ok(())
+    }
+
+    fn write_metadata(&self) -> Result<(), RecordError> {
+        let path = self.directory.join("metadata.yaml");
+        let tmp = self.directory.join(".metadata.yaml.tmp");
+        let io = |source| RecordError::Io {
+            path: path.display().to_string(),
+            source,
+        };
+        std::fs::write(&tmp, self.metadata().to_yaml()).map_err(io)?;
+        std::fs::rename(&tmp, &path).map_err(io)
+    }
+}
+
+impl Drop for BagWriter {
+    /// A bag dropped without [`BagWriter::finish`] (an error path) is still finished.
+    fn drop(&mut self) {
+        if self.current.is_some() {
+            let _ = self.close_file();
+            let _ = self.write_metadata();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn options() -> BagOptions {
+        BagOptions {
+            chunk_size: 1 << 20,
+            compression_level: 3,
+            flush_interval: 1.0,
+            split_size: 0,
+            split_duration: 0.0,
+            ros_distro: "jazzy".into(),
+        }
+    }
+
+    fn topic(name: &str) -> TopicInfo {
+        TopicInfo {
+            name: name.into(),
+            type_name: "std_msgs/msg/Float64".into(),
+            qos: QosProfile::reliable_volatile(10),
+        }
+    }
+
+    fn read_all(path: &Path) -> Vec<(String, u64, Vec<u8>)> {
+        let bytes = std::fs::read(path).unwrap();
+        mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(|m| {
+                let m = m.unwrap();
+                (m.channel.topic.clone(), m.log_time, m.data.to_vec())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn file_is_valid_after_each_commit_and_after_finish() {
+        let dir = std::env::temp_dir().join(format!("wheelrail-bag-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut bag = BagWriter::create(&dir, options()).unwrap();
+        let a = bag.add_topic(topic("/a"), crate::ros::msgs::schema_text("std_msgs/Float64"));
+        for i in 0..10u64 {
+            bag.write(a, 1_000_000_000 + i, 0, &[0, 1, 0, 0, i as u8]).unwrap();
+        }
+        bag.commit().unwrap();
+        for i in 10..15u64 {
+            bag.write(a, 1_000_000_000 + i, 0, &[0, 1, 0, 0, i as u8]).unwrap();
+        }
+        // Committed part: readable, the uncommitted 5 messages are not in the file yet.
+        let file = dir.join(format!("{}_0.mcap", dir.file_name().unwrap().to_string_lossy()));
+        let committed = read_all(&file);
+        assert_eq!(committed.len(), 10);
+        assert!(std::fs::read_to_string(dir.join("metadata.yaml"))
+            .unwrap()
+            .contains("message_count: 10"));
+        let meta = bag.finish().unwrap();
+        let all = read_all(&file);
+        assert_eq!(all.len(), 15);
+        assert_eq!(all[14].2, [0, 1, 0, 0, 14]);
+        assert_eq!(meta.files[0].message_count, 15);
+        // A finished file has a summary: the indexed reader sees the counts.
+        let bytes = std::fs::read(&file).unwrap();
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        assert_eq!(summary.stats.unwrap().message_count, 15);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn split_by_size_keeps_every_message() {
+        let dir = std::env::temp_dir().join(format!("wheelrail-split-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut o = options();
+        o.split_size = 20_000;
+        o.chunk_size = 4_000;
+        o.flush_interval = 1e-6;
+        let mut bag = BagWriter::create(&dir, o).unwrap();
+        let a = bag.add_topic(topic("/a"), crate::ros::msgs::schema_text("std_msgs/Float64"));
+        // Incompressible payloads (a linear congruential sequence), so that the files grow.
+        let mut state = 12345u64;
+        for i in 0..100u64 {
+            let payload: Vec<u8> = (0..1000)
+                .map(|_| {
+                    state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    (state >> 56) as u8
+                })
+                .collect();
+            bag.write(a, 1_000_000_000 + i * 1000, 0, &payload).unwrap();
+        }
+        let meta = bag.finish().unwrap();
+        assert!(meta.files.len() >= 3, "{} files", meta.files.len());
+        let total: usize = meta
+            .files
+            .iter()
+            .map(|f| read_all(&dir.join(&f.path)).len())
+            .sum();
+        assert_eq!(total, 100);
+        assert_eq!(meta.files.iter().map(|f| f.message_count).sum::<u64>(), 100);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn refuses_a_non_empty_directory() {
+        let dir = std::env::temp_dir().join(format!("wheelrail-exists-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("x"), "keep me").unwrap();
+        let err = BagWriter::create(&dir, options()).err().unwrap();
+        assert!(err.to_string().contains("already exists"), "{err}");
+        assert_eq!(std::fs::read_to_string(dir.join("x")).unwrap(), "keep me");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,401 @@
+//! ROS 2 message types of the node, mirroring the interface files: ours in `msg/msg/*.msg`
+//! (package `wheel_rail_msgs`), the standard ones vendored in `src/ros/interfaces/` (copies of
+//! the upstream `.msg` files). The MCAP schemas are those texts themselves, and the tests check
+//! that every Rust struct has the fields of its file, in order and of matching kind.
+//!
+//! Field order is the wire layout (CDR): do not reorder a struct without its `.msg` file.
+
+use serde::{Deserialize, Serialize};
+
+/// A ROS 2 message with its interface name and definition.
+pub trait Interface: Serialize {
+    /// `package/Type` (the MCAP schema name is `package/msg/Type`).
+    const NAME: &'static str;
+
+    fn package() -> &'static str {
+        Self::NAME.split('/').next().expect("package/Type")
+    }
+
+    fn type_name() -> &'static str {
+        Self::NAME.split('/').nth(1).expect("package/Type")
+    }
+}
+
+/// The `.msg` text of a known interface (`package/Type`).
+pub fn definition(name: &str) -> Option<&'static str> {
+    Some(match name {
+        "builtin_interfaces/Time" => include_str!("interfaces/builtin_interfaces/Time.msg"),
+        "std_msgs/Header" => include_str!("interfaces/std_msgs/Header.msg"),
+        "std_msgs/Float64" => include_str!("interfaces/std_msgs/Float64.msg"),
+        "geometry_msgs/Vector3" => include_str!("interfaces/geometry_msgs/Vector3.msg"),
+        "geometry_msgs/Quaternion" => include_str!("interfaces/geometry_msgs/Quaternion.msg"),
+        "geometry_msgs/Wrench" => include_str!("interfaces/geometry_msgs/Wrench.msg"),
+        "geometry_msgs/WrenchStamped" => {
+            include_str!("interfaces/geometry_msgs/WrenchStamped.msg")
+        }
+        "sensor_msgs/Imu" => include_str!("interfaces/sensor_msgs/Imu.msg"),
+        "rcl_interfaces/Log" => include_str!("interfaces/rcl_interfaces/Log.msg"),
+        "wheel_rail_msgs/PolygonalDefect" => include_str!("../../msg/msg/PolygonalDefect.msg"),
+        "wheel_rail_msgs/SignalChunk" => include_str!("../../msg/msg/SignalChunk.msg"),
+        "wheel_rail_msgs/SimulationStatus" => include_str!("../../msg/msg/SimulationStatus.msg"),
+        _ => return None,
+    })
+}
+
+/// One field declaration of a `.msg` file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Field {
+    /// Element type, with the package made explicit for nested messages (`std_msgs/Header`).
+    pub element: String,
+    /// None: scalar; Some(None): unbounded sequence; Some(Some(n)): fixed array of n.
+    pub array: Option<Option<usize>>,
+    pub name: String,
+}
+
+const PRIMITIVES: &[&str] = &[
+    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
+    "uint32", "int64", "uint64", "string", "wstring",
+];
+
+/// Field declarations of a `.msg` text of `package` (comments, constants and blank lines skipped).
+pub fn fields(package: &str, text: &str) -> Vec<Field> {
+    text.lines()
+        .filter_map(|line| {
+            let line = line.split('#').next().unwrap_or("").trim();
+            let mut words = line.split_whitespace();
+            let ty = words.next()?;
+            let name = words.next()?;
+            if name.contains('=') || words.next().is_some_and(|w| w.starts_with('=')) {
+                return None; // a constant
+            }
+            let (base, array) = match ty.find('[') {
+                Some(i) => {
+                    let inner = &ty[i + 1..ty.len() - 1];
+                    (&ty[..i], Some(inner.parse().ok()))
+                }
+                None => (ty, None),
+            };
+            let element = if PRIMITIVES.contains(&base) || base.contains('/') {
+                base.to_string()
+            } else if base == "Header" {
+                "std_msgs/Header".to_string()
+            } else {
+                format!("{package}/{base}")
+            };
+            Some(Field {
+                element,
+                array,
+                name: name.to_string(),
+            })
+        })
+        .collect()
+}
+
+/// The `ros2msg` schema as rosbag2 writes it: the type's text, then each nested type once
+/// (depth first, in order of appearance) after a line of 80 `=` and `MSG: package/Type`.
+pub fn schema_text(name: &str) -> String {
+    fn collect(name: &str, seen: &mut Vec<String>) {
+        let package = name.split('/').next().unwrap_or("");
+        let text = definition(name).unwrap_or_else(|| panic!("unknown interface {name}"));
+        for f in fields(package, text) {
+            if f.element.contains('/') && !seen.contains(&f.element) {
+                seen.push(f.element.clone());
+                collect(&f.element, seen);
+            }
+        }
+    }
+    let mut nested = Vec::new();
+    collect(name, &mut nested);
+    let mut text = definition(name).expect("known interface").to_string();
+    for dep in nested {
+        if !text.ends_with('\n') {
+            text.push('\n');
+        }
+        text.push_str(&"=".repeat(80));
+        text.push_str("\nMSG: ");
+        text.push_str(&dep);
+        text.push('\n');
+        text.push_str(definition(&dep).expect("known interface"));
+    }
+    text
+}
+
+/// builtin_interfaces/Time.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Time {
+    pub sec: i32,
+    pub nanosec: u32,
+}
+
+impl Time {
+    pub fn from_nanos(ns: u64) -> Self {
+        Self {
+            sec: (ns / 1_000_000_000) as i32,
+            nanosec: (ns % 1_000_000_000) as u32,
+        }
+    }
+
+    pub fn nanos(&self) -> u64 {
+        self.sec as u64 * 1_000_000_000 + self.nanosec as u64
+    }
+}
+
+/// std_msgs/Header.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    pub stamp: Time,
+    pub frame_id: String,
+}
+
+/// std_msgs/Float64.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Float64 {
+    pub data: f64,
+}
+
+/// geometry_msgs/Vector3.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Vector3 {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+/// geometry_msgs/Quaternion.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Quaternion {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub w: f64,
+}
+
+/// sensor_msgs/Imu.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Imu {
+    pub header: Header,
+    pub orientation: Quaternion,
+    pub orientation_covariance: [f64; 9],
+    pub angular_velocity: Vector3,
+    pub angular_velocity_covariance: [f64; 9],
+    pub linear_acceleration: Vector3,
+    pub linear_acceleration_covariance: [f64; 9],
+}
+
+/// geometry_msgs/Wrench.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Wrench {
+    pub force: Vector3,
+    pub torque: Vector3,
+}
+
+/// geometry_msgs/WrenchStamped.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct WrenchStamped {
+    pub header: Header,
+    pub wrench: Wrench,
+}
+
+/// wheel_rail_msgs/PolygonalDefect (msg/msg/PolygonalDefect.msg).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PolygonalDefect {
+    pub orders: Vec<u32>,
+    pub amplitudes: Vec<f64>,
+    pub phases: Vec<f64>,
+    pub wheel_radius: f64,
+}
+
+/// wheel_rail_msgs/SignalChunk (msg/msg/SignalChunk.msg).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SignalChunk {
+    pub header: Header,
+    pub chunk_index: u64,
+    pub first_sample_index: u64,
+    pub sample_rate: f64,
+    pub speed: f64,
+    pub acceleration: f64,
+    pub position: f64,
+    pub contact_force: Vec<f64>,
+    pub wheel_displacement: Vec<f64>,
+    pub rail_displacement: Vec<f64>,
+    pub deflection: Vec<f64>,
+    pub in_contact: Vec<u8>,
+    pub axle_box_acceleration: Vec<f64>,
+}
+
+/// wheel_rail_msgs/SimulationStatus (msg/msg/SimulationStatus.msg).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SimulationStatus {
+    pub header: Header,
+    pub chunk_index: u64,
+    pub sim_time: f64,
+    pub speed: f64,
+    pub target_speed: f64,
+    pub position: f64,
+    pub window: f64,
+    pub force_max: f64,
+    pub force_min: f64,
+    pub force_effective: f64,
+    pub contact_loss_fraction: f64,
+    pub real_time_factor: f64,
+    pub solver_time: f64,
+    pub chunk_budget: f64,
+    pub overruns: u64,
+    pub refused_inputs: u64,
+    pub accepted_inputs: u64,
+}
+
+/// rcl_interfaces/Log (what `/rosout` carries; recorded next to the node's own topics).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Log {
+    pub stamp: Time,
+    pub level: u8,
+    pub name: String,
+    pub msg: String,
+    pub file: String,
+    pub function: String,
+    pub line: u32,
+}
+
+macro_rules! interface {
+    ($($ty:ty => $name:literal),* $(,)?) => {
+        $(impl Interface for $ty { const NAME: &'static str = $name; })*
+        $(impl ros2_client::Message for $ty {})*
+    };
+}
+
+interface! {
+    Float64 => "std_msgs/Float64",
+    Imu => "sensor_msgs/Imu",
+    WrenchStamped => "geometry_msgs/WrenchStamped",
+    PolygonalDefect => "wheel_rail_msgs/PolygonalDefect",
+    SignalChunk => "wheel_rail_msgs/SignalChunk",
+    SimulationStatus => "wheel_rail_msgs/SimulationStatus",
+    Log => "rcl_interfaces/Log",
+}
+
+/// CDR payload as it goes on the wire and into MCAP: the 4-byte encapsulation header
+/// (CDR little endian) followed by the message.
+pub fn to_cdr<M: Serialize>(message: &M) -> Vec<u8> {
+    let mut out = vec![0x00, 0x01, 0x00, 0x00];
+    out.extend(
+        cdr_encoding::to_vec::<M, byteorder::LittleEndian>(message)
+            .expect("plain message types always serialize"),
+    );
+    out
+}
+
+/// Decodes a CDR payload with its encapsulation header (little or big endian).
+pub fn from_cdr<M: serde::de::DeserializeOwned>(payload: &[u8]) -> Option<M> {
+    let body = payload.get(4..)?;
+    match payload.get(..2)? {
+        [0x00, 0x01] => cdr_encoding::from_bytes::<M, byteorder::LittleEndian>(body).ok(),
+        [0x00, 0x00] => cdr_encoding::from_bytes::<M, byteorder::BigEndian>(body).ok(),
+        _ => None,
+    }
+    .map(|(m, _)| m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::Value;
+
+    /// Checks that a JSON rendering of a struct has exactly the fields of the interface `name`
+    /// in order, each of a kind its declared type allows; recurses into nested messages.
+    fn check_matches(name: &str, json: &str) {
+        let package = name.split('/').next().unwrap();
+        let declared = fields(package, definition(name).unwrap());
+        // serde_json is built with `preserve_order`: object keys keep the wire order.
+        let actual: serde_json::Map<String, Value> = serde_json::from_str(json).unwrap();
+        let names: Vec<&str> = actual.keys().map(|k| k.as_str()).collect();
+        let wanted: Vec<&str> = declared.iter().map(|f| f.name.as_str()).collect();
+        assert_eq!(names, wanted, "{name}: fields differ from its .msg file");
+        for (f, v) in declared.iter().zip(actual.values()) {
+            let element_ok = |v: &Value| match f.element.as_str() {
+                "string" => v.is_string(),
+                "float64" | "float32" => v.is_number(),
+                "bool" => v.is_boolean(),
+                e if e.contains('/') => {
+                    check_matches(e, &v.to_string());
+                    true
+                }
+                "int32" | "int64" | "int8" | "int16" => v.is_i64(),
+                _ => v.is_u64(),
+            };
+            match f.array {
+                None => assert!(element_ok(v), "{name}.{}: {v} is not {}", f.name, f.element),
+                Some(len) => {
+                    let items = v.as_array().unwrap_or_else(|| panic!("{name}.{}", f.name));
+                    if let Some(n) = len {
+                        assert_eq!(items.len(), n, "{name}.{}", f.name);
+                    }
+                    assert!(items.iter().all(element_ok), "{name}.{}", f.name);
+                }
+            }
+        }
+    }
+
+    /// Sequences are empty in a default message, so their element kinds are checked on the
+    /// wire instead (the interop tests decode the node's messages with these schemas).
+    fn check<M: Interface + Default>() {
+        check_matches(M::NAME, &serde_json::to_string(&M::default()).unwrap());
+    }
+
+    #[test]
+    fn rust_types_match_their_interface_files() {
+        check::<Float64>();
+        check::<Imu>();
+        check::<WrenchStamped>();
+        check::<PolygonalDefect>();
+        check::<SignalChunk>();
+        check::<SimulationStatus>();
+        check::<Log>();
+    }
+
+    #[test]
+    fn a_field_renamed_in_rust_is_caught() {
+        #[derive(Serialize, Default)]
+        struct Wrong {
+            data2: f64,
+        }
+        let r = std::panic::catch_unwind(|| {
+            check_matches("std_msgs/Float64", &serde_json::to_string(&Wrong::default()).unwrap())
+        });
+        assert!(r.is_err());
+    }
+
+    #[test]
+    fn schema_lists_nested_types_once_in_rosbag2_layout() {
+        let s = schema_text("sensor_msgs/Imu");
+        let sep = format!("{}\nMSG: ", "=".repeat(80));
+        let deps: Vec<&str> = s
+            .split(&sep)
+            .skip(1)
+            .map(|part| part.lines().next().unwrap())
+            .collect();
+        assert_eq!(
+            deps,
+            [
+                "std_msgs/Header",
+                "builtin_interfaces/Time",
+                "geometry_msgs/Quaternion",
+                "geometry_msgs/Vector3"
+            ]
+        );
+        assert!(schema_text("std_msgs/Float64").ends_with("float64 data\n"));
+    }
+
+    #[test]
+    fn cdr_layout_of_a_header() {
+        // CDR: int32 sec, uint32 nanosec, string = u32 length (with NUL) + bytes + NUL.
+        let h = Header {
+            stamp: Time { sec: 1, nanosec: 2 },
+            frame_id: "ab".into(),
+        };
+        assert_eq!(
+            to_cdr(&h),
+            [0, 1, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 3, 0, 0, 0, b'a', b'b', 0]
+        );
+    }
+}

@@ -1,0 +1,724 @@
+//! The ROS 2 node `wheel_rail_sim`: speed and defect commands in; signal chunks, the virtual
+//! axle-box accelerometer, the contact force, the speed and a status out; everything recorded
+//! to MCAP. The solver runs in chunks paced against absolute wall-clock deadlines.
+//!
+//! Topics (relative to the namespace, `/wheel_rail` by default):
+//!
+//! | topic           | type                              | direction | rate            |
+//! |-----------------|-----------------------------------|-----------|-----------------|
+//! | `speed_cmd`     | std_msgs/msg/Float64 [m/s]        | in        | any             |
+//! | `defect`        | wheel_rail_msgs/msg/PolygonalDefect | in      | any             |
+//! | `signals`       | wheel_rail_msgs/msg/SignalChunk   | out       | 2 per chunk     |
+//! | `axle_box/imu`  | sensor_msgs/msg/Imu               | out       | node.imu.rate   |
+//! | `contact_force` | geometry_msgs/msg/WrenchStamped   | out       | node.imu.rate   |
+//! | `speed`         | std_msgs/msg/Float64 [m/s]        | out       | 1 per chunk     |
+//! | `status`        | wheel_rail_msgs/msg/SimulationStatus | out    | 1 per chunk     |
+//!
+//! QoS: every publisher reliable, volatile, keep-last `node.qos_depth` (what a default rclpy
+//! subscriber asks for). Each input topic has two reliable readers, one volatile (matches any
+//! default publisher) and one transient-local (also gets the kept sample of a latched
+//! publisher that spoke before the node matched it); duplicates are dropped by writer and
+//! sequence number.
+
+use super::commands::{check_defect, check_speed};
+use super::msgs::{
+    schema_text, to_cdr, Float64, Interface, Log, PolygonalDefect, SimulationStatus, Time,
+};
+use super::outputs::OutputBuilder;
+use crate::analysis::RollingStats;
+use crate::config::Config;
+use crate::engine::{excitation_from_config, GreensMatrixSolver, Model};
+use crate::record::{BagMetadata, BagOptions, BagWriter, QosProfile, TopicId, TopicInfo};
+use crate::track::RailGreenGrid;
+use ros2_client::{
+    Context, Gid, MessageInfo, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher,
+    Subscription,
+};
+use ros2_client::qos::{Durability, History, QosProfile as Qos, WhenFull};
+use std::collections::HashMap;
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+/// Errors that stop the node (bad input messages never do).
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    #[error("ROS 2: {0}")]
+    Ros(String),
+    #[error(transparent)]
+    Record(#[from] crate::record::RecordError),
+    #[error(transparent)]
+    Engine(#[from] crate::engine::EngineError),
+    #[error(transparent)]
+    Green(#[from] crate::track::green::GreenError),
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+}
+
+fn ros_err(e: impl std::fmt::Display) -> NodeError {
+    NodeError::Ros(e.to_string())
+}
+
+/// How this run of the node is set up (beyond the config).
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// DDS domain (`ROS_DOMAIN_ID`).
+    pub domain_id: u16,
+    /// Bag directory to record to (None: no recording).
+    pub bag: Option<PathBuf>,
+    /// Live one-line status on the terminal.
+    pub status_line: bool,
+}
+
+/// What a run did.
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    pub chunks: u64,
+    pub sim_time: f64,
+    pub wall_time: f64,
+    /// Wall-clock time spent in the solver [s].
+    pub solver_time: f64,
+    /// Wall-clock time spent building messages, publishing and recording [s].
+    pub output_time: f64,
+    pub overruns: u64,
+    pub accepted_inputs: u64,
+    pub refused_inputs: u64,
+    pub messages_published: u64,
+    pub bag: Option<(PathBuf, BagMetadata)>,
+}
+
+/// `ROS_DOMAIN_ID` (0 when unset), checked.
+pub fn domain_id_from_env() -> Result<u16, crate::config::ConfigError> {
+    match std::env::var("ROS_DOMAIN_ID") {
+        Err(_) => Ok(0),
+        Ok(s) if s.trim().is_empty() => Ok(0),
+        Ok(s) => match s.trim().parse::<u16>() {
+            Ok(id) if id <= 232 => Ok(id),
+            _ => Err(crate::config::ConfigError::OutOfRange {
+                key: "ROS_DOMAIN_ID (environment)".into(),
+                value: s,
+                range: "[0, 232]".into(),
+            }),
+        },
+    }
+}
+
+/// True when the environment asks ROS 2 to stay on this host.
+pub fn localhost_from_env() -> bool {
+    std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE").is_ok_and(|v| v.eq_ignore_ascii_case("LOCALHOST"))
+        || std::env::var("ROS_LOCALHOST_ONLY").is_ok_and(|v| v == "1")
+}
+
+/// Runs the node until `node.duration` of simulated time has passed (0: forever) or SIGINT /
+/// SIGTERM arrives; finalises the bag either way.
+pub fn run(config: &Config, options: &RunOptions) -> Result<RunReport, NodeError> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()?;
+    runtime.block_on(run_async(config, options))
+}
+
+fn now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+fn qos(depth: u32, transient_local: bool) -> Qos {
+    Qos::publisher_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .durability(if transient_local {
+            Durability::TransientLocal
+        } else {
+            Durability::Volatile
+        })
+        .history(History::KeepLast {
+            depth: depth as usize,
+        })
+}
+
+/// A published topic, optionally recorded.
+struct Output<M: Interface> {
+    publisher: Publisher<M>,
+    recorded: Option<TopicId>,
+}
+
+/// A command topic: two readers and the last sequence number seen per writer.
+struct Input<M> {
+    readers: [Subscription<M>; 2],
+    recorded: Option<TopicId>,
+    last_seen: HashMap<Gid, i64>,
+}
+
+impl<M: 'static + serde::de::DeserializeOwned> Input<M> {
+    /// Takes every new sample of both readers, without duplicates; Err for an undecodable one.
+    fn take_all(&mut self) -> Vec<Result<(M, MessageInfo), String>> {
+        let mut out = Vec::new();
+        for reader in &self.readers {
+            loop {
+                match reader.take() {
+                    Ok(Some((m, info))) => {
+                        let seen = self.last_seen.entry(info.publisher_gid()).or_insert(0);
+                        if info.sequence_number() > *seen {
+                            *seen = info.sequence_number();
+                            out.push(Ok((m, info)));
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(e) => out.push(Err(e.to_string())),
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Everything the running node owns.
+struct Sim<'a> {
+    config: &'a Config,
+    node: Node,
+    bag: Option<BagWriter>,
+    signals: Output<super::msgs::SignalChunk>,
+    imu: Output<super::msgs::Imu>,
+    contact_force: Output<super::msgs::WrenchStamped>,
+    speed: Output<Float64>,
+    status: Output<SimulationStatus>,
+    rosout_recorded: Option<TopicId>,
+    speed_cmd: Input<Float64>,
+    defect: Input<PolygonalDefect>,
+    published: u64,
+    publish_errors: u64,
+    accepted: u64,
+    refused: u64,
+}
+
+impl Sim<'_> {
+    fn emit<M: Interface + Clone + 'static>(
+        bag: &mut Option<BagWriter>,
+        output: &Output<M>,
+        message: M,
+        published: &mut u64,
+        errors: &mut u64,
+    ) -> Result<(), NodeError> {
+        if let (Some(bag), Some(topic)) = (bag.as_mut(), output.recorded) {
+            let t = now_ns();
+            bag.write(topic, t, t, &to_cdr(&message))?;
+        }
+        match output.publisher.publish(message) {
+            Ok(()) => *published += 1,
+            Err(_) => *errors += 1,
+        }
+        Ok(())
+    }
+
+    /// A warning on stderr, on /rosout and in the bag.
+    fn warn(&mut self, text: &str) -> Result<(), NodeError> {
+        eprintln!("\r\x1b[2Kwarning: {text}");
+        let handle = self.node.logging_handle();
+        ros2_client::rosout!(handle, ros2_client::ros2::LogLevel::Warn, "{}", text);
+        if let (Some(bag), Some(topic)) = (self.bag.as_mut(), self.rosout_recorded) {
+            let t = now_ns();
+            let log = Log {
+                stamp: Time::from_nanos(t),
+                level: 30,
+                name: self.config.node.name.clone(),
+                msg: text.to_string(),
+                file: file!().into(),
+                function: "wheel_rail_sim".into(),
+                line: line!(),
+            };
+            bag.write(topic, t, t, &to_cdr(&log))?;
+        }
+        Ok(())
+    }
+
+    /// Applies the commands received since the last chunk.
+    fn apply_inputs(&mut self, solver: &mut GreensMatrixSolver) -> Result<(), NodeError> {
+        let limits = self.config.node.limits.clone();
+        for sample in self.speed_cmd.take_all() {
+            let outcome = match sample {
+                Ok((msg, info)) => {
+                    self.record_input(self.speed_cmd.recorded, &msg, &info)?;
+                    check_speed(msg.data, &limits)
+                        .map_err(|e| e.to_string())
+                        .and_then(|v| solver.set_target_speed(v).map_err(|e| e.to_string()))
+                }
+                Err(e) => Err(format!("speed_cmd: cannot decode a message: {e}")),
+            };
+            self.count(outcome, "speed_cmd")?;
+        }
+        for sample in self.defect.take_all() {
+            let outcome = match sample {
+                Ok((msg, info)) => {
+                    self.record_input(self.defect.recorded, &msg, &info)?;
+                    check_defect(&msg, &limits)
+                        .map_err(|e| e.to_string())
+                        .and_then(|d| {
+                            if let Some(r) = d.wheel_radius {
+                                solver.set_wheel_radius(r).map_err(|e| e.to_string())?;
+                            }
+                            solver.set_excitation(d.excitation);
+                            Ok(())
+                        })
+                }
+                Err(e) => Err(format!("defect: cannot decode a message: {e}")),
+            };
+            self.count(outcome, "defect")?;
+        }
+        Ok(())
+    }
+
+    fn record_input<M: serde::Serialize>(
+        &mut self,
+        topic: Option<TopicId>,
+        msg: &M,
+        info: &MessageInfo,
+    ) -> Result<(), NodeError> {
+        if let (Some(bag), Some(topic)) = (self.bag.as_mut(), topic) {
+            let t = now_ns();
+            let published = info
+                .source_timestamp()
+                .map(|s| s.to_nanos().max(0) as u64)
+                .unwrap_or(t);
+            bag.write(topic, t, published, &to_cdr(msg))?;
+        }
+        Ok(())
+    }
+
+    fn count(&mut self, outcome: Result<(), String>, topic: &str) -> Result<(), NodeError> {
+        match outcome {
+            Ok(()) => self.accepted += 1,
+            Err(e) => {
+                self.refused += 1;
+                self.warn(&format!("refused {topic}: {e}; the last valid value stays"))?;
+            }
+        }
+        Ok(())
+    }
+}
+
+async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, NodeError> {
+    let node_cfg = &config.node;
+    // Physics first (the grid takes a couple of seconds), then the network.
+    let model = Model::from_config(config);
+    let excitation = excitation_from_config(config, None).map_err(|e| NodeError::Ros(e.to_string()))?;
+    let started = Instant::now();
+    let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics)?);
+    if options.status_line {
+        eprintln!(
+            "Green's function grid built in {:.1} s ({:.0} MB)",
+            started.elapsed().as_secs_f64(),
+            grid.memory_bytes() as f64 / 1e6
+        );
+    }
+    let mut solver = GreensMatrixSolver::with_grid(model.clone(), grid, excitation, config.run.speed)?;
+
+    let context = if node_cfg.localhost_only || localhost_from_env() {
+        let participant = rustdds::DomainParticipantBuilder::new(options.domain_id)
+            .with_only_networks([std::net::Ipv4Addr::LOCALHOST])
+            .build()
+            .map_err(ros_err)?;
+        Context::from_domain_participant(participant).map_err(ros_err)?
+    } else {
+        Context::with_options(ros2_client::ContextOptions::new().domain_id(options.domain_id))
+            .map_err(ros_err)?
+    };
+    let mut node = context
+        .new_node(
+            NodeName::new(&node_cfg.namespace, &node_cfg.name).map_err(ros_err)?,
+            NodeOptions::new().enable_rosout(true),
+        )
+        .map_err(ros_err)?;
+    let spinner = node.spinner().map_err(ros_err)?;
+    let spin_task = tokio::spawn(spinner.spin());
+
+    let depth = node_cfg.qos_depth;
+    let namespace = node_cfg.namespace.clone();
+    let full = |relative: &str| format!("{}/{relative}", namespace.trim_end_matches('/'));
+    let mut bag = match &options.bag {
+        Some(dir) => Some(BagWriter::create(
+            dir,
+            BagOptions {
+                chunk_size: node_cfg.record.chunk_size,
+                compression_level: node_cfg.record.compression_level,
+                flush_interval: node_cfg.record.flush_interval,
+                split_size: node_cfg.record.split_size,
+                split_duration: node_cfg.record.split_duration,
+                ros_distro: "jazzy".into(),
+            },
+        )?),
+        None => None,
+    };
+    let mut record_topic = |name: &str, type_name: &str, qos: QosProfile| -> Option<TopicId> {
+        bag.as_mut().map(|b| {
+            let (package, ty) = type_name.split_once('/').expect("package/Type");
+            b.add_topic(
+                TopicInfo {
+                    name: name.to_string(),
+                    type_name: format!("{package}/msg/{ty}"),
+                    qos,
+                },
+                schema_text(type_name),
+            )
+        })
+    };
+    let out_qos = QosProfile::reliable_volatile(depth);
+
+    macro_rules! output {
+        ($ty:ty, $relative:expr) => {{
+            let name = full($relative);
+            let topic = node
+                .create_topic(
+                    &Name::parse(&name).map_err(ros_err)?,
+                    MessageTypeName::new(<$ty>::package(), <$ty>::type_name()),
+                    &qos(depth, false),
+                )
+                .map_err(ros_err)?;
+            Output::<$ty> {
+                publisher: node.create_publisher(&topic, None).map_err(ros_err)?,
+                recorded: record_topic(&name, <$ty>::NAME, out_qos),
+            }
+        }};
+    }
+    macro_rules! input {
+        ($ty:ty, $relative:expr) => {{
+            let name = full($relative);
+            let topic = node
+                .create_topic(
+                    &Name::parse(&name).map_err(ros_err)?,
+                    MessageTypeName::new(<$ty>::package(), <$ty>::type_name()),
+                    &qos(depth, false),
+                )
+                .map_err(ros_err)?;
+            let volatile = node
+                .create_subscription::<$ty>(&topic, Some(qos(depth, false)))
+                .map_err(ros_err)?;
+            let latched = node
+                .create_subscription::<$ty>(&topic, Some(qos(depth, true)))
+                .map_err(ros_err)?;
+            Input::<$ty> {
+                readers: [volatile, latched],
+                // Recorded with the QoS the node's reader asked for (the sender's is unknown).
+                recorded: record_topic(&name, <$ty>::NAME, out_qos),
+                last_seen: HashMap::new(),
+            }
+        }};
+    }
+    let signals = output!(super::msgs::SignalChunk, "signals");
+    let imu = output!(super::msgs::Imu, "axle_box/imu");
+    let contact_force = output!(super::msgs::WrenchStamped, "contact_force");
+    let speed = output!(Float64, "speed");
+    let status = output!(SimulationStatus, "status");
+    let speed_cmd = input!(Float64, "speed_cmd");
+    let defect = input!(PolygonalDefect, "defect");
+    let rosout_recorded = record_topic("/rosout", "rcl_interfaces/Log", QosProfile {
+        depth: 1000,
+        reliable: true,
+        transient_local: true,
+    });
+
+    let mut sim = Sim {
+        config,
+        node,
+        bag,
+        signals,
+        imu,
+        contact_force,
+        speed,
+        status,
+        rosout_recorded,
+        speed_cmd,
+        defect,
+        published: 0,
+        publish_errors: 0,
+        accepted: 0,
+        refused: 0,
+    };
+    let report = chunk_loop(&mut sim, &mut solver, options).await;
+
+    // Finalise the bag whatever happened, then shut ROS down in order.
+    let bag = sim.bag.take().map(|b| {
+        let dir = b.directory().to_path_buf();
+        b.finish().map(|m| (dir, m))
+    });
+    sim.node.stop_spinner();
+    let Sim {
+        node,
+        signals,
+        imu,
+        contact_force,
+        speed,
+        status,
+        speed_cmd,
+        defect,
+        ..
+    } = sim;
+    drop((signals, imu, contact_force, speed, status, speed_cmd, defect));
+    drop(node);
+    let _ = tokio::time::timeout(Duration::from_secs(2), spin_task).await;
+    drop(context);
+    let mut report = report?;
+    report.bag = bag.transpose()?;
+    Ok(report)
+}
+
+/// Stops the loop on SIGINT or SIGTERM.
+fn stop_on_signals() -> Result<Arc<AtomicBool>, NodeError> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+    let mut int = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt())?;
+    tokio::spawn(async move {
+        tokio::select! {
+            _ = term.recv() => {},
+            _ = int.recv() => {},
+        }
+        flag.store(true, Ordering::SeqCst);
+    });
+    Ok(stop)
+}
+
+/// A message waiting for its publication time.
+enum Pending {
+    Signals(super::msgs::SignalChunk),
+    Imu(super::msgs::Imu, super::msgs::WrenchStamped),
+    Speed(Float64),
+    Status(SimulationStatus),
+}
+
+impl Sim<'_> {
+    fn publish(&mut self, message: Pending) -> Result<(), NodeError> {
+        let (p, e) = (&mut self.published, &mut self.publish_errors);
+        match message {
+            Pending::Signals(m) => Self::emit(&mut self.bag, &self.signals, m, p, e),
+            Pending::Imu(imu, wrench) => {
+                Self::emit(&mut self.bag, &self.imu, imu, p, e)?;
+                Self::emit(&mut self.bag, &self.contact_force, wrench, p, e)
+            }
+            Pending::Speed(m) => Self::emit(&mut self.bag, &self.speed, m, p, e),
+            Pending::Status(m) => Self::emit(&mut self.bag, &self.status, m, p, e),
+        }
+    }
+}
+
+/// The chunk loop. Chunk k covers simulated time [k T, (k+1) T); it is solved at the start
+/// of its wall-clock slot `start + k T / rate_factor` (an absolute deadline: no drift), and
+/// each message is published when the simulated time it depends on has come (the decimated
+/// outputs in ticks of a few ms, so that a keep-last-10 subscriber loses nothing). With
+/// rate factor 0 everything goes out at once. A chunk solved after the end of its slot is an
+/// overrun: counted, reported, and nothing is dropped.
+async fn chunk_loop(
+    sim: &mut Sim<'_>,
+    solver: &mut GreensMatrixSolver,
+    options: &RunOptions,
+) -> Result<RunReport, NodeError> {
+    let cfg = &sim.config.node;
+    let fs = sim.config.numerics.sample_rate;
+    let samples = (cfg.chunk * fs).round() as usize;
+    let chunk_time = samples as f64 / fs;
+    let window_chunks = (cfg.status_window / chunk_time).round() as usize;
+    let paced = cfg.rate_factor > 0.0;
+    let budget = if paced {
+        chunk_time / cfg.rate_factor
+    } else {
+        0.0
+    };
+    // Publication tick: at most half a keep-last queue of decimated samples per wake-up.
+    let tick = (0.5 * cfg.qos_depth as f64 / cfg.imu.rate / cfg.rate_factor.max(1e-9))
+        .clamp(1e-3, 10e-3);
+    let max_chunks = if cfg.duration > 0.0 {
+        Some((cfg.duration / chunk_time).ceil() as u64)
+    } else {
+        None
+    };
+    let stop = stop_on_signals()?;
+    let start_wall = Instant::now();
+    let start_ns = now_ns() as i128;
+    // Wall-clock time at which the simulation reaches sample `index`.
+    let due = |index: u64| {
+        start_wall + Duration::from_secs_f64(index as f64 / fs / cfg.rate_factor.max(1e-9))
+    };
+    let mut outputs = OutputBuilder::new(cfg, fs, solver.model().static_load, start_ns);
+    let mut stats = RollingStats::new(window_chunks);
+    let mut status_line = StatusLine::new(options.status_line);
+    let mut report = RunReport {
+        chunks: 0,
+        sim_time: 0.0,
+        wall_time: 0.0,
+        solver_time: 0.0,
+        output_time: 0.0,
+        overruns: 0,
+        accepted_inputs: 0,
+        refused_inputs: 0,
+        messages_published: 0,
+        bag: None,
+    };
+    let mut queue: Vec<(u64, Pending)> = Vec::new();
+    let mut k: u64 = 0;
+    while max_chunks.is_none_or(|m| k < m) && !stop.load(Ordering::SeqCst) {
+        sim.apply_inputs(solver)?;
+        let t0 = Instant::now();
+        let chunk = solver.advance(samples)?;
+        let solve = t0.elapsed().as_secs_f64();
+        if paced && Instant::now() > start_wall + Duration::from_secs_f64((k + 1) as f64 * budget)
+        {
+            report.overruns += 1;
+        }
+        let t1 = Instant::now();
+        stats.push(&chunk.force, &chunk.in_contact);
+        let messages = outputs.build(&chunk);
+        let last_index = chunk.first_index + chunk.len() as u64 - 1;
+        for m in messages.signals {
+            let ready = m.first_sample_index + m.contact_force.len() as u64 - 1;
+            queue.push((ready, Pending::Signals(m)));
+        }
+        for ((imu, wrench), ready) in messages
+            .imu
+            .into_iter()
+            .zip(messages.contact_force)
+            .zip(messages.decimated_ready)
+        {
+            queue.push((ready, Pending::Imu(imu, wrench)));
+        }
+        let end_time = chunk.time(chunk.len() - 1);
+        let speed_now = *chunk.speed.last().expect("non-empty chunk");
+        queue.push((last_index, Pending::Speed(Float64 { data: speed_now })));
+        let window = stats.stats();
+        let wall = start_wall.elapsed().as_secs_f64();
+        let status = SimulationStatus {
+            header: super::msgs::Header {
+                stamp: outputs.stamp(chunk.time(0)),
+                frame_id: cfg.frame_id.clone(),
+            },
+            chunk_index: k,
+            sim_time: end_time,
+            speed: speed_now,
+            target_speed: solver.target_speed(),
+            position: *chunk.position.last().expect("non-empty chunk"),
+            window: chunk_time * window_chunks as f64,
+            force_max: window.max,
+            force_min: window.min,
+            force_effective: window.effective,
+            contact_loss_fraction: window.contact_loss_fraction,
+            real_time_factor: if wall > 0.0 { end_time / wall } else { 0.0 },
+            solver_time: solve,
+            chunk_budget: budget,
+            overruns: report.overruns,
+            refused_inputs: sim.refused,
+            accepted_inputs: sim.accepted,
+        };
+        queue.push((last_index, Pending::Status(status)));
+        queue.sort_by_key(|(ready, _)| *ready);
+        report.solver_time += solve;
+        report.output_time += t1.elapsed().as_secs_f64();
+
+        // Publish as the simulated time of each message comes.
+        let mut pending = std::mem::take(&mut queue).into_iter().peekable();
+        while let Some((ready, first)) = pending.next() {
+            if paced {
+                let at = due(ready);
+                if at > Instant::now() {
+                    tokio::time::sleep_until(tokio::time::Instant::from_std(at)).await;
+                }
+                if stop.load(Ordering::SeqCst) {
+                    // Keep what was solved: publish the rest at once.
+                    let t = Instant::now();
+                    sim.publish(first)?;
+                    for (_, m) in pending.by_ref() {
+                        sim.publish(m)?;
+                    }
+                    report.output_time += t.elapsed().as_secs_f64();
+                    break;
+                }
+            }
+            let t = Instant::now();
+            sim.publish(first)?;
+            let horizon = due(ready) + Duration::from_secs_f64(tick);
+            while let Some((_, m)) =
+                pending.next_if(|(r, _)| !paced || due(*r) <= horizon.max(Instant::now()))
+            {
+                sim.publish(m)?;
+            }
+            report.output_time += t.elapsed().as_secs_f64();
+        }
+        k += 1;
+        let bag_bytes = sim.bag.as_ref().map(|b| b.bytes());
+        let rtf = end_time / start_wall.elapsed().as_secs_f64().max(1e-9);
+        status_line.update(end_time, speed_now, &window, rtf, bag_bytes, report.overruns, sim.refused);
+        if !paced {
+            tokio::task::yield_now().await;
+        }
+    }
+    status_line.finish();
+    if sim.publish_errors > 0 {
+        eprintln!("warning: {} messages could not be published", sim.publish_errors);
+    }
+    report.chunks = k;
+    report.sim_time = k as f64 * chunk_time;
+    report.wall_time = start_wall.elapsed().as_secs_f64();
+    report.accepted_inputs = sim.accepted;
+    report.refused_inputs = sim.refused;
+    report.messages_published = sim.published;
+    Ok(report)
+}
+
+/// The one-line live status on a terminal (a plain line every 10 s otherwise).
+struct StatusLine {
+    enabled: bool,
+    tty: bool,
+    last: Option<Instant>,
+}
+
+impl StatusLine {
+    fn new(enabled: bool) -> Self {
+        Self {
+            enabled,
+            tty: std::io::stderr().is_terminal(),
+            last: None,
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn update(
+        &mut self,
+        sim_time: f64,
+        speed: f64,
+        w: &crate::analysis::WindowStats,
+        rtf: f64,
+        bag: Option<u64>,
+        overruns: u64,
+        refused: u64,
+    ) {
+        let every = if self.tty { 0.25 } else { 10.0 };
+        if !self.enabled || self.last.is_some_and(|t| t.elapsed().as_secs_f64() < every) {
+            return;
+        }
+        self.last = Some(Instant::now());
+        let bag = bag.map_or("off".to_string(), |b| format!("{:.1} MB", b as f64 / 1e6));
+        let line = format!(
+            "t {sim_time:8.2} s | V {speed:6.2} m/s | Q max {:6.1} min {:6.1} eff {:5.2} kN | {rtf:6.1}x real time | bag {bag} | overruns {overruns} | refused {refused}",
+            w.max / 1e3,
+            w.min / 1e3,
+            w.effective / 1e3
+        );
+        let mut err = std::io::stderr().lock();
+        if self.tty {
+            let _ = write!(err, "\r\x1b[2K{line}");
+        } else {
+            let _ = writeln!(err, "{line}");
+        }
+        let _ = err.flush();
+    }
+
+    fn finish(&self) {
+        if self.enabled && self.tty {
+            eprintln!();
+        }
+    }
+}
