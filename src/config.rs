@@ -199,6 +199,13 @@ pub struct NumericsConfig {
     pub memory: f64,
     pub points_per_bay: usize,
     pub max_speed: f64,
+    /// Green's matrices blended during a speed ramp are this far apart [m/s]; 0 = exact.
+    #[serde(default = "default_ramp_speed_step")]
+    pub ramp_speed_step: f64,
+}
+
+fn default_ramp_speed_step() -> f64 {
+    0.25
 }
 
 /// Checks `min <= value <= max` (and finiteness), naming the key on failure.
@@ -288,7 +295,11 @@ impl NodeConfig {
     pub fn validate(&self, numerics: &NumericsConfig) -> Result<(), ConfigError> {
         let fs = numerics.sample_rate;
         check_range("node.chunk", self.chunk, 1e-3, 1.0)?;
-        whole_multiple("node.chunk", self.chunk * fs, "numerics.sample_rate * node.chunk")?;
+        whole_multiple(
+            "node.chunk",
+            self.chunk * fs,
+            "numerics.sample_rate * node.chunk",
+        )?;
         check_range("node.rate_factor", self.rate_factor, 0.0, 1000.0)?;
         check_range("node.duration", self.duration, 0.0, 1e7)?;
         check_range("node.status_window", self.status_window, self.chunk, 60.0)?;
@@ -306,10 +317,20 @@ impl NodeConfig {
             });
         }
         let l = &self.limits;
-        check_range("node.limits.max_speed", l.max_speed, 0.0, numerics.max_speed)?;
+        check_range(
+            "node.limits.max_speed",
+            l.max_speed,
+            0.0,
+            numerics.max_speed,
+        )?;
         check_range("node.limits.max_order", l.max_order as f64, 1.0, 1000.0)?;
         check_range("node.limits.max_amplitude", l.max_amplitude, 0.0, 0.05)?;
-        check_range("node.limits.max_harmonics", l.max_harmonics as f64, 1.0, 1000.0)?;
+        check_range(
+            "node.limits.max_harmonics",
+            l.max_harmonics as f64,
+            1.0,
+            1000.0,
+        )?;
         check_range(
             "node.limits.min_wheel_radius",
             l.min_wheel_radius,
@@ -324,7 +345,11 @@ impl NodeConfig {
         )?;
         let imu = &self.imu;
         check_range("node.imu.rate", imu.rate, 1.0, fs / 2.0)?;
-        whole_multiple("node.imu.rate", fs / imu.rate, "numerics.sample_rate / node.imu.rate")?;
+        whole_multiple(
+            "node.imu.rate",
+            fs / imu.rate,
+            "numerics.sample_rate / node.imu.rate",
+        )?;
         check_range("node.imu.passband", imu.passband, 0.05, 0.49)?;
         check_range("node.imu.gravity", imu.gravity, 0.0, 100.0)?;
         let s = &imu.sensor;
@@ -543,6 +568,7 @@ impl Config {
             512.0,
         )?;
         check_range("numerics.max_speed", n.max_speed, 1.0, 150.0)?;
+        check_range("numerics.ramp_speed_step", n.ramp_speed_step, 0.0, 5.0)?;
 
         let run = &self.run;
         check_range("run.speed", run.speed, 0.0, n.max_speed)?;

@@ -342,7 +342,10 @@ mod tests {
         let expected = acc.output_noise_sigma(fs);
         // Band of the filter ~ 450 Hz: sigma ~ 0.01 * sqrt(450) = 0.21 m/s^2.
         assert!((expected - 0.01 * 450f64.sqrt()).abs() < 0.01, "{expected}");
-        assert!((rms / expected - 1.0).abs() < 0.03, "rms {rms} vs {expected}");
+        assert!(
+            (rms / expected - 1.0).abs() < 0.03,
+            "rms {rms} vs {expected}"
+        );
     }
 
     #[test]
@@ -359,7 +362,9 @@ mod tests {
         let mut out = Vec::new();
         acc.process(&vec![100.0; 2000], &mut out);
         assert!((out[1999] - 10.0).abs() < 1e-12, "{}", out[1999]);
-        assert!(out.iter().all(|y| (y / 0.5 - (y / 0.5).round()).abs() < 1e-9));
+        assert!(out
+            .iter()
+            .all(|y| (y / 0.5 - (y / 0.5).round()).abs() < 1e-9));
     }
 
     #[test]
@@ -375,6 +380,9 @@ mod tests {
                 peak = peak.max(y.abs());
             }
         }
-        assert!((peak - std::f64::consts::FRAC_1_SQRT_2).abs() < 2e-3, "{peak}");
+        assert!(
+            (peak - std::f64::consts::FRAC_1_SQRT_2).abs() < 2e-3,
+            "{peak}"
+        );
     }
 }

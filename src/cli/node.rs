@@ -115,7 +115,8 @@ pub fn configure(config: &Config, args: &NodeArgs) -> Result<Config> {
         n.imu.rate = v;
     }
     n.imu.sensor.enabled |= args.sensor_model;
-    c.validate().context("invalid node settings (flags override [node])")?;
+    c.validate()
+        .context("invalid node settings (flags override [node])")?;
     Ok(c)
 }
 

@@ -33,7 +33,11 @@ pub struct GreensMatrixSolver {
     model: Model,
     grid: Arc<RailGreenGrid>,
     cache: HashMap<i64, Arc<GreensMatrix>>,
+    /// The matrix at constant speed.
     matrix: Arc<GreensMatrix>,
+    /// During a ramp: the matrices of the two nearest multiples of the ramp speed step and the
+    /// weight of the upper one.
+    blend: Option<(Arc<GreensMatrix>, Arc<GreensMatrix>, f64)>,
     kinematics: Kinematics,
     profile: Profile,
     wheelset: WheelsetStepper,
@@ -85,6 +89,7 @@ impl GreensMatrixSolver {
             grid,
             cache,
             matrix,
+            blend: None,
             profile,
             wheel_offset,
             history,
@@ -150,18 +155,38 @@ impl GreensMatrixSolver {
         self.cache.len()
     }
 
+    /// The matrix (or the blend of two) for the current speed. At constant speed: the exact
+    /// matrix of the speed quantised to [`SPEED_QUANTUM`]; during a ramp (with a non-zero
+    /// `ramp_speed_step`): linear interpolation in speed between the two nearest multiples of
+    /// the step, so that a fast ramp costs a build per step instead of one per quantum.
     fn update_matrix(&mut self) -> Result<(), EngineError> {
         let v = self.kinematics.speed;
+        let step = self.model.numerics.ramp_speed_step;
+        let ramping = self.kinematics.target != v;
+        if ramping && step > 0.0 {
+            let below = (v / step).floor() * step;
+            let weight = (v - below) / step;
+            let low = self.cached_matrix(speed_key(below))?;
+            let high = self.cached_matrix(speed_key(below + step))?;
+            self.blend = Some((low, high, weight));
+            return Ok(());
+        }
+        self.blend = None;
         if (v - self.matrix.speed).abs() < SPEED_QUANTUM {
             return Ok(());
         }
-        let key = speed_key(v);
+        self.matrix = self.cached_matrix(speed_key(v))?;
+        Ok(())
+    }
+
+    /// The matrix of speed `key * SPEED_QUANTUM`, from the cache or built.
+    fn cached_matrix(&mut self, key: i64) -> Result<Arc<GreensMatrix>, EngineError> {
         if let Some(m) = self.cache.get(&key) {
-            self.matrix = m.clone();
-            return Ok(());
+            return Ok(m.clone());
         }
+        let speed = (key as f64 * SPEED_QUANTUM).min(self.model.numerics.max_speed);
         let started = std::time::Instant::now();
-        let m = Arc::new(self.grid.greens_matrix(key as f64 * SPEED_QUANTUM)?);
+        let m = Arc::new(self.grid.greens_matrix(speed)?);
         self.build_seconds += started.elapsed().as_secs_f64();
         if self.cache.len() >= CACHE_CAPACITY {
             // Forget the matrix furthest from the current speed.
@@ -170,8 +195,7 @@ impl GreensMatrixSolver {
             }
         }
         self.cache.insert(key, m.clone());
-        self.matrix = m;
-        Ok(())
+        Ok(m)
     }
 
     /// Advances `n` samples and returns them.
@@ -185,7 +209,14 @@ impl GreensMatrixSolver {
             self.update_matrix()?;
             let x = self.kinematics.position;
             let window = &self.history[self.head..self.head + taps1];
-            let (w_past, w_now) = self.matrix.response(x, window);
+            let (w_past, w_now) = match &self.blend {
+                None => self.matrix.response(x, window),
+                Some((low, high, weight)) => {
+                    let (pl, cl) = low.response(x, window);
+                    let (ph, ch) = high.response(x, window);
+                    (pl + weight * (ph - pl), cl + weight * (ch - cl))
+                }
+            };
             let alpha_w = self.wheelset.compliance();
             let z_free = self.wheel_offset + self.wheelset.free_displacement() + alpha_w * q0;
             let roughness = self.profile.deviation(self.kinematics.rolled_angle());

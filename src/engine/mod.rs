@@ -102,7 +102,12 @@ pub enum EngineError {
 
 /// Refuses a rolling radius outside the range the config accepts for `wheel.radius`.
 fn check_wheel_radius(radius: f64) -> Result<(), EngineError> {
-    crate::config::check_range("wheel_radius", radius, WHEEL_RADIUS_RANGE.0, WHEEL_RADIUS_RANGE.1)?;
+    crate::config::check_range(
+        "wheel_radius",
+        radius,
+        WHEEL_RADIUS_RANGE.0,
+        WHEEL_RADIUS_RANGE.1,
+    )?;
     Ok(())
 }
 

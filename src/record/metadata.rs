@@ -55,7 +55,11 @@ const INFINITE: &str = "{sec: 9223372036, nsec: 854775807}";
 
 /// The YAML list of one offered QoS profile, each line prefixed by `indent`.
 pub fn qos_yaml(q: &QosProfile, indent: &str) -> String {
-    let reliability = if q.reliable { "reliable" } else { "best_effort" };
+    let reliability = if q.reliable {
+        "reliable"
+    } else {
+        "best_effort"
+    };
     let durability = if q.transient_local {
         "transient_local"
     } else {

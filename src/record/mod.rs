@@ -88,12 +88,7 @@ impl BagWriter {
             path: directory.display().to_string(),
             source,
         };
-        if directory.exists()
-            && std::fs::read_dir(directory)
-                .map_err(io)?
-                .next()
-                .is_some()
-        {
+        if directory.exists() && std::fs::read_dir(directory).map_err(io)?.next().is_some() {
             return Err(RecordError::Exists(directory.display().to_string()));
         }
         std::fs::create_dir_all(directory).map_err(io)?;
@@ -159,8 +154,7 @@ impl BagWriter {
         file.pending_messages += 1;
         file.pending_end = file.pending_end.max(log_time);
         file.info.start = file.info.start.min(log_time);
-        if log_time.saturating_sub(self.last_commit) as f64 >= self.options.flush_interval * 1e9
-        {
+        if log_time.saturating_sub(self.last_commit) as f64 >= self.options.flush_interval * 1e9 {
             self.commit()?;
         }
         Ok(())
@@ -242,11 +236,8 @@ impl BagWriter {
             .create(file.clone())?;
         let mut channels = Vec::with_capacity(self.topics.len());
         for t in &self.topics {
-            let schema = writer.add_schema(
-                &t.info.type_name,
-                "ros2msg",
-                t.schema_text.as_bytes(),
-            )?;
+            let schema =
+                writer.add_schema(&t.info.type_name, "ros2msg", t.schema_text.as_bytes())?;
             let mut meta = BTreeMap::new();
             meta.insert(
                 "offered_qos_profiles".to_string(),
@@ -355,16 +346,24 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("wheelrail-bag-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let mut bag = BagWriter::create(&dir, options()).unwrap();
-        let a = bag.add_topic(topic("/a"), crate::ros::msgs::schema_text("std_msgs/Float64"));
+        let a = bag.add_topic(
+            topic("/a"),
+            crate::ros::msgs::schema_text("std_msgs/Float64"),
+        );
         for i in 0..10u64 {
-            bag.write(a, 1_000_000_000 + i, 0, &[0, 1, 0, 0, i as u8]).unwrap();
+            bag.write(a, 1_000_000_000 + i, 0, &[0, 1, 0, 0, i as u8])
+                .unwrap();
         }
         bag.commit().unwrap();
         for i in 10..15u64 {
-            bag.write(a, 1_000_000_000 + i, 0, &[0, 1, 0, 0, i as u8]).unwrap();
+            bag.write(a, 1_000_000_000 + i, 0, &[0, 1, 0, 0, i as u8])
+                .unwrap();
         }
         // Committed part: readable, the uncommitted 5 messages are not in the file yet.
-        let file = dir.join(format!("{}_0.mcap", dir.file_name().unwrap().to_string_lossy()));
+        let file = dir.join(format!(
+            "{}_0.mcap",
+            dir.file_name().unwrap().to_string_lossy()
+        ));
         let committed = read_all(&file);
         assert_eq!(committed.len(), 10);
         assert!(std::fs::read_to_string(dir.join("metadata.yaml"))
@@ -391,13 +390,18 @@ mod tests {
         o.chunk_size = 4_000;
         o.flush_interval = 1e-6;
         let mut bag = BagWriter::create(&dir, o).unwrap();
-        let a = bag.add_topic(topic("/a"), crate::ros::msgs::schema_text("std_msgs/Float64"));
+        let a = bag.add_topic(
+            topic("/a"),
+            crate::ros::msgs::schema_text("std_msgs/Float64"),
+        );
         // Incompressible payloads (a linear congruential sequence), so that the files grow.
         let mut state = 12345u64;
         for i in 0..100u64 {
             let payload: Vec<u8> = (0..1000)
                 .map(|_| {
-                    state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    state = state
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
                     (state >> 56) as u8
                 })
                 .collect();

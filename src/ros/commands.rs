@@ -152,7 +152,10 @@ mod tests {
         assert_eq!(check_speed(30.0, &l), Ok(30.0));
         for bad in [-1.0, f64::NAN, f64::INFINITY, l.max_speed + 0.1] {
             let e = check_speed(bad, &l).unwrap_err().to_string();
-            assert!(e.contains("speed_cmd.data") && e.contains("[0, 100] m/s"), "{e}");
+            assert!(
+                e.contains("speed_cmd.data") && e.contains("[0, 100] m/s"),
+                "{e}"
+            );
         }
     }
 
@@ -172,12 +175,24 @@ mod tests {
             (defect(&[], &[], &[], 0.0), "defect.orders"),
             (defect(&[3], &[1e-4, 1e-4], &[0.0], 0.0), "same length"),
             (defect(&[0], &[1e-4], &[0.0], 0.0), "defect.orders[0] = 0"),
-            (defect(&[3, 41], &[1e-4, 1e-4], &[0.0, 0.0], 0.0), "defect.orders[1] = 41"),
+            (
+                defect(&[3, 41], &[1e-4, 1e-4], &[0.0, 0.0], 0.0),
+                "defect.orders[1] = 41",
+            ),
             (defect(&[3], &[-1e-6], &[0.0], 0.0), "defect.amplitudes[0]"),
-            (defect(&[3], &[f64::NAN], &[0.0], 0.0), "defect.amplitudes[0] = NaN"),
+            (
+                defect(&[3], &[f64::NAN], &[0.0], 0.0),
+                "defect.amplitudes[0] = NaN",
+            ),
             (defect(&[3], &[1.0], &[0.0], 0.0), "[0, 0.002] m"),
-            (defect(&[3], &[1e-4], &[f64::INFINITY], 0.0), "defect.phases[0] = inf"),
-            (defect(&[3], &[1e-4], &[0.0], 5.0), "defect.wheel_radius = 5"),
+            (
+                defect(&[3], &[1e-4], &[f64::INFINITY], 0.0),
+                "defect.phases[0] = inf",
+            ),
+            (
+                defect(&[3], &[1e-4], &[0.0], 5.0),
+                "defect.wheel_radius = 5",
+            ),
             (defect(&[3], &[1e-4], &[0.0], -0.4), "defect.wheel_radius"),
         ];
         for (msg, want) in cases {

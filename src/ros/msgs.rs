@@ -360,7 +360,10 @@ mod tests {
             data2: f64,
         }
         let r = std::panic::catch_unwind(|| {
-            check_matches("std_msgs/Float64", &serde_json::to_string(&Wrong::default()).unwrap())
+            check_matches(
+                "std_msgs/Float64",
+                &serde_json::to_string(&Wrong::default()).unwrap(),
+            )
         });
         assert!(r.is_err());
     }

@@ -30,11 +30,11 @@ use crate::config::Config;
 use crate::engine::{excitation_from_config, GreensMatrixSolver, Model};
 use crate::record::{BagMetadata, BagOptions, BagWriter, QosProfile, TopicId, TopicInfo};
 use crate::track::RailGreenGrid;
+use ros2_client::qos::{Durability, History, QosProfile as Qos, WhenFull};
 use ros2_client::{
     Context, Gid, MessageInfo, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher,
     Subscription,
 };
-use ros2_client::qos::{Durability, History, QosProfile as Qos, WhenFull};
 use std::collections::HashMap;
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
@@ -109,7 +109,8 @@ pub fn domain_id_from_env() -> Result<u16, crate::config::ConfigError> {
 
 /// True when the environment asks ROS 2 to stay on this host.
 pub fn localhost_from_env() -> bool {
-    std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE").is_ok_and(|v| v.eq_ignore_ascii_case("LOCALHOST"))
+    std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE")
+        .is_ok_and(|v| v.eq_ignore_ascii_case("LOCALHOST"))
         || std::env::var("ROS_LOCALHOST_ONLY").is_ok_and(|v| v == "1")
 }
 
@@ -307,7 +308,8 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
     let node_cfg = &config.node;
     // Physics first (the grid takes a couple of seconds), then the network.
     let model = Model::from_config(config);
-    let excitation = excitation_from_config(config, None).map_err(|e| NodeError::Ros(e.to_string()))?;
+    let excitation =
+        excitation_from_config(config, None).map_err(|e| NodeError::Ros(e.to_string()))?;
     let started = Instant::now();
     let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics)?);
     if options.status_line {
@@ -317,7 +319,8 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
             grid.memory_bytes() as f64 / 1e6
         );
     }
-    let mut solver = GreensMatrixSolver::with_grid(model.clone(), grid, excitation, config.run.speed)?;
+    let mut solver =
+        GreensMatrixSolver::with_grid(model.clone(), grid, excitation, config.run.speed)?;
 
     let context = if node_cfg.localhost_only || localhost_from_env() {
         let participant = rustdds::DomainParticipantBuilder::new(options.domain_id)
@@ -417,11 +420,15 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
     let status = output!(SimulationStatus, "status");
     let speed_cmd = input!(Float64, "speed_cmd");
     let defect = input!(PolygonalDefect, "defect");
-    let rosout_recorded = record_topic("/rosout", "rcl_interfaces/Log", QosProfile {
-        depth: 1000,
-        reliable: true,
-        transient_local: true,
-    });
+    let rosout_recorded = record_topic(
+        "/rosout",
+        "rcl_interfaces/Log",
+        QosProfile {
+            depth: 1000,
+            reliable: true,
+            transient_local: true,
+        },
+    );
 
     let mut sim = Sim {
         config,
@@ -459,7 +466,15 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
         defect,
         ..
     } = sim;
-    drop((signals, imu, contact_force, speed, status, speed_cmd, defect));
+    drop((
+        signals,
+        imu,
+        contact_force,
+        speed,
+        status,
+        speed_cmd,
+        defect,
+    ));
     drop(node);
     let _ = tokio::time::timeout(Duration::from_secs(2), spin_task).await;
     drop(context);
@@ -530,8 +545,8 @@ async fn chunk_loop(
         0.0
     };
     // Publication tick: at most half a keep-last queue of decimated samples per wake-up.
-    let tick = (0.5 * cfg.qos_depth as f64 / cfg.imu.rate / cfg.rate_factor.max(1e-9))
-        .clamp(1e-3, 10e-3);
+    let tick =
+        (0.5 * cfg.qos_depth as f64 / cfg.imu.rate / cfg.rate_factor.max(1e-9)).clamp(1e-3, 10e-3);
     let max_chunks = if cfg.duration > 0.0 {
         Some((cfg.duration / chunk_time).ceil() as u64)
     } else {
@@ -566,8 +581,7 @@ async fn chunk_loop(
         let t0 = Instant::now();
         let chunk = solver.advance(samples)?;
         let solve = t0.elapsed().as_secs_f64();
-        if paced && Instant::now() > start_wall + Duration::from_secs_f64((k + 1) as f64 * budget)
-        {
+        if paced && Instant::now() > start_wall + Duration::from_secs_f64((k + 1) as f64 * budget) {
             report.overruns += 1;
         }
         let t1 = Instant::now();
@@ -650,14 +664,25 @@ async fn chunk_loop(
         k += 1;
         let bag_bytes = sim.bag.as_ref().map(|b| b.bytes());
         let rtf = end_time / start_wall.elapsed().as_secs_f64().max(1e-9);
-        status_line.update(end_time, speed_now, &window, rtf, bag_bytes, report.overruns, sim.refused);
+        status_line.update(
+            end_time,
+            speed_now,
+            &window,
+            rtf,
+            bag_bytes,
+            report.overruns,
+            sim.refused,
+        );
         if !paced {
             tokio::task::yield_now().await;
         }
     }
     status_line.finish();
     if sim.publish_errors > 0 {
-        eprintln!("warning: {} messages could not be published", sim.publish_errors);
+        eprintln!(
+            "warning: {} messages could not be published",
+            sim.publish_errors
+        );
     }
     report.chunks = k;
     report.sim_time = k as f64 * chunk_time;

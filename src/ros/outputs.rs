@@ -135,7 +135,10 @@ impl OutputBuilder {
                 wheel_displacement: chunk.wheel_displacement[r.clone()].to_vec(),
                 rail_displacement: chunk.rail_displacement[r.clone()].to_vec(),
                 deflection: chunk.deflection[r.clone()].to_vec(),
-                in_contact: chunk.in_contact[r.clone()].iter().map(|&c| c as u8).collect(),
+                in_contact: chunk.in_contact[r.clone()]
+                    .iter()
+                    .map(|&c| c as u8)
+                    .collect(),
                 axle_box_acceleration: chunk.axle_box_acceleration[r].to_vec(),
             });
         }
@@ -155,7 +158,8 @@ impl OutputBuilder {
         self.force_values.clear();
         self.accelerometer
             .process(&self.acceleration_scratch, &mut self.imu_values);
-        self.force_filter.process(&chunk.force, &mut self.force_values);
+        self.force_filter
+            .process(&chunk.force, &mut self.force_values);
         let factor = self.force_filter.factor() as f64;
         let delay = self.force_filter.delay() as f64;
         let mut covariance = [0.0; 9];

@@ -46,6 +46,9 @@ pub struct GreenSettings {
     pub points_per_bay: usize,
     /// Highest speed the grid must serve [m/s].
     pub max_speed: f64,
+    /// Spacing of the Green's matrices blended during a speed ramp [m/s] (0: an exact matrix
+    /// at every speed quantum).
+    pub ramp_speed_step: f64,
 }
 
 impl GreenSettings {
@@ -57,6 +60,7 @@ impl GreenSettings {
             memory: n.memory,
             points_per_bay: n.points_per_bay,
             max_speed: n.max_speed,
+            ramp_speed_step: n.ramp_speed_step,
         }
     }
 

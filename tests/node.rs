@@ -1,0 +1,416 @@
+//! The ROS 2 node against real peers: an rclpy client (Fast DDS, PyPI wheels) subscribes to
+//! every output and sends commands; rosbags and mcap-ros2-support read the recorded bags.
+//!
+//! Network hygiene: every scenario runs in a fresh network namespace holding only loopback
+//! (`unshare --net`), so no DDS traffic leaves this machine; the node is also started with
+//! `--localhost-only`. The Python side is set up once by `tests/python/setup_env.sh` (a venv
+//! under target/ with rclpy, the readers and the colcon-built `msg/` package).
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+use wheelrail::analysis::amplitude_spectrum;
+
+const BIN: &str = env!("CARGO_BIN_EXE_wheelrail");
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+/// The venv with rclpy and wheel_rail_msgs, set up once per test binary.
+fn pyenv() -> &'static Path {
+    static ENV: OnceLock<PathBuf> = OnceLock::new();
+    ENV.get_or_init(|| {
+        let dir = Path::new(ROOT).join("target/pyenv");
+        let out = Command::new("bash")
+            .arg(Path::new(ROOT).join("tests/python/setup_env.sh"))
+            .arg(&dir)
+            .output()
+            .expect("bash runs");
+        assert!(
+            out.status.success(),
+            "setting up the Python peers failed (needs CPython 3.11 and PyPI):\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        dir
+    })
+}
+
+/// A scratch directory for one scenario.
+fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("node")
+        .join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Runs a bash script inside a new network namespace with only loopback, the venv and the
+/// message package sourced. Returns stdout; panics with stderr on failure.
+fn in_netns(script: &str) -> String {
+    let env = pyenv();
+    let full = format!(
+        "set -eo pipefail\nip link set lo up\nsource {env}/bin/activate\n\
+         source {env}/msg_ws/install/local_setup.bash\nexport RMW_IMPLEMENTATION=rmw_fastrtps_cpp\n{script}",
+        env = env.display()
+    );
+    let out = Command::new("timeout")
+        .args(["300", "unshare", "--net", "bash", "-c", &full])
+        .output()
+        .expect("unshare runs (the tests need root or user namespaces)");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "scenario failed ({}):\n{stderr}",
+        out.status
+    );
+    eprintln!("{stderr}");
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The default config with a faster speed follow-up (the commanded speed is reached in
+/// 0.44 s instead of 22 s) and frequent commits; everything else as shipped.
+fn test_config(dir: &Path, flush_interval: f64) -> PathBuf {
+    let text = std::fs::read_to_string(Path::new(ROOT).join("config/default.toml"))
+        .unwrap()
+        .replacen("max_acceleration = 1.0 ", "max_acceleration = 50.0", 1)
+        .replacen(
+            "flush_interval = 1.0 ",
+            &format!("flush_interval = {flush_interval} "),
+            1,
+        );
+    let path = dir.join("test.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn read_bag(bag: &Path) -> Value {
+    let script = format!("python {ROOT}/tests/python/read_bag.py {}", bag.display());
+    let env = pyenv();
+    let out = Command::new("bash")
+        .args([
+            "-c",
+            &format!(
+                "source {env}/bin/activate && source {env}/msg_ws/install/local_setup.bash && {script}",
+                env = env.display()
+            ),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "read_bag failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn u(v: &Value) -> u64 {
+    v.as_u64()
+        .unwrap_or_else(|| panic!("{v} is not an unsigned integer"))
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("{v} is not a number"))
+}
+
+/// Checks that both readers decoded everything without error and agree with metadata.yaml.
+fn check_readers(bag: &Value) {
+    for reader in ["rosbags", "mcap"] {
+        let r = &bag[reader];
+        assert!(r["error"].is_null(), "{reader}: {}", r["error"]);
+        assert_eq!(u(&r["decode_errors"]), 0, "{reader}: {}", r);
+        let recorded: serde_json::Map<String, Value> = bag["metadata"]["counts"]
+            .as_object()
+            .unwrap()
+            .iter()
+            .filter(|(_, n)| u(n) > 0)
+            .map(|(k, n)| (k.clone(), n.clone()))
+            .collect();
+        let decoded = r["counts"].as_object().unwrap();
+        assert_eq!(
+            decoded.len(),
+            recorded.len(),
+            "{reader}: topics {decoded:?}"
+        );
+        for (topic, n) in &recorded {
+            assert_eq!(&decoded[topic], n, "{reader}: {topic} vs metadata.yaml");
+        }
+    }
+    assert_eq!(bag["mcap"]["profile"], "ros2");
+}
+
+/// Gap-free sequences in the bag: signals sample indices, status chunk indices, IMU stamps.
+/// Returns the number of chunks.
+fn check_sequences(bag: &Value) -> usize {
+    let r = &bag["rosbags"];
+    let signals = r["signals"].as_array().unwrap();
+    let mut next = 1;
+    for s in signals {
+        assert_eq!(u(&s["first_sample_index"]), next, "gap in signals");
+        next += u(&s["n"]);
+    }
+    let status = r["status"].as_array().unwrap();
+    for (k, s) in status.iter().enumerate() {
+        assert_eq!(u(&s["chunk_index"]), k as u64, "gap in status");
+    }
+    let imu = r["imu"].as_array().unwrap();
+    for w in imu.windows(2) {
+        assert_eq!(
+            u(&w[1][0]) - u(&w[0][0]),
+            1_000_000,
+            "IMU stamps not 1 ms apart"
+        );
+    }
+    status.len()
+}
+
+/// Frequency of the largest line of a stretch of contact force.
+fn dominant_line(force: &[f64], sample_rate: f64) -> f64 {
+    amplitude_spectrum(force, sample_rate, 500.0)
+        .into_iter()
+        .skip(1)
+        .fold(
+            (0.0, 0.0),
+            |best, (hz, a)| if a > best.1 { (hz, a) } else { best },
+        )
+        .0
+}
+
+/// rclpy receives every output; a speed and a defect published once by a short-lived
+/// process (latched, before the node matched it) take effect (the contact
+/// force's line moves from 3 V/(2 pi R0) at 62 m/s to 8 V/(2 pi R0) at 40 m/s); invalid
+/// commands are refused with a /rosout warning and the node keeps running; what rclpy
+/// decoded equals what the node recorded; the bag reads in rosbags and mcap-ros2-support.
+#[test]
+fn rclpy_peer_receives_outputs_and_commands_take_effect() {
+    let dir = scratch("live");
+    let config = test_config(&dir, 1.0);
+    // The one-shot commands may take up to one Fast DDS heartbeat period (3 s) to arrive.
+    let (end, command_at, invalid_at) = (12.0, 3.0, 9.0);
+    let chunks_run = (end / 0.05) as u64;
+    in_netns(&format!(
+        "{BIN} --config {cfg} node --duration {end} --localhost-only --quiet \
+           --bag-dir {d} --bag-name live &\n\
+         python {ROOT}/tests/python/peer.py --out {d}/peer.json --end {end} \
+           --command-at {command_at} --invalid-at {invalid_at} --speed 40 --order 8 --amplitude 150e-6\n\
+         wait",
+        cfg = config.display(),
+        d = dir.display()
+    ));
+    let peer: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("peer.json")).unwrap()).unwrap();
+    let bag = read_bag(&dir.join("live"));
+    check_readers(&bag);
+    let chunks = check_sequences(&bag);
+    assert_eq!(chunks as u64, chunks_run, "{end} s in 50 ms chunks");
+    let counts = &bag["metadata"]["counts"];
+    assert_eq!(u(&counts["/wheel_rail/signals"]), 2 * chunks_run);
+    assert_eq!(u(&counts["/wheel_rail/axle_box/imu"]), 50 * chunks_run);
+    assert_eq!(u(&counts["/wheel_rail/contact_force"]), 50 * chunks_run);
+    assert_eq!(u(&counts["/wheel_rail/speed"]), chunks_run);
+    // Inputs are recorded too, the refused ones included, and the two warnings.
+    assert_eq!(u(&counts["/wheel_rail/speed_cmd"]), 2);
+    assert_eq!(u(&counts["/wheel_rail/defect"]), 2);
+    assert_eq!(u(&counts["/rosout"]), 2);
+    assert_eq!(bag["rosbags"]["defect"], serde_json::json!([[8], [3, 4]]));
+
+    // The live peer: every topic, without gaps once discovery is done (about 1.2 s).
+    let status = peer["status"].as_array().unwrap();
+    let first = u(&status[0]["chunk_index"]);
+    assert!(first < 60, "rclpy matched only after chunk {first}");
+    for (i, s) in status.iter().enumerate() {
+        assert_eq!(
+            u(&s["chunk_index"]),
+            first + i as u64,
+            "rclpy missed a status"
+        );
+    }
+    let last = status.last().unwrap();
+    assert_eq!(
+        u(&last["chunk_index"]),
+        chunks_run - 1,
+        "the node ran to the end"
+    );
+    let oneshot = peer["oneshot"].as_str().unwrap();
+    // Whether the fresh process published before or after discovery matched it depends on
+    // timing (both happen here); either way the commands must arrive.
+    assert!(
+        oneshot.contains("confirmed: True"),
+        "the one-shot sender's commands were not confirmed: {oneshot}"
+    );
+    eprintln!("one-shot sender: {oneshot}");
+    assert_eq!(
+        u(&last["accepted"]),
+        2,
+        "one-shot speed and defect accepted"
+    );
+    assert_eq!(
+        u(&last["refused"]),
+        2,
+        "NaN speed and mismatched defect refused"
+    );
+    assert_eq!(f(&last["speed"]), 40.0);
+    let warnings: Vec<&str> = peer["rosout"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|l| l["name"] == "wheel_rail_sim")
+        .map(|l| l["msg"].as_str().unwrap())
+        .collect();
+    assert_eq!(warnings.len(), 2, "{warnings:?}");
+    assert!(
+        warnings[0].contains("speed_cmd.data = NaN"),
+        "{}",
+        warnings[0]
+    );
+    assert!(warnings[1].contains("same length"), "{}", warnings[1]);
+
+    let imu = peer["imu"].as_array().unwrap();
+    let expected_imu = (end - first as f64 * 0.05) * 1000.0;
+    assert!(
+        imu.len() as f64 > 0.97 * expected_imu,
+        "rclpy got {} IMU samples of about {expected_imu}",
+        imu.len()
+    );
+    for w in imu.windows(2) {
+        assert_eq!(
+            u(&w[1][0]) - u(&w[0][0]),
+            1_000_000,
+            "rclpy missed an IMU sample"
+        );
+    }
+    assert_eq!(
+        f(&imu[0][2]),
+        -1.0,
+        "orientation covariance marked unknown (REP-145)"
+    );
+    assert_eq!(imu[0][3], "axle_box");
+    // contact_force: the IMU's rate and stamps (its subscription matched within a chunk of
+    // the IMU's), without gaps.
+    let wrenches = peer["contact_force"].as_array().unwrap();
+    assert!(
+        wrenches.len().abs_diff(imu.len()) <= 50,
+        "{} vs {}",
+        wrenches.len(),
+        imu.len()
+    );
+    for w in wrenches.windows(2) {
+        assert_eq!(
+            u(&w[1][0]) - u(&w[0][0]),
+            1_000_000,
+            "rclpy missed a contact force"
+        );
+    }
+
+    // What rclpy decoded is what was recorded: signals by first sample index, IMU by stamp.
+    let recorded: std::collections::HashMap<u64, &Value> = bag["rosbags"]["signals"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| (u(&s["first_sample_index"]), s))
+        .collect();
+    let signals = peer["signals"].as_array().unwrap();
+    assert!(signals.len() > 250, "{} signal messages", signals.len());
+    for s in signals {
+        let r = recorded[&u(&s["first_sample_index"])];
+        assert_eq!(
+            s["contact_force"], r["contact_force"],
+            "live vs recorded signals"
+        );
+    }
+    let recorded_imu: std::collections::HashMap<u64, f64> = bag["rosbags"]["imu"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| (u(&m[0]), f(&m[1])))
+        .collect();
+    for m in imu {
+        assert_eq!(f(&m[1]), recorded_imu[&u(&m[0])], "live vs recorded IMU");
+    }
+
+    // Physics through the wire: the dominant contact-force line before and after the commands,
+    // from the full-rate signals rclpy received.
+    let fs = f(&signals[0]["sample_rate"]);
+    let force_between = |t0: f64, t1: f64| -> Vec<f64> {
+        let (a, b) = ((t0 * fs) as u64, (t1 * fs) as u64);
+        let mut out = Vec::new();
+        for s in signals {
+            let first = u(&s["first_sample_index"]);
+            for (i, q) in s["contact_force"].as_array().unwrap().iter().enumerate() {
+                let index = first + i as u64;
+                if index > a && index <= b {
+                    out.push(f(q));
+                }
+            }
+        }
+        assert_eq!(
+            out.len() as u64,
+            b - a,
+            "continuous signals in [{t0}, {t1}] s"
+        );
+        out
+    };
+    let r0 = 0.45836624; // config/default.toml wheel.radius
+    let before = dominant_line(&force_between(first as f64 * 0.05 + 0.2, command_at), fs);
+    let expected_before = 3.0 * 62.0 / (2.0 * std::f64::consts::PI * r0); // 64.58 Hz
+    assert!(
+        (before - expected_before).abs() < 0.6,
+        "before: {before} Hz vs {expected_before}"
+    );
+    let applied = status
+        .iter()
+        .find(|s| f(&s["target_speed"]) == 40.0)
+        .map(|s| f(&s["sim_time"]))
+        .expect("the speed command shows in status");
+    assert!(applied < end - 3.0, "commands applied only at {applied} s");
+    let after = dominant_line(&force_between(applied + 1.0, end), fs);
+    let expected_after = 8.0 * 40.0 / (2.0 * std::f64::consts::PI * r0); // 111.1 Hz
+    assert!(
+        (after - expected_after).abs() < 0.3,
+        "after: {after} Hz vs {expected_after}"
+    );
+}
+
+/// SIGINT and SIGTERM finalise the bag (summary written, exit status 0); after SIGKILL the bag
+/// still reads in both readers with everything up to the last commit, and metadata.yaml
+/// matches what the file holds.
+#[test]
+fn bag_survives_sigint_sigterm_and_sigkill() {
+    let dir = scratch("signals");
+    let config = test_config(&dir, 0.25);
+    let run = |signal: &str| {
+        format!(
+            "{BIN} --config {cfg} node --rate-factor 5 --localhost-only --quiet \
+               --bag-dir {d} --bag-name {signal} & pid=$!\n\
+             until [ -f {d}/{signal}/metadata.yaml ]; do sleep 0.1; done\n\
+             sleep 2\nkill -{signal} $pid\nset +e; wait $pid; echo \"{signal} $?\"; set -e\n",
+            cfg = config.display(),
+            d = dir.display()
+        )
+    };
+    let out = in_netns(&(run("INT") + &run("TERM") + &run("KILL")));
+    for (signal, code) in [("INT", "0"), ("TERM", "0"), ("KILL", "137")] {
+        assert!(
+            out.lines().any(|l| l == format!("{signal} {code}")),
+            "exit status after SIG{signal}: {out}"
+        );
+        let bag = read_bag(&dir.join(signal));
+        check_readers(&bag);
+        let chunks = check_sequences(&bag);
+        // About 2 s at 5x real time: 200 chunks of 50 ms simulated; at least half of them.
+        assert!(chunks > 100, "SIG{signal}: only {chunks} chunks recorded");
+        let counts = &bag["metadata"]["counts"];
+        let summary = bag["mcap"]["summary"].as_bool();
+        if signal == "KILL" {
+            // Up to the last commit (0.25 s of log time at most lost).
+            assert_eq!(summary, Some(false), "a killed bag has no summary");
+        } else {
+            assert_eq!(summary, Some(true), "SIG{signal}: the bag is finalised");
+            // Whole chunks: 2 signals, 50 IMU and contact-force samples, 1 speed per status.
+            let status = u(&counts["/wheel_rail/status"]);
+            assert_eq!(u(&counts["/wheel_rail/signals"]), 2 * status);
+            assert_eq!(u(&counts["/wheel_rail/axle_box/imu"]), 50 * status);
+            assert_eq!(u(&counts["/wheel_rail/speed"]), status);
+        }
+    }
+}

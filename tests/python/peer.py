@@ -1,0 +1,136 @@
+#!/usr/bin/env python3
+"""A real ROS 2 peer of the wheelrail node (rclpy on Fast DDS, from PyPI wheels).
+
+Subscribes to every output of the node with default-style QoS (reliable, volatile, keep-last
+10; 200 for the 1 kHz topics), follows the node's simulated time through `status`, and at
+given simulated times sends commands: a valid speed and defect from a separate one-shot
+process (oneshot.py: publishes before any match, as a script would), then invalid ones from
+its own default volatile publishers. Writes what it received as JSON; the Rust test
+(tests/node.rs) does the analysis and the assertions.
+"""
+
+import argparse
+import json
+import math
+import pathlib
+import subprocess
+import sys
+import time
+
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import Log
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Float64
+from wheel_rail_msgs.msg import PolygonalDefect, SignalChunk, SimulationStatus
+
+
+def stamp_ns(header):
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("--namespace", default="/wheel_rail")
+    p.add_argument("--out", required=True)
+    p.add_argument("--command-at", type=float, default=2.5, help="sim time of the valid commands [s]")
+    p.add_argument("--invalid-at", type=float, default=5.0, help="sim time of the invalid commands [s]")
+    p.add_argument("--speed", type=float, default=40.0)
+    p.add_argument("--order", type=int, default=8)
+    p.add_argument("--amplitude", type=float, default=150e-6)
+    p.add_argument("--end", type=float, required=True, help="sim time at which the node stops [s]")
+    p.add_argument("--timeout", type=float, default=90.0, help="wall-clock limit [s]")
+    a = p.parse_args()
+    ns = a.namespace.rstrip("/")
+
+    rclpy.init()
+    node = Node("wheelrail_test_peer")
+    got = {"signals": [], "imu": [], "contact_force": [], "speed": [], "status": [], "rosout": []}
+
+    def on_signals(m):
+        got["signals"].append({
+            "chunk_index": m.chunk_index,
+            "first_sample_index": m.first_sample_index,
+            "stamp": stamp_ns(m.header),
+            "sample_rate": m.sample_rate,
+            "speed": m.speed,
+            "position": m.position,
+            "contact_force": list(m.contact_force),
+            "in_contact": list(m.in_contact),
+            "n": len(m.contact_force),
+        })
+
+    def on_imu(m):
+        got["imu"].append([stamp_ns(m.header), m.linear_acceleration.z,
+                           m.orientation_covariance[0], m.header.frame_id])
+
+    def on_wrench(m):
+        got["contact_force"].append([stamp_ns(m.header), m.wrench.force.z])
+
+    def on_speed(m):
+        got["speed"].append(m.data)
+
+    def on_status(m):
+        got["status"].append({
+            "chunk_index": m.chunk_index, "sim_time": m.sim_time, "speed": m.speed,
+            "target_speed": m.target_speed, "accepted": m.accepted_inputs,
+            "refused": m.refused_inputs, "force_effective": m.force_effective,
+            "overruns": m.overruns, "stamp": stamp_ns(m.header),
+        })
+
+    def on_log(m):
+        got["rosout"].append({"name": m.name, "level": m.level, "msg": m.msg})
+
+    default = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
+    # The 1 kHz topics get a deeper queue: a Python callback that stalls for more than 10 ms
+    # (another process on the core) would otherwise lose samples from a keep-last-10 queue.
+    deep = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
+    node.create_subscription(SignalChunk, f"{ns}/signals", on_signals, deep)
+    node.create_subscription(Imu, f"{ns}/axle_box/imu", on_imu, deep)
+    node.create_subscription(WrenchStamped, f"{ns}/contact_force", on_wrench, deep)
+    node.create_subscription(Float64, f"{ns}/speed", on_speed, default)
+    node.create_subscription(SimulationStatus, f"{ns}/status", on_status, default)
+    node.create_subscription(Log, "/rosout", on_log, QoSProfile(
+        depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE))
+
+    speed_default = node.create_publisher(Float64, f"{ns}/speed_cmd", default)
+    defect_default = node.create_publisher(PolygonalDefect, f"{ns}/defect", default)
+
+    sent = {}
+    start = time.monotonic()
+    while time.monotonic() - start < a.timeout:
+        rclpy.spin_once(node, timeout_sec=0.01)
+        sim = got["status"][-1]["sim_time"] if got["status"] else -1.0
+        if sim >= a.command_at and "valid" not in sent:
+            oneshot = subprocess.Popen(
+                [sys.executable, str(pathlib.Path(__file__).with_name("oneshot.py")),
+                 "--namespace", ns, "--speed", str(a.speed), "--order", str(a.order),
+                 "--amplitude", str(a.amplitude), "--expect-accepted", "2"],
+                stdout=subprocess.PIPE, text=True)
+            sent["valid"] = sim
+        if sim >= a.invalid_at and "invalid" not in sent:
+            speed_default.publish(Float64(data=math.nan))
+            defect_default.publish(PolygonalDefect(
+                orders=[3, 4], amplitudes=[1e-4], phases=[0.0, 0.0], wheel_radius=0.0))
+            sent["invalid"] = sim
+        if sim >= a.end - 0.051:
+            break
+    # Drain what is still in flight.
+    drain = time.monotonic()
+    while time.monotonic() - drain < 1.0:
+        rclpy.spin_once(node, timeout_sec=0.01)
+    got["oneshot"] = oneshot.communicate(timeout=10)[0].strip() if "valid" in sent else None
+    got["sent"] = sent
+    got["wall_time"] = time.monotonic() - start
+    with open(a.out, "w") as f:
+        json.dump(got, f)
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    main()
