@@ -19,6 +19,85 @@ pub struct BenchArgs {
     /// Skip the FE oracle comparison (slow).
     #[arg(long)]
     pub no_fe: bool,
+    /// Only the ROS 2 node: CPU at real time, as-fast-as-possible speed, memory over a long
+    /// run (all with recording on, DDS kept on loopback).
+    #[arg(long)]
+    pub node: bool,
+    /// Simulated hours of the node's memory run.
+    #[arg(long, default_value_t = 1.0, value_name = "HOURS")]
+    pub memory_hours: f64,
+}
+
+/// The node benchmarks: each run records to a temporary bag that is deleted afterwards.
+fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
+    use wheelrail::ros::node::{run as run_node, RunOptions};
+    anyhow::ensure!(
+        args.memory_hours.is_finite() && args.memory_hours > 0.0 && args.memory_hours <= 24.0,
+        "--memory-hours {} is out of range: allowed (0, 24]",
+        args.memory_hours
+    );
+    println!("wheelrail bench --node (recording on, DDS on loopback, nobody subscribed)");
+    let scratch = std::env::temp_dir().join(format!("wheelrail-bench-{}", std::process::id()));
+    let run = |name: &str, rate_factor: f64, duration: f64| -> Result<_> {
+        let mut c = config.clone();
+        c.node.rate_factor = rate_factor;
+        c.node.duration = duration;
+        c.node.localhost_only = true;
+        c.validate()?;
+        let bag = scratch.join(name);
+        let report = run_node(
+            &c,
+            &RunOptions {
+                domain_id: 0,
+                bag: Some(bag),
+                status_line: false,
+            },
+        )?;
+        let bag_bytes: u64 = std::fs::read_dir(scratch.join(name))?
+            .filter_map(|e| e.ok()?.metadata().ok())
+            .map(|m| m.len())
+            .sum();
+        std::fs::remove_dir_all(scratch.join(name))?;
+        Ok((report, bag_bytes))
+    };
+    let (r, bytes) = run("realtime", 1.0, 20.0)?;
+    println!(
+        "  real time, 20 s at defaults: CPU {:5.2} % of one core (target < 10 %), {} overruns, \
+         {:.0} messages/s, bag {:.2} MB/s",
+        r.cpu_time / r.wall_time * 100.0,
+        r.overruns,
+        r.messages_published as f64 / r.wall_time,
+        bytes as f64 / r.sim_time / 1e6
+    );
+    let (r, _) = run("fast", 0.0, 120.0)?;
+    println!(
+        "  as fast as possible, 120 s simulated: {:6.1} x real time (target >= 50 x); solver {:.0} %, \
+         messages + recording {:.0} % of the wall time",
+        r.sim_time / r.wall_time,
+        r.solver_time / r.wall_time * 100.0,
+        r.output_time / r.wall_time * 100.0
+    );
+    let duration = args.memory_hours * 3600.0;
+    let (r, bytes) = run("memory", 0.0, duration)?;
+    let mb = |b: u64| b as f64 / 1e6;
+    let peak = r.memory.iter().map(|m| m.1).max().unwrap_or(0);
+    let after_start = r.memory.iter().find(|m| m.0 >= 60.0).map_or(0, |m| m.1);
+    let end = r.memory.last().map_or(0, |m| m.1);
+    println!(
+        "  {:.1} h simulated as fast as possible ({:.0} s wall, bag {:.0} MB): resident memory after 1 min {:.0} MB, \
+         peak {:.0} MB, at the end {:.0} MB (target < 200 MB, flat)",
+        args.memory_hours,
+        r.wall_time,
+        mb(bytes),
+        mb(after_start),
+        mb(peak),
+        mb(end)
+    );
+    for (t, rss) in r.memory.iter().step_by((r.memory.len() / 12).max(1)) {
+        println!("      t = {:7.0} s   RSS {:6.1} MB", t, mb(*rss));
+    }
+    let _ = std::fs::remove_dir_all(&scratch);
+    Ok(())
 }
 
 fn one_core<T: Send>(f: impl FnOnce() -> T + Send) -> T {
@@ -30,6 +109,9 @@ fn one_core<T: Send>(f: impl FnOnce() -> T + Send) -> T {
 }
 
 pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
+    if args.node {
+        return node_benchmarks(config, args);
+    }
     let model = Model::from_config(config);
     println!("wheelrail bench (default case; one core unless said otherwise)");
 

@@ -76,6 +76,11 @@ impl CommittedFile {
         inner.committed + inner.pending.len() as u64
     }
 
+    /// Bytes written by the MCAP writer since the last commit.
+    pub fn pending(&self) -> usize {
+        self.inner().pending.len()
+    }
+
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }

@@ -2,8 +2,8 @@
 //! `<name>_<i>.mcap` files (profile `ros2`, `ros2msg` schemas, `cdr` messages, channel metadata
 //! `offered_qos_profiles`, zstd chunks, a `rosbag2` metadata record with the bag's metadata).
 //!
-//! Written incrementally: every commit (at the latest each `flush_interval` of log time) closes
-//! the open MCAP chunk, leaves the file valid (see [`committed_file`]) and rewrites
+//! Written incrementally: every commit (when a chunk reaches `chunk_size`, at the latest each
+//! `flush_interval` of log time) closes the open MCAP chunk, leaves the file valid (see [`committed_file`]) and rewrites
 //! `metadata.yaml` with the committed counts, so a crash loses at most the open chunk. Optional
 //! split by size or by duration. Knows nothing of ROS beyond the byte layout.
 

@@ -20,14 +20,14 @@
 //! publisher that spoke before the node matched it); duplicates are dropped by writer and
 //! sequence number.
 
-use super::commands::{check_defect, check_speed};
+use super::commands::{check_defect, check_speed, Defect};
 use super::msgs::{
     schema_text, to_cdr, Float64, Interface, Log, PolygonalDefect, SimulationStatus, Time,
 };
 use super::outputs::OutputBuilder;
 use crate::analysis::RollingStats;
 use crate::config::Config;
-use crate::engine::{excitation_from_config, GreensMatrixSolver, Model};
+use crate::engine::{excitation_from_config, Chunk, EngineError, GreensMatrixSolver, Model};
 use crate::record::{BagMetadata, BagOptions, BagWriter, QosProfile, TopicId, TopicInfo};
 use crate::track::RailGreenGrid;
 use ros2_client::qos::{Durability, History, QosProfile as Qos, WhenFull};
@@ -88,7 +88,34 @@ pub struct RunReport {
     pub accepted_inputs: u64,
     pub refused_inputs: u64,
     pub messages_published: u64,
+    /// CPU time of the whole process during the loop (user + system, all threads) [s].
+    pub cpu_time: f64,
+    /// Resident memory [bytes] against simulated time [s], sampled about once per wall second.
+    pub memory: Vec<(f64, u64)>,
     pub bag: Option<(PathBuf, BagMetadata)>,
+}
+
+/// CPU time of this process so far (user + system, all threads) [s].
+fn process_cpu_time() -> f64 {
+    let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+    // SAFETY: getrusage writes a rusage struct into the pointer it is given.
+    let usage = unsafe {
+        libc::getrusage(libc::RUSAGE_SELF, usage.as_mut_ptr());
+        usage.assume_init()
+    };
+    let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+    t(usage.ru_utime) + t(usage.ru_stime)
+}
+
+/// Resident set size of this process [bytes] (0 where /proc is not available).
+pub fn resident_memory() -> u64 {
+    std::fs::read_to_string("/proc/self/statm")
+        .ok()
+        .and_then(|s| s.split_whitespace().nth(1)?.parse::<u64>().ok())
+        .map_or(0, |pages| {
+            // SAFETY: sysconf only reads a system constant.
+            pages * unsafe { libc::sysconf(libc::_SC_PAGESIZE) }.max(1) as u64
+        })
 }
 
 /// `ROS_DOMAIN_ID` (0 when unset), checked.
@@ -117,11 +144,24 @@ pub fn localhost_from_env() -> bool {
 /// Runs the node until `node.duration` of simulated time has passed (0: forever) or SIGINT /
 /// SIGTERM arrives; finalises the bag either way.
 pub fn run(config: &Config, options: &RunOptions) -> Result<RunReport, NodeError> {
+    keep_freed_memory_returnable();
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .enable_all()
         .build()?;
     runtime.block_on(run_async(config, options))
+}
+
+/// glibc raises its mmap threshold each time a large block is freed, after which chunk-sized
+/// buffers (signals, MCAP chunks, DDS samples) come from the heap arenas of three threads and
+/// stay resident: measured +60 MB over an as-fast-as-possible run. A fixed 128 KiB threshold
+/// keeps large blocks in mmap, returned to the system when freed.
+fn keep_freed_memory_returnable() {
+    #[cfg(target_env = "gnu")]
+    // SAFETY: mallopt only changes allocator tuning parameters.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
+    }
 }
 
 fn now_ns() -> u64 {
@@ -240,7 +280,7 @@ impl Sim<'_> {
     }
 
     /// Applies the commands received since the last chunk.
-    fn apply_inputs(&mut self, solver: &mut GreensMatrixSolver) -> Result<(), NodeError> {
+    fn apply_inputs(&mut self, solver: &std::sync::mpsc::Sender<Command>) -> Result<(), NodeError> {
         let limits = self.config.node.limits.clone();
         for sample in self.speed_cmd.take_all() {
             let outcome = match sample {
@@ -248,7 +288,9 @@ impl Sim<'_> {
                     self.record_input(self.speed_cmd.recorded, &msg, &info)?;
                     check_speed(msg.data, &limits)
                         .map_err(|e| e.to_string())
-                        .and_then(|v| solver.set_target_speed(v).map_err(|e| e.to_string()))
+                        .map(|v| {
+                            let _ = solver.send(Command::Speed(v));
+                        })
                 }
                 Err(e) => Err(format!("speed_cmd: cannot decode a message: {e}")),
             };
@@ -260,12 +302,8 @@ impl Sim<'_> {
                     self.record_input(self.defect.recorded, &msg, &info)?;
                     check_defect(&msg, &limits)
                         .map_err(|e| e.to_string())
-                        .and_then(|d| {
-                            if let Some(r) = d.wheel_radius {
-                                solver.set_wheel_radius(r).map_err(|e| e.to_string())?;
-                            }
-                            solver.set_excitation(d.excitation);
-                            Ok(())
+                        .map(|d| {
+                            let _ = solver.send(Command::Defect(d));
                         })
                 }
                 Err(e) => Err(format!("defect: cannot decode a message: {e}")),
@@ -319,8 +357,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
             grid.memory_bytes() as f64 / 1e6
         );
     }
-    let mut solver =
-        GreensMatrixSolver::with_grid(model.clone(), grid, excitation, config.run.speed)?;
+    let solver = GreensMatrixSolver::with_grid(model.clone(), grid, excitation, config.run.speed)?;
 
     let context = if node_cfg.localhost_only || localhost_from_env() {
         let participant = rustdds::DomainParticipantBuilder::new(options.domain_id)
@@ -447,7 +484,15 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
         accepted: 0,
         refused: 0,
     };
-    let report = chunk_loop(&mut sim, &mut solver, options).await;
+    let fs = config.numerics.sample_rate;
+    let samples = (node_cfg.chunk * fs).round() as usize;
+    let static_load = solver.model().static_load;
+    let (command_tx, command_rx) = std::sync::mpsc::channel();
+    let (solved_tx, solved_rx) = tokio::sync::mpsc::channel(1);
+    let solver_thread = spawn_solver(solver, samples, command_rx, solved_tx)?;
+    let report = chunk_loop(&mut sim, command_tx, solved_rx, static_load, options).await;
+    // The loop dropped the receiving end: the thread stops at its next chunk.
+    let _ = solver_thread.join();
 
     // Finalise the bag whatever happened, then shut ROS down in order.
     let bag = sim.bag.take().map(|b| {
@@ -481,6 +526,60 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
     let mut report = report?;
     report.bag = bag.transpose()?;
     Ok(report)
+}
+
+/// A validated command for the solver thread.
+enum Command {
+    Speed(f64),
+    Defect(Defect),
+}
+
+/// A chunk from the solver thread.
+struct Solved {
+    chunk: Chunk,
+    solve_time: f64,
+    target_speed: f64,
+    /// Commands the engine refused after validation (not expected: the limits are checked
+    /// against the engine's ranges when the config is read).
+    rejected: Vec<String>,
+}
+
+/// Runs the solver in its own thread, one chunk ahead of the publishing (a pipeline: on two
+/// cores solving and publishing overlap). Commands apply at the next chunk the thread starts.
+fn spawn_solver(
+    mut solver: GreensMatrixSolver,
+    samples: usize,
+    commands: std::sync::mpsc::Receiver<Command>,
+    out: tokio::sync::mpsc::Sender<Result<Solved, EngineError>>,
+) -> std::io::Result<std::thread::JoinHandle<()>> {
+    std::thread::Builder::new()
+        .name("wheelrail-solver".into())
+        .spawn(move || loop {
+            let mut rejected = Vec::new();
+            while let Ok(command) = commands.try_recv() {
+                let result = match command {
+                    Command::Speed(v) => solver.set_target_speed(v),
+                    Command::Defect(d) => d
+                        .wheel_radius
+                        .map_or(Ok(()), |r| solver.set_wheel_radius(r))
+                        .map(|()| solver.set_excitation(d.excitation)),
+                };
+                if let Err(e) = result {
+                    rejected.push(e.to_string());
+                }
+            }
+            let t = Instant::now();
+            let result = solver.advance(samples).map(|chunk| Solved {
+                chunk,
+                solve_time: t.elapsed().as_secs_f64(),
+                target_speed: solver.target_speed(),
+                rejected,
+            });
+            let failed = result.is_err();
+            if out.blocking_send(result).is_err() || failed {
+                break;
+            }
+        })
 }
 
 /// Stops the loop on SIGINT or SIGTERM.
@@ -530,7 +629,9 @@ impl Sim<'_> {
 /// overrun: counted, reported, and nothing is dropped.
 async fn chunk_loop(
     sim: &mut Sim<'_>,
-    solver: &mut GreensMatrixSolver,
+    commands: std::sync::mpsc::Sender<Command>,
+    mut solved: tokio::sync::mpsc::Receiver<Result<Solved, EngineError>>,
+    static_load: f64,
     options: &RunOptions,
 ) -> Result<RunReport, NodeError> {
     let cfg = &sim.config.node;
@@ -559,7 +660,7 @@ async fn chunk_loop(
     let due = |index: u64| {
         start_wall + Duration::from_secs_f64(index as f64 / fs / cfg.rate_factor.max(1e-9))
     };
-    let mut outputs = OutputBuilder::new(cfg, fs, solver.model().static_load, start_ns);
+    let mut outputs = OutputBuilder::new(cfg, fs, static_load, start_ns);
     let mut stats = RollingStats::new(window_chunks);
     let mut status_line = StatusLine::new(options.status_line);
     let mut report = RunReport {
@@ -572,15 +673,31 @@ async fn chunk_loop(
         accepted_inputs: 0,
         refused_inputs: 0,
         messages_published: 0,
+        cpu_time: 0.0,
+        memory: vec![(0.0, resident_memory())],
         bag: None,
     };
+    let cpu_start = process_cpu_time();
+    let mut memory_sampled = Instant::now();
     let mut queue: Vec<(u64, Pending)> = Vec::new();
     let mut k: u64 = 0;
     while max_chunks.is_none_or(|m| k < m) && !stop.load(Ordering::SeqCst) {
-        sim.apply_inputs(solver)?;
-        let t0 = Instant::now();
-        let chunk = solver.advance(samples)?;
-        let solve = t0.elapsed().as_secs_f64();
+        sim.apply_inputs(&commands)?;
+        let Some(next) = solved.recv().await else {
+            break;
+        };
+        let Solved {
+            chunk,
+            solve_time: solve,
+            target_speed,
+            rejected,
+        } = next?;
+        for reason in rejected {
+            sim.warn(&format!("the engine refused a command: {reason}"))?;
+        }
+        if chunk.len() != samples {
+            break;
+        }
         if paced && Instant::now() > start_wall + Duration::from_secs_f64((k + 1) as f64 * budget) {
             report.overruns += 1;
         }
@@ -613,7 +730,7 @@ async fn chunk_loop(
             chunk_index: k,
             sim_time: end_time,
             speed: speed_now,
-            target_speed: solver.target_speed(),
+            target_speed,
             position: *chunk.position.last().expect("non-empty chunk"),
             window: chunk_time * window_chunks as f64,
             force_max: window.max,
@@ -662,6 +779,10 @@ async fn chunk_loop(
             report.output_time += t.elapsed().as_secs_f64();
         }
         k += 1;
+        if memory_sampled.elapsed() >= Duration::from_secs(1) {
+            memory_sampled = Instant::now();
+            report.memory.push((end_time, resident_memory()));
+        }
         let bag_bytes = sim.bag.as_ref().map(|b| b.bytes());
         let rtf = end_time / start_wall.elapsed().as_secs_f64().max(1e-9);
         status_line.update(
@@ -684,6 +805,10 @@ async fn chunk_loop(
             sim.publish_errors
         );
     }
+    report.cpu_time = process_cpu_time() - cpu_start;
+    report
+        .memory
+        .push((k as f64 * chunk_time, resident_memory()));
     report.chunks = k;
     report.sim_time = k as f64 * chunk_time;
     report.wall_time = start_wall.elapsed().as_secs_f64();

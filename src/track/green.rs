@@ -202,111 +202,123 @@ impl RailGreenGrid {
             peak: f64,
             integral_at_self: f64,
         }
-        let sources: Vec<SourceResult> = (0..p)
-            .into_par_iter()
-            .map(|b| -> Result<SourceResult, GreenError> {
-                let mut spectra = vec![Complex64::new(0.0, 0.0); bays * p * bins];
-                for (k, bin) in per_bin.iter().enumerate() {
-                    let Some(bin) = bin else { continue };
-                    let src = bin.waves.point_force(
-                        b as f64 * h,
-                        &bin.transfers[b],
-                        &bin.transfers[p - b],
-                    )?;
-                    for m in 0..bays {
-                        let amp = (m >= 1).then(|| src.right_amplitudes(&bin.waves, m as i64));
-                        for a in 0..p {
-                            let value = match amp {
-                                Some(amp) => {
-                                    let row = bin.right_rows[a];
-                                    row[0] * amp[0] + row[1] * amp[1]
-                                }
-                                None if a >= b => src.displacement_after(&bin.transfers[a - b]),
-                                None => continue,
-                            };
-                            spectra[(m * p + a) * bins + k] = value;
-                        }
-                    }
-                }
-                let mut weights = vec![0.0f32; block];
-                let mut buffer = vec![Complex64::new(0.0, 0.0); fft_len];
-                let mut scratch = vec![Complex64::new(0.0, 0.0); fft.get_inplace_scratch_len()];
-                let mut negative_max: f64 = 0.0;
-                let mut peak_max: f64 = 0.0;
-                let mut integral_at_self = 0.0;
+        let compute_source = |b: usize| -> Result<SourceResult, GreenError> {
+            let mut spectra = vec![Complex64::new(0.0, 0.0); bays * p * bins];
+            for (k, bin) in per_bin.iter().enumerate() {
+                let Some(bin) = bin else { continue };
+                let src = bin.waves.point_force(
+                    b as f64 * h,
+                    &bin.transfers[b],
+                    &bin.transfers[p - b],
+                )?;
                 for m in 0..bays {
+                    let amp = (m >= 1).then(|| src.right_amplitudes(&bin.waves, m as i64));
                     for a in 0..p {
-                        if m == 0 && a < b {
-                            continue;
-                        }
-                        let r = (m * p + a - b) as f64 * h;
-                        let t0 = r / c_s;
-                        // The shear-wave front exp(-i w r/c_s)/(i w Z_s) is the receptance's
-                        // limit beyond the band (within 4-8 % at 40 kHz also across supports,
-                        // whose pads pass most of it): it is removed within the band, stands
-                        // for the receptance above it, and its exact time function is added
-                        // back. This takes the band-limit ringing of the jump out of g.
-                        let spectrum = &spectra[(m * p + a) * bins..(m * p + a + 1) * bins];
-                        for (k, x) in spectrum.iter().enumerate() {
-                            let omega = 2.0 * PI * k as f64 * df;
-                            let half = 0.5 * omega * dt;
-                            let sinc = if half == 0.0 { 1.0 } else { half.sin() / half };
-                            let mut v = *x * (dt * sinc * sinc);
-                            if per_bin[k].is_some() {
-                                let phase = Complex64::new(0.0, -omega * t0).exp();
-                                v -= phase * (dt * sinc * sinc)
-                                    / (Complex64::new(ASYMPTOTE_DECAY, omega) * z_s);
+                        let value = match amp {
+                            Some(amp) => {
+                                let row = bin.right_rows[a];
+                                row[0] * amp[0] + row[1] * amp[1]
                             }
-                            buffer[k] = v;
-                        }
-                        buffer[bins - 1] = Complex64::new(buffer[bins - 1].re, 0.0);
-                        for k in 1..bins - 1 {
-                            buffer[fft_len - k] = buffer[k].conj();
-                        }
-                        fft.process_with_scratch(&mut buffer, &mut scratch);
-                        let value = |j: usize| {
-                            let t = j as f64 * dt;
-                            buffer[j].re * df + asymptote_weight(t, t0, dt, z_s, period)
+                            None if a >= b => src.displacement_after(&bin.transfers[a - b]),
+                            None => continue,
                         };
-                        let base = (m * p + a) * taps;
-                        for j in 0..taps {
-                            let w = value(j);
-                            peak_max = peak_max.max(w.abs());
-                            weights[base + j] = w as f32;
-                        }
-                        // Negative times: the last quarter of the period.
-                        let negative = (fft_len - fft_len / 4..fft_len)
-                            .map(|j| value(j).abs())
-                            .fold(0.0, f64::max);
-                        negative_max = negative_max.max(negative);
-                        if m == 0 && a == 0 && b == 0 {
-                            integral_at_self = (0..fft_len).map(value).sum();
-                        }
+                        spectra[(m * p + a) * bins + k] = value;
                     }
                 }
-                Ok(SourceResult {
-                    weights,
-                    negative: negative_max,
-                    peak: peak_max,
-                    integral_at_self,
-                })
-            })
-            .collect::<Result<_, GreenError>>()?;
-
-        // Reorder [b][m][a][j] into [m][a][b][j].
-        let mut data = vec![0.0f32; bays * p * p * taps];
-        let negative = sources.iter().map(|s| s.negative).fold(0.0, f64::max);
-        let peak = sources.iter().map(|s| s.peak).fold(0.0, f64::max);
-        let causality_error = negative / peak;
-        for (b, s) in sources.iter().enumerate() {
+            }
+            let mut weights = vec![0.0f32; block];
+            let mut buffer = vec![Complex64::new(0.0, 0.0); fft_len];
+            let mut scratch = vec![Complex64::new(0.0, 0.0); fft.get_inplace_scratch_len()];
+            let mut negative_max: f64 = 0.0;
+            let mut peak_max: f64 = 0.0;
+            let mut integral_at_self = 0.0;
             for m in 0..bays {
                 for a in 0..p {
-                    let from = (m * p + a) * taps;
-                    let to = ((m * p + a) * p + b) * taps;
-                    data[to..to + taps].copy_from_slice(&s.weights[from..from + taps]);
+                    if m == 0 && a < b {
+                        continue;
+                    }
+                    let r = (m * p + a - b) as f64 * h;
+                    let t0 = r / c_s;
+                    // The shear-wave front exp(-i w r/c_s)/(i w Z_s) is the receptance's
+                    // limit beyond the band (within 4-8 % at 40 kHz also across supports,
+                    // whose pads pass most of it): it is removed within the band, stands
+                    // for the receptance above it, and its exact time function is added
+                    // back. This takes the band-limit ringing of the jump out of g.
+                    let spectrum = &spectra[(m * p + a) * bins..(m * p + a + 1) * bins];
+                    for (k, x) in spectrum.iter().enumerate() {
+                        let omega = 2.0 * PI * k as f64 * df;
+                        let half = 0.5 * omega * dt;
+                        let sinc = if half == 0.0 { 1.0 } else { half.sin() / half };
+                        let mut v = *x * (dt * sinc * sinc);
+                        if per_bin[k].is_some() {
+                            let phase = Complex64::new(0.0, -omega * t0).exp();
+                            v -= phase * (dt * sinc * sinc)
+                                / (Complex64::new(ASYMPTOTE_DECAY, omega) * z_s);
+                        }
+                        buffer[k] = v;
+                    }
+                    buffer[bins - 1] = Complex64::new(buffer[bins - 1].re, 0.0);
+                    for k in 1..bins - 1 {
+                        buffer[fft_len - k] = buffer[k].conj();
+                    }
+                    fft.process_with_scratch(&mut buffer, &mut scratch);
+                    let value = |j: usize| {
+                        let t = j as f64 * dt;
+                        buffer[j].re * df + asymptote_weight(t, t0, dt, z_s, period)
+                    };
+                    let base = (m * p + a) * taps;
+                    for j in 0..taps {
+                        let w = value(j);
+                        peak_max = peak_max.max(w.abs());
+                        weights[base + j] = w as f32;
+                    }
+                    // Negative times: the last quarter of the period.
+                    let negative = (fft_len - fft_len / 4..fft_len)
+                        .map(|j| value(j).abs())
+                        .fold(0.0, f64::max);
+                    negative_max = negative_max.max(negative);
+                    if m == 0 && a == 0 && b == 0 {
+                        integral_at_self = (0..fft_len).map(value).sum();
+                    }
+                }
+            }
+            Ok(SourceResult {
+                weights,
+                negative: negative_max,
+                peak: peak_max,
+                integral_at_self,
+            })
+        };
+
+        // Sources in batches of one per thread, each scattered from [b][m][a][j] into the
+        // final [m][a][b][j] layout before the next batch: the build's peak memory is the
+        // grid plus one batch, not the grid twice.
+        let mut data = vec![0.0f32; bays * p * p * taps];
+        let (mut negative, mut peak, mut integral_support) = (0.0f64, 0.0f64, 0.0);
+        let batch = rayon::current_num_threads().max(1);
+        for first in (0..p).step_by(batch) {
+            let results: Vec<SourceResult> = (first..(first + batch).min(p))
+                .into_par_iter()
+                .map(compute_source)
+                .collect::<Result<_, GreenError>>()?;
+            for (i, s) in results.into_iter().enumerate() {
+                let b = first + i;
+                negative = negative.max(s.negative);
+                peak = peak.max(s.peak);
+                if b == 0 {
+                    integral_support = s.integral_at_self;
+                }
+                for m in 0..bays {
+                    for a in 0..p {
+                        let from = (m * p + a) * taps;
+                        let to = ((m * p + a) * p + b) * taps;
+                        data[to..to + taps].copy_from_slice(&s.weights[from..from + taps]);
+                    }
                 }
             }
         }
+        drop(per_bin);
+        let causality_error = negative / peak;
         let static_compliance_support = super::PeriodicTrack::new(*track)
             .receptance(0.0, 0.0, 0.0)?
             .re;
@@ -319,7 +331,7 @@ impl RailGreenGrid {
             data,
             causality_error,
             static_compliance_support,
-            integral_support: sources[0].integral_at_self,
+            integral_support,
         })
     }
 
