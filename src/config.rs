@@ -652,6 +652,37 @@ mod tests {
         assert_eq!(c.track.sleeper.spacing, 0.6);
     }
 
+    /// A user config may give only some `[node]` keys (or none): the rest are the embedded
+    /// defaults; a misspelt key or a bad value is still refused by name.
+    #[test]
+    fn node_section_is_merged_over_the_defaults() {
+        let physics = &DEFAULT_TOML[..DEFAULT_TOML.find("[node]").unwrap()];
+        let c = Config::from_toml_str(physics).unwrap();
+        assert_eq!(c.node, Config::paper_default().node);
+        let c = Config::from_toml_str(&format!(
+            "{physics}[node]\nnamespace = \"/train_3\"\n[node.imu]\nrate = 2000.0\n"
+        ))
+        .unwrap();
+        assert_eq!(c.node.namespace, "/train_3");
+        assert_eq!(c.node.imu.rate, 2000.0);
+        assert_eq!(c.node.imu.frame_id, "axle_box");
+        let err = Config::from_toml_str(&format!("{physics}[node]\nnamespce = \"/x\"\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("namespce"), "{err}");
+        let err = Config::from_toml_str(&format!("{physics}[node]\nnamespace = \"x\"\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("node.namespace"), "{err}");
+        let err = Config::from_toml_str(&format!("{physics}[node.imu]\nrate = 3000.0\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("node.imu.rate") && err.contains("6.66"),
+            "{err}"
+        );
+    }
+
     #[test]
     fn unknown_key_is_refused_with_its_name() {
         let text = DEFAULT_TOML.replace("[contact]", "[contact]\nhertz_konstant = 1.0");

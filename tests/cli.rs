@@ -132,3 +132,61 @@ fn plots_are_written() {
         assert!(std::fs::metadata(&path).unwrap().len() > 1000);
     }
 }
+
+/// `wheelrail node` documents its topics, and refuses bad flags, a bad ROS_DOMAIN_ID and a bag
+/// name in use before it starts anything (no network, no grid), naming the key and the range.
+#[test]
+fn node_checks_its_settings_before_starting() {
+    let (ok, help, _) = wheelrail(&["node", "--help"]);
+    assert!(ok);
+    for word in [
+        "speed_cmd",
+        "defect",
+        "signals",
+        "axle_box/imu",
+        "contact_force",
+        "status",
+        "ROS_DOMAIN_ID",
+        "--rate-factor",
+        "--no-record",
+    ] {
+        assert!(help.contains(word), "node --help lacks {word}");
+    }
+    let (ok, _, err) = wheelrail(&["node", "--imu-rate", "3000", "--no-record"]);
+    assert!(
+        !ok && err.contains("node.imu.rate") && err.contains("6.66"),
+        "{err}"
+    );
+    let (ok, _, err) = wheelrail(&["node", "--rate-factor=-1", "--no-record"]);
+    assert!(
+        !ok && err.contains("node.rate_factor") && err.contains("[0, 1000]"),
+        "{err}"
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_wheelrail"))
+        .args(["node", "--no-record", "--quiet"])
+        .env("ROS_DOMAIN_ID", "999")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("ROS_DOMAIN_ID") && err.contains("[0, 232]"),
+        "{err}"
+    );
+    let dir = std::env::temp_dir().join(format!("wheelrail-bag-in-use-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("taken")).unwrap();
+    std::fs::write(dir.join("taken/keep.txt"), "recorded before").unwrap();
+    let (ok, _, err) = wheelrail(&[
+        "node",
+        "--quiet",
+        "--bag-dir",
+        dir.to_str().unwrap(),
+        "--bag-name",
+        "taken",
+    ]);
+    assert!(!ok && err.contains("already exists"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(dir.join("taken/keep.txt")).unwrap(),
+        "recorded before"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -34,6 +34,13 @@ fn pyenv() -> &'static Path {
     })
 }
 
+/// The scenarios run one at a time: on two cores, a node at 5x real time next to the live
+/// scenario starves its Python peer of CPU (a measurement of the machine, not of the node).
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// A scratch directory for one scenario.
 fn scratch(name: &str) -> PathBuf {
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
@@ -183,6 +190,7 @@ fn dominant_line(force: &[f64], sample_rate: f64) -> f64 {
 /// decoded equals what the node recorded; the bag reads in rosbags and mcap-ros2-support.
 #[test]
 fn rclpy_peer_receives_outputs_and_commands_take_effect() {
+    let _serial = one_at_a_time();
     let dir = scratch("live");
     let config = test_config(&dir, 1.0);
     // The one-shot commands may take up to one Fast DDS heartbeat period (3 s) to arrive.
@@ -191,6 +199,7 @@ fn rclpy_peer_receives_outputs_and_commands_take_effect() {
     in_netns(&format!(
         "{BIN} --config {cfg} node --duration {end} --localhost-only --quiet \
            --bag-dir {d} --bag-name live &\n\
+         python {ROOT}/tools/echo.py /wheel_rail/status --count 2 > {d}/echo.txt &\n\
          python {ROOT}/tests/python/peer.py --out {d}/peer.json --end {end} \
            --command-at {command_at} --invalid-at {invalid_at} --speed 40 --order 8 --amplitude 150e-6\n\
          wait",
@@ -199,6 +208,13 @@ fn rclpy_peer_receives_outputs_and_commands_take_effect() {
     ));
     let peer: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("peer.json")).unwrap()).unwrap();
+    // tools/echo.py, the `ros2 topic echo` stand-in, printed two status messages as YAML.
+    let echo = std::fs::read_to_string(dir.join("echo.txt")).unwrap();
+    assert_eq!(echo.matches("---").count(), 2, "{echo}");
+    assert!(
+        echo.contains("header:\n  stamp:\n    sec: ") && echo.contains("chunk_index: "),
+        "{echo}"
+    );
     let bag = read_bag(&dir.join("live"));
     check_readers(&bag);
     let chunks = check_sequences(&bag);
@@ -376,6 +392,7 @@ fn rclpy_peer_receives_outputs_and_commands_take_effect() {
 /// matches what the file holds.
 #[test]
 fn bag_survives_sigint_sigterm_and_sigkill() {
+    let _serial = one_at_a_time();
     let dir = scratch("signals");
     let config = test_config(&dir, 0.25);
     let run = |signal: &str| {
@@ -413,4 +430,27 @@ fn bag_survives_sigint_sigterm_and_sigkill() {
             assert_eq!(u(&counts["/wheel_rail/speed"]), status);
         }
     }
+}
+
+/// The shipped sample bag (bags/sample_62mps) reads in both readers, finalised, with the
+/// counts bags/README.md gives; the accelerometer reads gravity along z up (REP-145): its mean
+/// over the 3 s is g within the leftover of an unfinished 64.6 Hz period (~0.2 m/s^2).
+#[test]
+fn sample_bag_reads_in_both_readers() {
+    let bag = read_bag(&Path::new(ROOT).join("bags/sample_62mps"));
+    check_readers(&bag);
+    assert_eq!(bag["mcap"]["summary"].as_bool(), Some(true));
+    assert_eq!(check_sequences(&bag), 60);
+    let counts = &bag["metadata"]["counts"];
+    assert_eq!(u(&counts["/wheel_rail/signals"]), 120);
+    assert_eq!(u(&counts["/wheel_rail/axle_box/imu"]), 3000);
+    assert_eq!(u(&counts["/wheel_rail/contact_force"]), 3000);
+    let z: Vec<f64> = bag["rosbags"]["imu"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| f(&m[1]))
+        .collect();
+    let mean = z.iter().sum::<f64>() / z.len() as f64;
+    assert!((mean - 9.80665).abs() < 0.5, "mean {mean} m/s^2");
 }

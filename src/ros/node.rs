@@ -344,7 +344,22 @@ impl Sim<'_> {
 
 async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, NodeError> {
     let node_cfg = &config.node;
-    // Physics first (the grid takes a couple of seconds), then the network.
+    // The bag first (a name in use is refused before anything runs), then the physics (the
+    // grid takes a couple of seconds), then the network.
+    let mut bag = match &options.bag {
+        Some(dir) => Some(BagWriter::create(
+            dir,
+            BagOptions {
+                chunk_size: node_cfg.record.chunk_size,
+                compression_level: node_cfg.record.compression_level,
+                flush_interval: node_cfg.record.flush_interval,
+                split_size: node_cfg.record.split_size,
+                split_duration: node_cfg.record.split_duration,
+                ros_distro: "jazzy".into(),
+            },
+        )?),
+        None => None,
+    };
     let model = Model::from_config(config);
     let excitation =
         excitation_from_config(config, None).map_err(|e| NodeError::Ros(e.to_string()))?;
@@ -381,20 +396,6 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
     let depth = node_cfg.qos_depth;
     let namespace = node_cfg.namespace.clone();
     let full = |relative: &str| format!("{}/{relative}", namespace.trim_end_matches('/'));
-    let mut bag = match &options.bag {
-        Some(dir) => Some(BagWriter::create(
-            dir,
-            BagOptions {
-                chunk_size: node_cfg.record.chunk_size,
-                compression_level: node_cfg.record.compression_level,
-                flush_interval: node_cfg.record.flush_interval,
-                split_size: node_cfg.record.split_size,
-                split_duration: node_cfg.record.split_duration,
-                ros_distro: "jazzy".into(),
-            },
-        )?),
-        None => None,
-    };
     let mut record_topic = |name: &str, type_name: &str, qos: QosProfile| -> Option<TopicId> {
         bag.as_mut().map(|b| {
             let (package, ty) = type_name.split_once('/').expect("package/Type");
@@ -408,21 +409,29 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
             )
         })
     };
-    let out_qos = QosProfile::reliable_volatile(depth);
+    let input_qos = QosProfile::reliable_volatile(depth);
 
+    // A writer keeps at least 250 ms of its messages for retransmission: a reliable writer
+    // with a short history loses what a busy reader NACKs after it was overwritten.
+    let kept = |rate: f64| depth.max((0.25 * rate).ceil() as u32);
     macro_rules! output {
-        ($ty:ty, $relative:expr) => {{
+        ($ty:ty, $relative:expr, $rate:expr) => {{
             let name = full($relative);
+            let writer_depth = kept($rate);
             let topic = node
                 .create_topic(
                     &Name::parse(&name).map_err(ros_err)?,
                     MessageTypeName::new(<$ty>::package(), <$ty>::type_name()),
-                    &qos(depth, false),
+                    &qos(writer_depth, false),
                 )
                 .map_err(ros_err)?;
             Output::<$ty> {
                 publisher: node.create_publisher(&topic, None).map_err(ros_err)?,
-                recorded: record_topic(&name, <$ty>::NAME, out_qos),
+                recorded: record_topic(
+                    &name,
+                    <$ty>::NAME,
+                    QosProfile::reliable_volatile(writer_depth),
+                ),
             }
         }};
     }
@@ -445,16 +454,24 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
             Input::<$ty> {
                 readers: [volatile, latched],
                 // Recorded with the QoS the node's reader asked for (the sender's is unknown).
-                recorded: record_topic(&name, <$ty>::NAME, out_qos),
+                recorded: record_topic(&name, <$ty>::NAME, input_qos),
                 last_seen: HashMap::new(),
             }
         }};
     }
-    let signals = output!(super::msgs::SignalChunk, "signals");
-    let imu = output!(super::msgs::Imu, "axle_box/imu");
-    let contact_force = output!(super::msgs::WrenchStamped, "contact_force");
-    let speed = output!(Float64, "speed");
-    let status = output!(SimulationStatus, "status");
+    let fs = config.numerics.sample_rate;
+    let chunk_rate = 1.0 / node_cfg.chunk;
+    let signals_rate =
+        chunk_rate * (node_cfg.chunk * fs / node_cfg.signal_max_samples as f64).ceil();
+    let signals = output!(super::msgs::SignalChunk, "signals", signals_rate);
+    let imu = output!(super::msgs::Imu, "axle_box/imu", node_cfg.imu.rate);
+    let contact_force = output!(
+        super::msgs::WrenchStamped,
+        "contact_force",
+        node_cfg.imu.rate
+    );
+    let speed = output!(Float64, "speed", chunk_rate);
+    let status = output!(SimulationStatus, "status", chunk_rate);
     let speed_cmd = input!(Float64, "speed_cmd");
     let defect = input!(PolygonalDefect, "defect");
     let rosout_recorded = record_topic(
@@ -484,7 +501,6 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
         accepted: 0,
         refused: 0,
     };
-    let fs = config.numerics.sample_rate;
     let samples = (node_cfg.chunk * fs).round() as usize;
     let static_load = solver.model().static_load;
     let (command_tx, command_rx) = std::sync::mpsc::channel();

@@ -2,7 +2,7 @@
 """A real ROS 2 peer of the wheelrail node (rclpy on Fast DDS, from PyPI wheels).
 
 Subscribes to every output of the node with default-style QoS (reliable, volatile, keep-last
-10; 200 for the 1 kHz topics), follows the node's simulated time through `status`, and at
+10; 1000 for the 1 kHz topics), follows the node's simulated time through `status`, and at
 given simulated times sends commands: a valid speed and defect from a separate one-shot
 process (oneshot.py: publishes before any match, as a script would), then invalid ones from
 its own default volatile publishers. Writes what it received as JSON; the Rust test
@@ -85,9 +85,10 @@ def main():
 
     default = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
-    # The 1 kHz topics get a deeper queue: a Python callback that stalls for more than 10 ms
-    # (another process on the core) would otherwise lose samples from a keep-last-10 queue.
-    deep = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
+    # The 1 kHz topics get a deeper queue (1 s): this loop takes one message per spin_once, and
+    # a Python process starved of CPU for more than 10 ms would otherwise lose samples from a
+    # keep-last-10 queue (keep-last readers drop the oldest unread samples, reliable or not).
+    deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
     node.create_subscription(SignalChunk, f"{ns}/signals", on_signals, deep)
     node.create_subscription(Imu, f"{ns}/axle_box/imu", on_imu, deep)
