@@ -387,17 +387,23 @@ fn rclpy_peer_receives_outputs_and_commands_take_effect() {
     );
 }
 
-/// SIGINT and SIGTERM finalise the bag (summary written, exit status 0); after SIGKILL the bag
-/// still reads in both readers with everything up to the last commit, and metadata.yaml
-/// matches what the file holds.
+/// SIGINT and SIGTERM finalise the bag (summary written, exit status 0), also when it is split
+/// over several files; after SIGKILL the bag still reads in both readers with everything up to
+/// the last commit, and metadata.yaml matches what the file holds.
 #[test]
 fn bag_survives_sigint_sigterm_and_sigkill() {
     let _serial = one_at_a_time();
     let dir = scratch("signals");
     let config = test_config(&dir, 0.25);
+    // The SIGTERM run also splits its bag into files of 3 MB.
     let run = |signal: &str| {
+        let split = if signal == "TERM" {
+            "--split-size 3"
+        } else {
+            ""
+        };
         format!(
-            "{BIN} --config {cfg} node --rate-factor 5 --localhost-only --quiet \
+            "{BIN} --config {cfg} node --rate-factor 5 --localhost-only --quiet {split} \
                --bag-dir {d} --bag-name {signal} & pid=$!\n\
              until [ -f {d}/{signal}/metadata.yaml ]; do sleep 0.1; done\n\
              sleep 2\nkill -{signal} $pid\nset +e; wait $pid; echo \"{signal} $?\"; set -e\n",
@@ -417,6 +423,8 @@ fn bag_survives_sigint_sigterm_and_sigkill() {
         // About 2 s at 5x real time: 200 chunks of 50 ms simulated; at least half of them.
         assert!(chunks > 100, "SIG{signal}: only {chunks} chunks recorded");
         let counts = &bag["metadata"]["counts"];
+        let files = bag["mcap"]["files"].as_array().unwrap().len();
+        assert_eq!(files > 1, signal == "TERM", "SIG{signal}: {files} files");
         let summary = bag["mcap"]["summary"].as_bool();
         if signal == "KILL" {
             // Up to the last commit (0.25 s of log time at most lost).
@@ -453,4 +461,33 @@ fn sample_bag_reads_in_both_readers() {
         .collect();
     let mean = z.iter().sum::<f64>() / z.len() as f64;
     assert!((mean - 9.80665).abs() < 0.5, "mean {mean} m/s^2");
+}
+
+/// The standard interface files vendored in src/ros/interfaces/ (the MCAP schemas are made from
+/// them) are byte-identical to those the ROS 2 wheels install.
+#[test]
+fn vendored_interfaces_match_the_installed_ones() {
+    let vendored = Path::new(ROOT).join("src/ros/interfaces");
+    let installed = pyenv().join("share");
+    let mut checked = 0;
+    for package in std::fs::read_dir(&vendored).unwrap() {
+        let package = package.unwrap().path();
+        for file in std::fs::read_dir(&package).unwrap() {
+            let file = file.unwrap().path();
+            let upstream = installed
+                .join(package.file_name().unwrap())
+                .join("msg")
+                .join(file.file_name().unwrap());
+            assert_eq!(
+                std::fs::read_to_string(&file).unwrap(),
+                std::fs::read_to_string(&upstream)
+                    .unwrap_or_else(|e| panic!("{}: {e}", upstream.display())),
+                "{} differs from {}",
+                file.display(),
+                upstream.display()
+            );
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 9);
 }

@@ -138,15 +138,17 @@ pub fn run(config: &Config, args: &NodeArgs) -> Result<()> {
     };
     if !args.quiet {
         eprintln!(
-            "wheelrail node {}{} on ROS domain {}: {} m/s, chunk {} ms, rate factor {}{}; Ctrl-C stops",
+            "wheelrail node {}/{} on ROS domain {}: {} m/s, chunk {} ms, rate factor {}{}; Ctrl-C stops",
             config.node.namespace.trim_end_matches('/'),
-            if config.node.namespace.ends_with('/') { "" } else { "/" },
+            config.node.name,
             options.domain_id,
             config.run.speed,
             config.node.chunk * 1e3,
             config.node.rate_factor,
-            bag.as_ref()
-                .map_or(", not recording".to_string(), |b| format!(", recording to {}", b.display())),
+            bag.as_ref().map_or(", not recording".to_string(), |b| format!(
+                ", recording to {}",
+                b.display()
+            )),
         );
     }
     let report = run_node(&config, &options)?;

@@ -420,6 +420,38 @@ mod tests {
     }
 
     #[test]
+    fn split_by_duration_starts_a_file_per_interval() {
+        let dir = std::env::temp_dir().join(format!("wheelrail-split-t-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut o = options();
+        o.split_duration = 1.0;
+        let mut bag = BagWriter::create(&dir, o).unwrap();
+        let a = bag.add_topic(
+            topic("/a"),
+            crate::ros::msgs::schema_text("std_msgs/Float64"),
+        );
+        // 3.5 s of log time, a message every 0.1 s: files [0, 1), [1, 2), [2, 3), [3, 3.5].
+        for i in 0..36u64 {
+            bag.write(
+                a,
+                5_000_000_000 + i * 100_000_000,
+                0,
+                &[0, 1, 0, 0, i as u8],
+            )
+            .unwrap();
+        }
+        let meta = bag.finish().unwrap();
+        let counts: Vec<u64> = meta.files.iter().map(|f| f.message_count).collect();
+        assert_eq!(counts, [10, 10, 10, 6]);
+        let yaml = std::fs::read_to_string(dir.join("metadata.yaml")).unwrap();
+        assert!(
+            yaml.contains("message_count: 36") && yaml.contains("_3.mcap"),
+            "{yaml}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn refuses_a_non_empty_directory() {
         let dir = std::env::temp_dir().join(format!("wheelrail-exists-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();

@@ -15,7 +15,7 @@
 //! | `status`        | wheel_rail_msgs/msg/SimulationStatus | out    | 1 per chunk     |
 //!
 //! QoS: every publisher reliable, volatile, keep-last `node.qos_depth` (what a default rclpy
-//! subscriber asks for). Each input topic has two reliable readers, one volatile (matches any
+//! subscriber asks for; writers of the 1 kHz topics keep 250 ms for retransmission). Each input topic has two reliable readers, one volatile (matches any
 //! default publisher) and one transient-local (also gets the kept sample of a latched
 //! publisher that spoke before the node matched it); duplicates are dropped by writer and
 //! sequence number.
@@ -184,6 +184,20 @@ fn qos(depth: u32, transient_local: bool) -> Qos {
         })
 }
 
+/// The DDS topic of a ROS topic name (absolute) for message type `M`.
+fn create_topic<M: Interface>(
+    node: &Node,
+    name: &str,
+    depth: u32,
+) -> Result<rustdds::Topic, NodeError> {
+    node.create_topic(
+        &Name::parse(name).map_err(ros_err)?,
+        MessageTypeName::new(M::package(), M::type_name()),
+        &qos(depth, false),
+    )
+    .map_err(ros_err)
+}
+
 /// A published topic, optionally recorded.
 struct Output<M: Interface> {
     publisher: Publisher<M>,
@@ -239,6 +253,37 @@ struct Sim<'a> {
     refused: u64,
 }
 
+/// Writes to the bag; on a write error (disk full, ...) says so once and stops recording: the
+/// bag is finished up to its last commit and the simulation and publishing go on.
+fn record(
+    bag: &mut Option<BagWriter>,
+    topic: Option<TopicId>,
+    log_time: u64,
+    publish_time: u64,
+    payload: &[u8],
+) {
+    let (Some(writer), Some(topic)) = (bag.as_mut(), topic) else {
+        return;
+    };
+    if let Err(e) = writer.write(topic, log_time, publish_time, payload) {
+        eprintln!(
+            "{}error: recording to {} failed ({e}); recording stops, the simulation goes on",
+            clear_line(),
+            writer.directory().display()
+        );
+        *bag = None;
+    }
+}
+
+/// Clears the live status line on a terminal before a message.
+fn clear_line() -> &'static str {
+    if std::io::stderr().is_terminal() {
+        "\r\x1b[2K"
+    } else {
+        ""
+    }
+}
+
 impl Sim<'_> {
     fn emit<M: Interface + Clone + 'static>(
         bag: &mut Option<BagWriter>,
@@ -246,24 +291,23 @@ impl Sim<'_> {
         message: M,
         published: &mut u64,
         errors: &mut u64,
-    ) -> Result<(), NodeError> {
-        if let (Some(bag), Some(topic)) = (bag.as_mut(), output.recorded) {
+    ) {
+        if output.recorded.is_some() {
             let t = now_ns();
-            bag.write(topic, t, t, &to_cdr(&message))?;
+            record(bag, output.recorded, t, t, &to_cdr(&message));
         }
         match output.publisher.publish(message) {
             Ok(()) => *published += 1,
             Err(_) => *errors += 1,
         }
-        Ok(())
     }
 
     /// A warning on stderr, on /rosout and in the bag.
-    fn warn(&mut self, text: &str) -> Result<(), NodeError> {
-        eprintln!("\r\x1b[2Kwarning: {text}");
+    fn warn(&mut self, text: &str) {
+        eprintln!("{}warning: {text}", clear_line());
         let handle = self.node.logging_handle();
         ros2_client::rosout!(handle, ros2_client::ros2::LogLevel::Warn, "{}", text);
-        if let (Some(bag), Some(topic)) = (self.bag.as_mut(), self.rosout_recorded) {
+        if let Some(topic) = self.rosout_recorded {
             let t = now_ns();
             let log = Log {
                 stamp: Time::from_nanos(t),
@@ -274,18 +318,17 @@ impl Sim<'_> {
                 function: "wheel_rail_sim".into(),
                 line: line!(),
             };
-            bag.write(topic, t, t, &to_cdr(&log))?;
+            record(&mut self.bag, Some(topic), t, t, &to_cdr(&log));
         }
-        Ok(())
     }
 
     /// Applies the commands received since the last chunk.
-    fn apply_inputs(&mut self, solver: &std::sync::mpsc::Sender<Command>) -> Result<(), NodeError> {
+    fn apply_inputs(&mut self, solver: &std::sync::mpsc::Sender<Command>) {
         let limits = self.config.node.limits.clone();
         for sample in self.speed_cmd.take_all() {
             let outcome = match sample {
                 Ok((msg, info)) => {
-                    self.record_input(self.speed_cmd.recorded, &msg, &info)?;
+                    self.record_input(self.speed_cmd.recorded, &msg, &info);
                     check_speed(msg.data, &limits)
                         .map_err(|e| e.to_string())
                         .map(|v| {
@@ -294,12 +337,12 @@ impl Sim<'_> {
                 }
                 Err(e) => Err(format!("speed_cmd: cannot decode a message: {e}")),
             };
-            self.count(outcome, "speed_cmd")?;
+            self.count(outcome, "speed_cmd");
         }
         for sample in self.defect.take_all() {
             let outcome = match sample {
                 Ok((msg, info)) => {
-                    self.record_input(self.defect.recorded, &msg, &info)?;
+                    self.record_input(self.defect.recorded, &msg, &info);
                     check_defect(&msg, &limits)
                         .map_err(|e| e.to_string())
                         .map(|d| {
@@ -308,9 +351,8 @@ impl Sim<'_> {
                 }
                 Err(e) => Err(format!("defect: cannot decode a message: {e}")),
             };
-            self.count(outcome, "defect")?;
+            self.count(outcome, "defect");
         }
-        Ok(())
     }
 
     fn record_input<M: serde::Serialize>(
@@ -318,27 +360,25 @@ impl Sim<'_> {
         topic: Option<TopicId>,
         msg: &M,
         info: &MessageInfo,
-    ) -> Result<(), NodeError> {
-        if let (Some(bag), Some(topic)) = (self.bag.as_mut(), topic) {
+    ) {
+        if topic.is_some() {
             let t = now_ns();
             let published = info
                 .source_timestamp()
                 .map(|s| s.to_nanos().max(0) as u64)
                 .unwrap_or(t);
-            bag.write(topic, t, published, &to_cdr(msg))?;
+            record(&mut self.bag, topic, t, published, &to_cdr(msg));
         }
-        Ok(())
     }
 
-    fn count(&mut self, outcome: Result<(), String>, topic: &str) -> Result<(), NodeError> {
+    fn count(&mut self, outcome: Result<(), String>, topic: &str) {
         match outcome {
             Ok(()) => self.accepted += 1,
             Err(e) => {
                 self.refused += 1;
-                self.warn(&format!("refused {topic}: {e}; the last valid value stays"))?;
+                self.warn(&format!("refused {topic}: {e}; the last valid value stays"));
             }
         }
-        Ok(())
     }
 }
 
@@ -418,13 +458,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
         ($ty:ty, $relative:expr, $rate:expr) => {{
             let name = full($relative);
             let writer_depth = kept($rate);
-            let topic = node
-                .create_topic(
-                    &Name::parse(&name).map_err(ros_err)?,
-                    MessageTypeName::new(<$ty>::package(), <$ty>::type_name()),
-                    &qos(writer_depth, false),
-                )
-                .map_err(ros_err)?;
+            let topic = create_topic::<$ty>(&node, &name, writer_depth)?;
             Output::<$ty> {
                 publisher: node.create_publisher(&topic, None).map_err(ros_err)?,
                 recorded: record_topic(
@@ -438,13 +472,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
     macro_rules! input {
         ($ty:ty, $relative:expr) => {{
             let name = full($relative);
-            let topic = node
-                .create_topic(
-                    &Name::parse(&name).map_err(ros_err)?,
-                    MessageTypeName::new(<$ty>::package(), <$ty>::type_name()),
-                    &qos(depth, false),
-                )
-                .map_err(ros_err)?;
+            let topic = create_topic::<$ty>(&node, &name, depth)?;
             let volatile = node
                 .create_subscription::<$ty>(&topic, Some(qos(depth, false)))
                 .map_err(ros_err)?;
@@ -623,12 +651,12 @@ enum Pending {
 }
 
 impl Sim<'_> {
-    fn publish(&mut self, message: Pending) -> Result<(), NodeError> {
+    fn publish(&mut self, message: Pending) {
         let (p, e) = (&mut self.published, &mut self.publish_errors);
         match message {
             Pending::Signals(m) => Self::emit(&mut self.bag, &self.signals, m, p, e),
             Pending::Imu(imu, wrench) => {
-                Self::emit(&mut self.bag, &self.imu, imu, p, e)?;
+                Self::emit(&mut self.bag, &self.imu, imu, p, e);
                 Self::emit(&mut self.bag, &self.contact_force, wrench, p, e)
             }
             Pending::Speed(m) => Self::emit(&mut self.bag, &self.speed, m, p, e),
@@ -698,7 +726,7 @@ async fn chunk_loop(
     let mut queue: Vec<(u64, Pending)> = Vec::new();
     let mut k: u64 = 0;
     while max_chunks.is_none_or(|m| k < m) && !stop.load(Ordering::SeqCst) {
-        sim.apply_inputs(&commands)?;
+        sim.apply_inputs(&commands);
         let Some(next) = solved.recv().await else {
             break;
         };
@@ -709,10 +737,7 @@ async fn chunk_loop(
             rejected,
         } = next?;
         for reason in rejected {
-            sim.warn(&format!("the engine refused a command: {reason}"))?;
-        }
-        if chunk.len() != samples {
-            break;
+            sim.warn(&format!("the engine refused a command: {reason}"));
         }
         if paced && Instant::now() > start_wall + Duration::from_secs_f64((k + 1) as f64 * budget) {
             report.overruns += 1;
@@ -776,21 +801,21 @@ async fn chunk_loop(
                 if stop.load(Ordering::SeqCst) {
                     // Keep what was solved: publish the rest at once.
                     let t = Instant::now();
-                    sim.publish(first)?;
+                    sim.publish(first);
                     for (_, m) in pending.by_ref() {
-                        sim.publish(m)?;
+                        sim.publish(m);
                     }
                     report.output_time += t.elapsed().as_secs_f64();
                     break;
                 }
             }
             let t = Instant::now();
-            sim.publish(first)?;
+            sim.publish(first);
             let horizon = due(ready) + Duration::from_secs_f64(tick);
             while let Some((_, m)) =
                 pending.next_if(|(r, _)| !paced || due(*r) <= horizon.max(Instant::now()))
             {
-                sim.publish(m)?;
+                sim.publish(m);
             }
             report.output_time += t.elapsed().as_secs_f64();
         }
