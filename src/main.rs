@@ -38,6 +38,8 @@ enum Command {
     Sweep(cli::sweep::SweepArgs),
     /// The paper's section-4 cases, our figures beside the paper's, and its five figures.
     Paper(cli::paper::PaperArgs),
+    /// What a recorded bag holds (every message decoded), and a figure of it.
+    Bag(cli::bag::BagArgs),
     /// Timings: Green's function grid, Green's matrix per speed, solvers, sweep.
     Bench(cli::bench::BenchArgs),
 }
@@ -53,6 +55,7 @@ fn main() {
         Some(Command::Sweep(a)) => cli::sweep::run(&config, &a),
         Some(Command::Paper(a)) => cli::paper::run(&config, &a),
         Some(Command::Bench(a)) => cli::bench::run(&config, &a),
+        Some(Command::Bag(a)) => cli::bag::run(&a),
     });
     if let Err(e) = result {
         eprintln!("error: {e:#}");

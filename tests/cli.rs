@@ -190,3 +190,33 @@ fn node_checks_its_settings_before_starting() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `wheelrail bag` reads the shipped sample bag: every message decodes with the node's own
+/// types, the counts are those bags/README.md gives, and the figure is written.
+#[test]
+fn bag_command_reads_the_sample_bag() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/bags/sample_62mps");
+    let v = json(&["bag", dir, "--json"]);
+    let topics = &v["topics"];
+    for (topic, n) in [
+        ("/wheel_rail/signals", 120),
+        ("/wheel_rail/axle_box/imu", 3000),
+        ("/wheel_rail/contact_force", 3000),
+        ("/wheel_rail/speed", 60),
+        ("/wheel_rail/status", 60),
+    ] {
+        assert_eq!(topics[topic]["messages"], n, "{topic}");
+        assert_eq!(topics[topic]["decode_errors"], 0, "{topic}");
+    }
+    assert_eq!(
+        topics["/wheel_rail/signals"]["type_name"],
+        "wheel_rail_msgs/msg/SignalChunk"
+    );
+    let png = std::env::temp_dir().join(format!("wheelrail-bag-{}.png", std::process::id()));
+    let (ok, _, err) = wheelrail(&["bag", dir, "--plot", png.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(std::fs::metadata(&png).unwrap().len() > 10_000);
+    std::fs::remove_file(&png).unwrap();
+    let (ok, _, err) = wheelrail(&["bag", "/nonexistent/bag"]);
+    assert!(!ok && err.contains("/nonexistent/bag"), "{err}");
+}

@@ -491,3 +491,37 @@ fn vendored_interfaces_match_the_installed_ones() {
     }
     assert_eq!(checked, 9);
 }
+
+/// A disk that fills up while recording: the node says so, stops recording and runs on to its
+/// end; the bag keeps everything up to its last commit and reads in both readers.
+#[test]
+fn full_disk_stops_the_recording_not_the_node() {
+    let _serial = one_at_a_time();
+    let dir = scratch("full_disk");
+    let config = test_config(&dir, 0.25);
+    // A 3 MB file system of its own (a private mount namespace), copied out afterwards.
+    let out = in_netns(&format!(
+        "mkdir -p {d}/small\nunshare --mount bash -c '\
+           mount -t tmpfs -o size=3m tmpfs {d}/small && \
+           {BIN} --config {cfg} node --duration 8 --rate-factor 2 --localhost-only --quiet \
+             --bag-dir {d}/small --bag-name full 2> {d}/stderr.txt; echo \"exit $?\"; \
+           cp -r {d}/small/full {d}/copy'",
+        cfg = config.display(),
+        d = dir.display()
+    ));
+    let stderr = std::fs::read_to_string(dir.join("stderr.txt")).unwrap();
+    assert!(out.contains("exit 0"), "{out}\n{stderr}");
+    assert!(
+        stderr.contains("recording stops, the simulation goes on"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("stopped after 8.00 s simulated"),
+        "{stderr}"
+    );
+    let bag = read_bag(&dir.join("copy"));
+    check_readers(&bag);
+    let chunks = check_sequences(&bag);
+    // 3 MB hold about 3.5 s of the 8 s.
+    assert!((20..160).contains(&chunks), "{chunks} chunks recorded");
+}

@@ -1,6 +1,7 @@
 //! Subcommands of the `wheelrail` binary. The physics lives in the library; these modules read
 //! files, parse flags, print and plot.
 
+pub mod bag;
 pub mod bench;
 pub mod modes;
 pub mod node;

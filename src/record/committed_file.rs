@@ -32,6 +32,8 @@ struct Inner {
     /// Bytes of the file that belong to the MCAP stream (the provisional end excluded).
     committed: u64,
     pending: Vec<u8>,
+    /// A commit failed: the file holds the last good commit and takes no more.
+    failed: bool,
 }
 
 /// The shared file: one handle is the MCAP writer's output, another commits.
@@ -45,6 +47,7 @@ impl CommittedFile {
             file,
             committed: 0,
             pending: Vec::new(),
+            failed: false,
         }))))
     }
 
@@ -55,17 +58,36 @@ impl CommittedFile {
     /// Writes what is pending and, unless `last`, a provisional end. Returns the file size.
     pub fn commit(&self, last: bool) -> io::Result<u64> {
         let mut inner = self.inner();
+        if inner.failed {
+            return Err(io::Error::other(
+                "an earlier commit failed: the file is closed",
+            ));
+        }
         let mut block = std::mem::take(&mut inner.pending);
         let stream_len = inner.committed + block.len() as u64;
         if !last {
             block.extend(provisional_end());
         }
         let at = inner.committed;
-        inner.file.seek(SeekFrom::Start(at))?;
+        let file = &mut inner.file;
         // One write of the whole block: the old provisional end is replaced in a single step.
-        inner.file.write_all(&block)?;
-        inner.file.set_len(at + block.len() as u64)?;
-        inner.file.flush()?;
+        let written = file
+            .seek(SeekFrom::Start(at))
+            .and_then(|_| file.write_all(&block))
+            .and_then(|()| file.set_len(at + block.len() as u64))
+            .and_then(|()| file.flush());
+        if let Err(e) = written {
+            // Disk full or similar: cut the partial block off and write the end of the last
+            // commit back where it was (those bytes are allocated already, so this needs no new
+            // space); later commits are refused, so the file stays as the last commit left it.
+            let end = provisional_end();
+            let _ = file.set_len(at + end.len() as u64);
+            let _ = file
+                .seek(SeekFrom::Start(at))
+                .and_then(|_| file.write_all(&end));
+            inner.failed = true;
+            return Err(e);
+        }
         inner.committed = stream_len;
         Ok(at + block.len() as u64)
     }

@@ -9,6 +9,7 @@
 
 pub mod committed_file;
 mod metadata;
+pub mod read;
 
 use committed_file::CommittedFile;
 pub use metadata::{BagMetadata, FileInfo, QosProfile, TopicInfo};
@@ -292,8 +293,13 @@ impl BagWriter {
             path: path.display().to_string(),
             source,
         };
-        std::fs::write(&tmp, self.metadata().to_yaml()).map_err(io)?;
-        std::fs::rename(&tmp, &path).map_err(io)
+        // Written aside and renamed: a failed write leaves the previous metadata.yaml.
+        std::fs::write(&tmp, self.metadata().to_yaml())
+            .and_then(|()| std::fs::rename(&tmp, &path))
+            .map_err(|e| {
+                let _ = std::fs::remove_file(&tmp);
+                io(e)
+            })
     }
 }
 
