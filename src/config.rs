@@ -288,6 +288,7 @@ pub struct RecordConfig {
     pub split_size: u64,
     pub split_duration: f64,
     pub compression_level: u32,
+    pub compression_threads: u32,
 }
 
 impl NodeConfig {
@@ -361,6 +362,12 @@ impl NodeConfig {
         check_range("node.record.chunk_size", r.chunk_size as f64, 1024.0, 1e9)?;
         check_range("node.record.flush_interval", r.flush_interval, 0.01, 3600.0)?;
         check_range("node.record.split_duration", r.split_duration, 0.0, 1e7)?;
+        check_range(
+            "node.record.compression_threads",
+            r.compression_threads as f64,
+            0.0,
+            64.0,
+        )?;
         check_range(
             "node.record.compression_level",
             r.compression_level as f64,

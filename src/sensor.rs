@@ -21,6 +21,7 @@ pub const ANTI_ALIAS_ATTENUATION_DB: f64 = 80.0;
 /// index `k * factor` (the group delay is accounted for by [`Decimator::delay`]).
 #[derive(Debug, Clone)]
 pub struct Decimator {
+    /// The impulse response, time-reversed (so that output = dot(window, taps)).
     taps: Vec<f64>,
     factor: usize,
     /// The last taps.len() inputs, twice, so that a contiguous window always exists.
@@ -35,11 +36,12 @@ impl Decimator {
     /// The filter starts from a signal that has been `initial` forever (no start transient).
     pub fn new(factor: usize, pass: f64, initial: f64) -> Self {
         assert!(factor >= 1 && pass > 0.0 && pass < 0.5);
-        let taps = if factor == 1 {
+        let mut taps = if factor == 1 {
             vec![1.0]
         } else {
             kaiser_lowpass(pass / factor as f64, 0.5 / factor as f64)
         };
+        taps.reverse();
         let n = taps.len();
         Self {
             taps,
@@ -69,12 +71,7 @@ impl Decimator {
             if self.countdown == 0 {
                 // ring[head .. head + n] holds the last n inputs, oldest first.
                 let window = &self.ring[self.head..self.head + n];
-                let y = window
-                    .iter()
-                    .zip(self.taps.iter().rev())
-                    .map(|(a, b)| a * b)
-                    .sum();
-                output.push(y);
+                output.push(crate::track::green::dot(window, &self.taps));
                 self.countdown = self.factor;
             }
             self.countdown -= 1;

@@ -70,11 +70,11 @@ impl CommittedFile {
         }
         let at = inner.committed;
         let file = &mut inner.file;
-        // One write of the whole block: the old provisional end is replaced in a single step.
+        // One write of the whole block: the old provisional end is replaced in a single step
+        // (the block is always longer than the end it overwrites, so the file only grows).
         let written = file
             .seek(SeekFrom::Start(at))
             .and_then(|_| file.write_all(&block))
-            .and_then(|()| file.set_len(at + block.len() as u64))
             .and_then(|()| file.flush());
         if let Err(e) = written {
             // Disk full or similar: cut the partial block off and write the end of the last

@@ -37,6 +37,8 @@ pub struct BagOptions {
     pub chunk_size: u64,
     /// zstd level.
     pub compression_level: u32,
+    /// zstd worker threads (0: compress in the writing thread).
+    pub compression_threads: u32,
     /// Commit at least this often [s of log time].
     pub flush_interval: f64,
     /// Start a new file when the current one reaches this size [bytes] (0 = never).
@@ -151,6 +153,14 @@ impl BagWriter {
             payload,
         )?;
         t.sequence = t.sequence.wrapping_add(1);
+        // The MCAP writer hands over whole chunks only, and closes a full chunk before it
+        // writes the next message: something pending now is a closed chunk holding everything
+        // before this message. Committing it at once keeps the memory to one chunk.
+        if file.file.pending() > 0 {
+            self.commit_handed_over()?;
+        }
+        let t = &mut self.topics[topic.0];
+        let file = self.current.as_mut().expect("opened above");
         t.pending += 1;
         file.pending_messages += 1;
         file.pending_end = file.pending_end.max(log_time);
@@ -165,6 +175,14 @@ impl BagWriter {
     pub fn commit(&mut self) -> Result<(), RecordError> {
         if let Some(file) = &mut self.current {
             file.writer.flush()?;
+        }
+        self.commit_handed_over()
+    }
+
+    /// Commits what the MCAP writer has handed over (whole records) and counts the messages
+    /// written so far as committed.
+    fn commit_handed_over(&mut self) -> Result<(), RecordError> {
+        if let Some(file) = &mut self.current {
             file.file.commit(false).map_err(|source| RecordError::Io {
                 path: self.directory.display().to_string(),
                 source,
@@ -232,6 +250,7 @@ impl BagWriter {
             .library(concat!("wheelrail ", env!("CARGO_PKG_VERSION")))
             .compression(Some(mcap::Compression::Zstd))
             .compression_level(self.options.compression_level)
+            .compression_threads(self.options.compression_threads)
             .chunk_size(Some(self.options.chunk_size))
             .disable_seeking(true)
             .create(file.clone())?;
@@ -321,6 +340,7 @@ mod tests {
         BagOptions {
             chunk_size: 1 << 20,
             compression_level: 3,
+            compression_threads: 0,
             flush_interval: 1.0,
             split_size: 0,
             split_duration: 0.0,
@@ -400,18 +420,11 @@ mod tests {
             topic("/a"),
             crate::ros::msgs::schema_text("std_msgs/Float64"),
         );
-        // Incompressible payloads (a linear congruential sequence), so that the files grow.
+        // Incompressible payloads, so that the files grow.
         let mut state = 12345u64;
         for i in 0..100u64 {
-            let payload: Vec<u8> = (0..1000)
-                .map(|_| {
-                    state = state
-                        .wrapping_mul(6364136223846793005)
-                        .wrapping_add(1442695040888963407);
-                    (state >> 56) as u8
-                })
-                .collect();
-            bag.write(a, 1_000_000_000 + i * 1000, 0, &payload).unwrap();
+            bag.write(a, 1_000_000_000 + i * 1000, 0, &noise(&mut state, 1000))
+                .unwrap();
         }
         let meta = bag.finish().unwrap();
         assert!(meta.files.len() >= 3, "{} files", meta.files.len());
@@ -422,6 +435,56 @@ mod tests {
             .sum();
         assert_eq!(total, 100);
         assert_eq!(meta.files.iter().map(|f| f.message_count).sum::<u64>(), 100);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Incompressible payloads (a linear congruential sequence).
+    fn noise(state: &mut u64, n: usize) -> Vec<u8> {
+        (0..n)
+            .map(|_| {
+                *state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (*state >> 56) as u8
+            })
+            .collect()
+    }
+
+    #[test]
+    fn each_closed_chunk_is_committed_at_once() {
+        // With no flush interval in sight, a full chunk alone makes a commit: the pending
+        // memory stays one chunk, and the file already holds the chunk's messages.
+        let dir = std::env::temp_dir().join(format!("wheelrail-chunks-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut o = options();
+        o.chunk_size = 4_000;
+        o.flush_interval = 1e6;
+        let mut bag = BagWriter::create(&dir, o).unwrap();
+        let a = bag.add_topic(
+            topic("/a"),
+            crate::ros::msgs::schema_text("std_msgs/Float64"),
+        );
+        let mut state = 1;
+        for i in 0..20u64 {
+            bag.write(a, 1_000_000_000 + i, 0, &noise(&mut state, 1000))
+                .unwrap();
+        }
+        let file = dir.join(format!(
+            "{}_0.mcap",
+            dir.file_name().unwrap().to_string_lossy()
+        ));
+        let committed = read_all(&file).len();
+        // 1000-byte messages in 4000-byte chunks: a chunk closes every 5 messages.
+        assert!(
+            (15..20).contains(&committed),
+            "{committed} messages committed"
+        );
+        let meta = std::fs::read_to_string(dir.join("metadata.yaml")).unwrap();
+        assert!(
+            meta.contains(&format!("message_count: {committed}")),
+            "{meta}"
+        );
+        assert_eq!(bag.finish().unwrap().message_count(), 20);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -154,8 +154,8 @@ pub fn run(config: &Config, options: &RunOptions) -> Result<RunReport, NodeError
 
 /// glibc raises its mmap threshold each time a large block is freed, after which chunk-sized
 /// buffers (signals, MCAP chunks, DDS samples) come from the heap arenas of three threads and
-/// stay resident: measured +60 MB over an as-fast-as-possible run. A fixed 128 KiB threshold
-/// keeps large blocks in mmap, returned to the system when freed.
+/// stay resident: measured 168 MB peak instead of 146 MB over 300 s as fast as possible. A
+/// fixed 128 KiB threshold keeps large blocks in mmap, returned to the system when freed.
 fn keep_freed_memory_returnable() {
     #[cfg(target_env = "gnu")]
     // SAFETY: mallopt only changes allocator tuning parameters.
@@ -392,6 +392,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
             BagOptions {
                 chunk_size: node_cfg.record.chunk_size,
                 compression_level: node_cfg.record.compression_level,
+                compression_threads: node_cfg.record.compression_threads,
                 flush_interval: node_cfg.record.flush_interval,
                 split_size: node_cfg.record.split_size,
                 split_duration: node_cfg.record.split_duration,

@@ -458,7 +458,7 @@ impl GreensMatrix {
 
 /// Dot product with eight independent accumulators, so that the compiler vectorises it
 /// (a single running sum is a serial dependency chain).
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     const LANES: usize = 8;
     let mut acc = [0.0; LANES];
     let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
