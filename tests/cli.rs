@@ -162,6 +162,8 @@ fn node_checks_its_settings_before_starting() {
         !ok && err.contains("node.rate_factor") && err.contains("[0, 1000]"),
         "{err}"
     );
+    let (ok, _, err) = wheelrail(&["node", "--profile", "/nonexistent/wheel.csv", "--no-record"]);
+    assert!(!ok && err.contains("/nonexistent/wheel.csv"), "{err}");
     let out = Command::new(env!("CARGO_BIN_EXE_wheelrail"))
         .args(["node", "--no-record", "--quiet"])
         .env("ROS_DOMAIN_ID", "999")

@@ -51,6 +51,7 @@ fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
                 domain_id: 0,
                 bag: Some(bag),
                 status_line: false,
+                profile: None,
             },
         )?;
         let bag_bytes: u64 = std::fs::read_dir(scratch.join(name))?

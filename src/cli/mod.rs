@@ -22,6 +22,20 @@ pub fn load_config(path: Option<&Path>) -> Result<Config> {
     }
 }
 
+/// The measured wheel profile of `--profile FILE` or, without the flag, of the config's
+/// `excitation.profile_csv` (none if neither is given).
+pub fn load_profile(config: &Config, flag: Option<&Path>) -> Result<Option<Vec<(f64, f64)>>> {
+    let path = flag
+        .map(Path::to_path_buf)
+        .or_else(|| config.excitation.profile_csv.as_ref().map(Into::into));
+    path.map(|p| {
+        let text = std::fs::read_to_string(&p)
+            .with_context(|| format!("reading profile {}", p.display()))?;
+        Ok(wheelrail::excitation::Excitation::parse_profile_csv(&text)?)
+    })
+    .transpose()
+}
+
 /// Writes JSON to stdout, pretty-printed.
 pub fn print_json<T: serde::Serialize>(value: &T) -> Result<()> {
     println!(

@@ -43,6 +43,10 @@ pub struct NodeArgs {
     /// Output rate of axle_box/imu and contact_force [Hz] [node.imu.rate].
     #[arg(long, value_name = "HZ")]
     pub imu_rate: Option<f64>,
+    /// Start from a measured wheel profile: CSV of angle [rad], radius deviation [m]
+    /// [excitation.profile_csv]; later: the defect topic.
+    #[arg(long, value_name = "CSV")]
+    pub profile: Option<PathBuf>,
     /// Apply the accelerometer's sensor model [node.imu.sensor.enabled].
     #[arg(long)]
     pub sensor_model: bool,
@@ -135,6 +139,7 @@ pub fn run(config: &Config, args: &NodeArgs) -> Result<()> {
         domain_id: domain_id_from_env()?,
         bag: bag.clone(),
         status_line: !args.quiet,
+        profile: super::load_profile(&config, args.profile.as_deref())?,
     };
     if !args.quiet {
         eprintln!(

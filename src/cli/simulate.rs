@@ -106,18 +106,7 @@ impl CaseArgs {
             1.0,
             config.numerics.sample_rate / 2.0,
         )?;
-        let profile_path = self
-            .profile
-            .clone()
-            .or_else(|| config.excitation.profile_csv.as_ref().map(PathBuf::from));
-        let profile = match &profile_path {
-            Some(p) => {
-                let text = std::fs::read_to_string(p)
-                    .with_context(|| format!("reading profile {}", p.display()))?;
-                Some(Excitation::parse_profile_csv(&text)?)
-            }
-            None => None,
-        };
+        let profile = super::load_profile(&config, self.profile.as_deref())?;
         let mut excitation = excitation_from_config(&config, profile.as_deref())?;
         if self.order.is_some() || self.amplitude.is_some() || self.phase.is_some() {
             let base = config.excitation.harmonics.first();

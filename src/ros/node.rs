@@ -15,10 +15,13 @@
 //! | `status`        | wheel_rail_msgs/msg/SimulationStatus | out    | 1 per chunk     |
 //!
 //! QoS: every publisher reliable, volatile, keep-last `node.qos_depth` (what a default rclpy
-//! subscriber asks for; writers of the 1 kHz topics keep 250 ms for retransmission). Each input topic has two reliable readers, one volatile (matches any
-//! default publisher) and one transient-local (also gets the kept sample of a latched
-//! publisher that spoke before the node matched it); duplicates are dropped by writer and
-//! sequence number.
+//! subscriber asks for; the writers of the 1 kHz topics keep 250 ms for retransmission). Each
+//! input topic has two reliable readers, one volatile (matches any default publisher) and one
+//! transient-local (also gets the kept sample of a latched publisher that spoke before the
+//! node matched it); duplicates are dropped by writer and sequence number.
+//!
+//! Threads: the solver runs in its own thread, a chunk ahead ([`spawn_solver`]); the chunk loop
+//! (validation of inputs, messages, publishing, recording) runs on the async runtime.
 
 use super::commands::{check_defect, check_speed, Defect};
 use super::msgs::{
@@ -55,6 +58,8 @@ pub enum NodeError {
     Green(#[from] crate::track::green::GreenError),
     #[error(transparent)]
     Config(#[from] crate::config::ConfigError),
+    #[error(transparent)]
+    Excitation(#[from] crate::excitation::ExcitationError),
     #[error("{0}")]
     Io(#[from] std::io::Error),
 }
@@ -72,6 +77,9 @@ pub struct RunOptions {
     pub bag: Option<PathBuf>,
     /// Live one-line status on the terminal.
     pub status_line: bool,
+    /// A measured wheel profile (angle [rad], radius deviation [m]) to start from instead of the
+    /// config's harmonics.
+    pub profile: Option<Vec<(f64, f64)>>,
 }
 
 /// What a run did.
@@ -402,8 +410,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
         None => None,
     };
     let model = Model::from_config(config);
-    let excitation =
-        excitation_from_config(config, None).map_err(|e| NodeError::Ros(e.to_string()))?;
+    let excitation = excitation_from_config(config, options.profile.as_deref())?;
     let started = Instant::now();
     let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics)?);
     if options.status_line {
