@@ -234,7 +234,11 @@ impl<M: 'static + serde::de::DeserializeOwned> Input<M> {
                         }
                     }
                     Ok(None) => break,
-                    Err(e) => out.push(Err(e.to_string())),
+                    Err(e) => {
+                        // The rest waits for the next chunk (no spinning on a reader that fails).
+                        out.push(Err(e.to_string()));
+                        break;
+                    }
                 }
             }
         }
@@ -243,9 +247,10 @@ impl<M: 'static + serde::de::DeserializeOwned> Input<M> {
 }
 
 /// Everything the running node owns.
+/// Fields drop in declaration order: the publishers and subscriptions before the node, as
+/// RustDDS wants for a clean shutdown.
 struct Sim<'a> {
     config: &'a Config,
-    node: Node,
     bag: Option<BagWriter>,
     signals: Output<super::msgs::SignalChunk>,
     imu: Output<super::msgs::Imu>,
@@ -255,6 +260,7 @@ struct Sim<'a> {
     rosout_recorded: Option<TopicId>,
     speed_cmd: Input<Float64>,
     defect: Input<PolygonalDefect>,
+    node: Node,
     published: u64,
     publish_errors: u64,
     accepted: u64,
@@ -552,27 +558,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
         b.finish().map(|m| (dir, m))
     });
     sim.node.stop_spinner();
-    let Sim {
-        node,
-        signals,
-        imu,
-        contact_force,
-        speed,
-        status,
-        speed_cmd,
-        defect,
-        ..
-    } = sim;
-    drop((
-        signals,
-        imu,
-        contact_force,
-        speed,
-        status,
-        speed_cmd,
-        defect,
-    ));
-    drop(node);
+    drop(sim);
     let _ = tokio::time::timeout(Duration::from_secs(2), spin_task).await;
     drop(context);
     let mut report = report?;
@@ -800,28 +786,21 @@ async fn chunk_loop(
 
         // Publish as the simulated time of each message comes.
         let mut pending = std::mem::take(&mut queue).into_iter().peekable();
+        let mut all_at_once = !paced;
         while let Some((ready, first)) = pending.next() {
-            if paced {
+            if !all_at_once {
                 let at = due(ready);
                 if at > Instant::now() {
                     tokio::time::sleep_until(tokio::time::Instant::from_std(at)).await;
                 }
-                if stop.load(Ordering::SeqCst) {
-                    // Keep what was solved: publish the rest at once.
-                    let t = Instant::now();
-                    sim.publish(first);
-                    for (_, m) in pending.by_ref() {
-                        sim.publish(m);
-                    }
-                    report.output_time += t.elapsed().as_secs_f64();
-                    break;
-                }
+                // On a stop signal what was solved still goes out, at once.
+                all_at_once = stop.load(Ordering::SeqCst);
             }
             let t = Instant::now();
             sim.publish(first);
             let horizon = due(ready) + Duration::from_secs_f64(tick);
             while let Some((_, m)) =
-                pending.next_if(|(r, _)| !paced || due(*r) <= horizon.max(Instant::now()))
+                pending.next_if(|(r, _)| all_at_once || due(*r) <= horizon.max(Instant::now()))
             {
                 sim.publish(m);
             }

@@ -266,6 +266,41 @@ mod tests {
     }
 
     #[test]
+    fn sensor_model_adds_the_noise_its_covariance_states() {
+        // Constant true acceleration: the IMU's spread is the sensor noise alone, and the
+        // covariance it reports (zz) is that noise's variance.
+        let mut c = Config::paper_default();
+        c.node.imu.sensor.enabled = true;
+        c.node.imu.sensor.resolution = 0.0;
+        let mut b = OutputBuilder::new(&c.node, 20_000.0, 70e3, START);
+        let mut z = Vec::new();
+        let mut covariance = 0.0;
+        for k in 0..40u64 {
+            let m = b.build(&chunk(1 + k * 1000, 1000, 20_000.0));
+            covariance = m.imu[0].linear_acceleration_covariance[8];
+            z.extend(
+                m.imu
+                    .iter()
+                    .skip(if k == 0 { 30 } else { 0 })
+                    .map(|i| i.linear_acceleration.z),
+            );
+        }
+        let mean = z.iter().sum::<f64>() / z.len() as f64;
+        let var = z.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / z.len() as f64;
+        // 3e-3 m/s^2/sqrt(Hz) over ~450 Hz: sigma ~ 0.064 m/s^2.
+        assert!(
+            (covariance.sqrt() - 0.064).abs() < 0.005,
+            "{}",
+            covariance.sqrt()
+        );
+        assert!(
+            (var / covariance - 1.0).abs() < 0.1,
+            "{var} vs {covariance}"
+        );
+        assert!((mean - (c.node.imu.gravity - 2.0)).abs() < 0.01, "{mean}");
+    }
+
+    #[test]
     fn decimated_force_keeps_its_phase() {
         // The 64.6 Hz force line comes out at the stamped times with its amplitude (the
         // filter's delay is compensated in the stamps).
