@@ -64,11 +64,12 @@ fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
     let (r, bytes) = run("realtime", 1.0, 20.0)?;
     println!(
         "  real time, 20 s at defaults: CPU {:5.2} % of one core (target < 10 %), {} overruns, \
-         {:.0} messages/s, bag {:.2} MB/s",
+         {:.0} messages/s, bag {:.2} MB/s; wall clock - simulated time at the end {:+.2} ms",
         r.cpu_time / r.wall_time * 100.0,
         r.overruns,
         r.messages_published as f64 / r.wall_time,
-        bytes as f64 / r.sim_time / 1e6
+        bytes as f64 / r.sim_time / 1e6,
+        (r.wall_time - r.sim_time) * 1e3
     );
     let (r, _) = run("fast", 0.0, 120.0)?;
     println!(
