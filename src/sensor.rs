@@ -175,11 +175,6 @@ impl Accelerometer {
         }
     }
 
-    /// Group delay of the chain in input samples (the Butterworth's phase is not counted).
-    pub fn delay(&self) -> usize {
-        self.decimator.delay()
-    }
-
     /// Measures a stretch of the true signal; pushes the output samples.
     pub fn process(&mut self, signal: &[f64], output: &mut Vec<f64>) {
         let Some(spec) = self.spec else {

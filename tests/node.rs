@@ -77,14 +77,23 @@ fn in_netns(script: &str) -> String {
 /// The default config with a faster speed follow-up (the commanded speed is reached in
 /// 0.44 s instead of 22 s) and frequent commits; everything else as shipped.
 fn test_config(dir: &Path, flush_interval: f64) -> PathBuf {
-    let text = std::fs::read_to_string(Path::new(ROOT).join("config/default.toml"))
-        .unwrap()
-        .replacen("max_acceleration = 1.0 ", "max_acceleration = 50.0", 1)
-        .replacen(
+    let mut text = std::fs::read_to_string(Path::new(ROOT).join("config/default.toml")).unwrap();
+    for (from, to) in [
+        (
+            "max_acceleration = 1.0 ",
+            "max_acceleration = 50.0".to_string(),
+        ),
+        (
             "flush_interval = 1.0 ",
-            &format!("flush_interval = {flush_interval} "),
-            1,
+            format!("flush_interval = {flush_interval} "),
+        ),
+    ] {
+        assert!(
+            text.contains(from),
+            "config/default.toml no longer has {from:?}"
         );
+        text = text.replacen(from, &to, 1);
+    }
     let path = dir.join("test.toml");
     std::fs::write(&path, text).unwrap();
     path

@@ -81,6 +81,9 @@ Every [node] parameter is documented in config/default.toml.";
 /// Applies the flags to the config and validates the result.
 pub fn configure(config: &Config, args: &NodeArgs) -> Result<Config> {
     let mut c = config.clone();
+    if let Some(v) = args.speed {
+        c.run.speed = v;
+    }
     let n = &mut c.node;
     if let Some(v) = args.rate_factor {
         n.rate_factor = v;
@@ -88,10 +91,6 @@ pub fn configure(config: &Config, args: &NodeArgs) -> Result<Config> {
     if let Some(v) = args.duration {
         n.duration = v;
     }
-    if let Some(v) = args.speed {
-        c.run.speed = v;
-    }
-    let n = &mut c.node;
     if let Some(v) = &args.namespace {
         n.namespace = v.clone();
     }

@@ -102,10 +102,6 @@ impl CommittedFile {
     pub fn pending(&self) -> usize {
         self.inner().pending.len()
     }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
 }
 
 impl Write for CommittedFile {

@@ -3,11 +3,11 @@
 //! `offered_qos_profiles`, zstd chunks, a `rosbag2` metadata record with the bag's metadata).
 //!
 //! Written incrementally: every commit (when a chunk reaches `chunk_size`, at the latest each
-//! `flush_interval` of log time) closes the open MCAP chunk, leaves the file valid (see [`committed_file`]) and rewrites
+//! `flush_interval` of log time) closes the open MCAP chunk, leaves the file valid (see committed_file.rs) and rewrites
 //! `metadata.yaml` with the committed counts, so a crash loses at most the open chunk. Optional
 //! split by size or by duration. Knows nothing of ROS beyond the byte layout.
 
-pub mod committed_file;
+mod committed_file;
 mod metadata;
 pub mod read;
 

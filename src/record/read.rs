@@ -58,8 +58,9 @@ pub fn read_bag(
             path: path.display().to_string(),
             source,
         })?;
-        // SAFETY: the map is read only while the file is open; a bag being written is only
-        // ever appended to after its last commit.
+        // SAFETY: the map lives no longer than the open file, and the recorder never shrinks a
+        // file (only after a failed write, which ends its recording). A bag still being
+        // written may show a half-written end: that reads as an error, not as data.
         let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|source| RecordError::Io {
             path: path.display().to_string(),
             source,
