@@ -14,7 +14,7 @@ fn benches(c: &mut Criterion) {
     c.bench_function("greens_matrix_one_speed", |b| {
         b.iter(|| grid.greens_matrix(62.0).unwrap())
     });
-    let excitation = excitation_from_config(&config, None).unwrap();
+    let excitation = excitation_from_config(&config, None, None).unwrap();
     let mut solver = GreensMatrixSolver::with_grid(model, grid, excitation, 62.0).unwrap();
     c.bench_function("solver_1000_steps", |b| {
         b.iter(|| solver.advance(1000).unwrap())

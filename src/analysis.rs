@@ -4,7 +4,7 @@
 //! the multiples of V / L_common do not leak.
 
 use crate::engine::Chunk;
-use crate::excitation::Excitation;
+use crate::excitation::WheelDefects;
 use rustfft::num_complex::Complex64;
 use serde::Serialize;
 use std::f64::consts::PI;
@@ -73,11 +73,12 @@ pub enum AnalysisError {
 }
 
 /// Smallest length that is a whole number of sleeper bays and of defect wavelengths (the
-/// wheel repeats every 2 pi R0 / gcd(orders)); for a round wheel the bay. Ratios are
+/// wheel repeats every 2 pi R0 / gcd(orders), every revolution with a flat or a measured
+/// profile); for a round wheel the bay. Ratios are
 /// matched as fractions with denominators up to 1000 (relative tolerance 1e-6); failing that,
 /// the wheel circumference times the bay (an approximate common period).
-pub fn common_wavelength(spacing: f64, wheel_radius: f64, excitation: &Excitation) -> f64 {
-    let Some(order) = excitation.fundamental_order() else {
+pub fn common_wavelength(spacing: f64, wheel_radius: f64, wheel: &WheelDefects) -> f64 {
+    let Some(order) = wheel.fundamental_order() else {
         return spacing;
     };
     let lambda = 2.0 * PI * wheel_radius / order as f64;
@@ -111,11 +112,14 @@ fn rms_about_mean(x: &[f64]) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
-/// The figures of a constant-speed run, over the last whole periods after `settle_s`.
+/// The figures of a constant-speed run: over the last whole periods of the common wavelength
+/// after `settle_s` when the excitation is `periodic`, otherwise over everything after
+/// `settle_s` (the lines then sit at the same frequencies, with some leakage).
 pub fn summarize(
     chunk: &Chunk,
     settle_s: f64,
     common_wavelength_m: f64,
+    periodic: bool,
     line_max_hz: f64,
 ) -> Result<Summary, AnalysisError> {
     let fs = chunk.sample_rate;
@@ -128,14 +132,18 @@ pub fn summarize(
     let available = chunk.len().saturating_sub(first);
     let available_s = available as f64 / fs;
     let periods = (available_s / period_s + 1e-9).floor() as usize;
-    if periods == 0 {
+    if periods == 0 && (periodic || available == 0) {
         return Err(AnalysisError::TooShort {
             available_s,
             period_s,
             speed,
         });
     }
-    let n = ((periods as f64 * period_s * fs).round() as usize).min(available);
+    let n = if periodic {
+        ((periods as f64 * period_s * fs).round() as usize).min(available)
+    } else {
+        available
+    };
     let start = chunk.len() - n;
     let q = &chunk.force[start..];
     let acc = &chunk.axle_box_acceleration[start..];
@@ -184,6 +192,62 @@ pub fn summarize(
     })
 }
 
+/// A discrete defect entering the contact: the ground truth of a monitoring pipeline.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DefectEvent {
+    pub time_s: f64,
+    /// Track position of the contact [m].
+    pub position_m: f64,
+    /// Rolled angle of the wheel within its revolution [rad].
+    pub wheel_angle_rad: f64,
+    /// Revolutions completed since t = 0.
+    pub revolution: i64,
+    /// 1 = the leading wheelset.
+    pub wheelset: usize,
+    /// rounded_flat, new_flat, joint, weld, squat or bump.
+    pub kind: &'static str,
+    /// Index of the defect in its list (the wheel's flats or the rail's defects).
+    pub id: usize,
+}
+
+/// The entries of flats and rail defects into the contact over a chunk (a defect already in
+/// contact at the chunk's first sample counts as entering there).
+pub fn defect_events(
+    chunk: &Chunk,
+    excitation: &crate::excitation::Excitation,
+    wheelset: usize,
+) -> Vec<DefectEvent> {
+    use crate::excitation::DefectKind;
+    let mut events = Vec::new();
+    let mut push = |i: usize, kind: &'static str, id: usize| {
+        events.push(DefectEvent {
+            time_s: chunk.time(i),
+            position_m: chunk.position[i],
+            wheel_angle_rad: chunk.wheel_angle[i],
+            revolution: chunk.revolution[i],
+            wheelset,
+            kind,
+            id,
+        })
+    };
+    for i in 0..chunk.len() {
+        let entered = |labels: &[u16]| labels[i] != 0 && (i == 0 || labels[i - 1] != labels[i]);
+        if entered(&chunk.wheel_defect) {
+            let id = chunk.wheel_defect[i] as usize - 1;
+            push(
+                i,
+                DefectKind::of_flat(excitation.wheel.flats[id].shape).name(),
+                id,
+            );
+        }
+        if entered(&chunk.rail_defect) {
+            let id = chunk.rail_defect[i] as usize - 1;
+            push(i, excitation.rail.defects[id].kind.name(), id);
+        }
+    }
+    events
+}
+
 impl Summary {
     /// The line nearest to `frequency_hz`.
     pub fn line_near(&self, frequency_hz: f64) -> Option<Line> {
@@ -221,12 +285,13 @@ pub fn amplitude_spectrum(signal: &[f64], sample_rate: f64, max_hz: f64) -> Vec<
 mod tests {
     use super::*;
     use crate::excitation::Harmonic;
+    use crate::excitation::WheelDefects as Excitation;
 
     /// The paper's case: 0.6 m bays and a 3rd-order polygon on a 2.88 m circumference have a
     /// common wavelength of 4.8 m (section 4: "modulated with the wavelength of 4800 mm").
     #[test]
     fn common_wavelength_of_the_paper() {
-        let e = Excitation::new(vec![Harmonic {
+        let e = Excitation::harmonics(vec![Harmonic {
             order: 3,
             amplitude: 1e-4,
             phase: 0.0,
@@ -234,7 +299,7 @@ mod tests {
         .unwrap();
         let l = common_wavelength(0.6, 2.88 / (2.0 * PI), &e);
         assert!((l - 4.8).abs() < 1e-9, "{l}");
-        assert_eq!(common_wavelength(0.6, 0.46, &Excitation::round()), 0.6);
+        assert_eq!(common_wavelength(0.6, 0.46, &Excitation::default()), 0.6);
     }
 
     /// A synthetic force with two lines and a window of whole periods: amplitudes exact.
@@ -259,7 +324,7 @@ mod tests {
             chunk.in_contact.push(true);
             chunk.axle_box_acceleration.push(0.0);
         }
-        let s = summarize(&chunk, 0.2, 4.8, 500.0).unwrap();
+        let s = summarize(&chunk, 0.2, 4.8, true, 500.0).unwrap();
         assert!((s.modulation_frequency_hz - 12.9166).abs() < 1e-3);
         let a1 = s.line_near(f1).unwrap();
         let a2 = s.line_near(f2).unwrap();

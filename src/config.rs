@@ -146,6 +146,30 @@ pub struct SubgradeConfig {
 #[serde(deny_unknown_fields)]
 pub struct ContactConfig {
     pub hertz_constant: f64,
+    /// Transverse radius of the rail crown [m] (with the wheel radius: the patch size).
+    #[serde(default = "default_crown_radius")]
+    pub rail_crown_radius: f64,
+    /// Contact filter: `none` (point contact) or `hertz`.
+    #[serde(default = "default_filter")]
+    pub filter: FilterKind,
+}
+
+fn default_crown_radius() -> f64 {
+    0.30
+}
+
+fn default_filter() -> FilterKind {
+    FilterKind::Hertz
+}
+
+/// Which contact filter (see [`crate::contact::ContactFilter`]).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum FilterKind {
+    /// Point contact: no filtering.
+    None,
+    /// Averaging over the Hertz patch, weighted by the contact pressure.
+    Hertz,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -154,23 +178,108 @@ pub struct WheelConfig {
     pub radius: f64,
 }
 
-/// Out-of-roundness of the wheel: harmonics and/or a measured profile (CSV).
+/// Out-of-roundness of the wheel (harmonics, flats, a measured profile) and irregularity of
+/// the rail.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ExcitationConfig {
     #[serde(default)]
     pub harmonics: Vec<HarmonicConfig>,
-    /// CSV file of (angle [rad], radius deviation [m]); relative paths are taken from the
-    /// working directory.
+    /// CSV file of (angle [rad], radius deviation [m]), interpolated in angle; relative paths
+    /// are taken from the working directory.
     #[serde(default)]
     pub profile_csv: Option<String>,
-    /// Highest harmonic order kept from a measured profile.
-    #[serde(default = "default_profile_orders")]
-    pub profile_max_order: u32,
+    #[serde(default)]
+    pub flats: Vec<FlatConfig>,
+    #[serde(default)]
+    pub rail: RailConfigExcitation,
 }
 
-fn default_profile_orders() -> u32 {
-    20
+/// `[[excitation.flats]]`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FlatConfig {
+    pub length: f64,
+    /// 0 for a new flat: the chord's sagitta.
+    pub depth: f64,
+    #[serde(default)]
+    pub start: f64,
+    pub shape: crate::excitation::FlatShape,
+}
+
+impl FlatConfig {
+    /// The flat on a wheel of radius `radius` (a new flat of depth 0 gets its sagitta).
+    pub fn to_flat(&self, radius: f64) -> crate::excitation::Flat {
+        let depth = if self.shape == crate::excitation::FlatShape::New && self.depth == 0.0 {
+            crate::excitation::sagitta(radius, self.length)
+        } else {
+            self.depth
+        };
+        crate::excitation::Flat {
+            length: self.length,
+            depth,
+            start: self.start,
+            shape: self.shape,
+        }
+    }
+}
+
+/// `[excitation.rail]`.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RailConfigExcitation {
+    /// CSV file of (position [m], height [m]) with a header line.
+    #[serde(default)]
+    pub profile_csv: Option<String>,
+    /// Repeat the measured profile with the period of its extent.
+    #[serde(default)]
+    pub profile_periodic: bool,
+    #[serde(default)]
+    pub roughness: Vec<RoughnessConfig>,
+    #[serde(default)]
+    pub defects: Vec<RailDefectConfig>,
+}
+
+/// `[[excitation.rail.roughness]]`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RoughnessConfig {
+    pub spectrum: crate::excitation::Spectrum,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default)]
+    pub offset_db: f64,
+}
+
+impl RoughnessConfig {
+    pub fn to_spec(&self) -> Result<crate::excitation::RoughnessSpec, ConfigError> {
+        Ok(crate::excitation::RoughnessSpec {
+            spectrum: self.spectrum,
+            seed: self.seed,
+            offset_db: self.offset_db,
+        })
+    }
+}
+
+/// `[[excitation.rail.defects]]`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RailDefectConfig {
+    pub kind: crate::excitation::RailDefectKind,
+    pub position: f64,
+    pub depth: f64,
+    pub length: f64,
+}
+
+impl RailDefectConfig {
+    pub fn to_defect(&self) -> crate::excitation::RailDefect {
+        crate::excitation::RailDefect {
+            kind: self.kind,
+            position: self.position,
+            depth: self.depth,
+            length: self.length,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -188,6 +297,13 @@ pub struct RunConfig {
     pub duration: f64,
     pub settle_time: f64,
     pub max_acceleration: f64,
+    /// Simulated time before t = 0 over which the excitation fades in [s].
+    #[serde(default = "default_preroll")]
+    pub preroll: f64,
+}
+
+fn default_preroll() -> f64 {
+    0.5
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -551,11 +667,45 @@ impl Config {
                 h.phase,
             )?;
         }
+        let flats = crate::excitation::WheelDefects {
+            flats: self
+                .excitation
+                .flats
+                .iter()
+                .map(|f| f.to_flat(self.wheel.radius))
+                .collect(),
+            ..Default::default()
+        };
+        let rail = crate::excitation::RailIrregularity {
+            defects: self
+                .excitation
+                .rail
+                .defects
+                .iter()
+                .map(|d| d.to_defect())
+                .collect(),
+            ..Default::default()
+        };
+        flats
+            .validate(self.wheel.radius, "excitation.flats")
+            .and_then(|()| rail.validate("excitation.rail.defects"))
+            .map_err(|e| ConfigError::Invalid {
+                key: "excitation".into(),
+                reason: e.to_string(),
+            })?;
+        for (i, r) in self.excitation.rail.roughness.iter().enumerate() {
+            check_range(
+                &format!("excitation.rail.roughness[{i}].offset_db"),
+                r.offset_db,
+                -60.0,
+                40.0,
+            )?;
+        }
         check_range(
-            "excitation.profile_max_order",
-            self.excitation.profile_max_order as f64,
-            1.0,
-            200.0,
+            "contact.rail_crown_radius",
+            self.contact.rail_crown_radius,
+            0.01,
+            10.0,
         )?;
 
         let n = &self.numerics;
@@ -582,6 +732,7 @@ impl Config {
         positive("run.duration", run.duration, 1e6)?;
         check_range("run.settle_time", run.settle_time, 0.0, run.duration)?;
         positive("run.max_acceleration", run.max_acceleration, 100.0)?;
+        check_range("run.preroll", run.preroll, 0.0, 10.0)?;
         self.node.validate(n)?;
         Ok(())
     }

@@ -72,6 +72,101 @@ impl HertzContact {
     }
 }
 
+/// Semi-axis of the Hertz contact ellipse along the rail [m] under the load `load` [N]:
+/// for a wheel of rolling radius R_x on a rail crown of transverse radius R_y, with the
+/// equivalent radius R_e = sqrt(R_x R_y) and the static deflection delta = (Q / C_H)^(2/3),
+/// the mean semi-axis is c = sqrt(R_e delta) and the ellipse's aspect ratio is about
+/// a/b = (R_x / R_y)^(2/3) (Johnson, Contact Mechanics, 1985, eqs 4.22-4.33), so
+/// a = c (R_x / R_y)^(1/3). 6.4 mm at 70 kN for the default wheel and rail.
+pub fn patch_half_length(
+    hertz_constant: f64,
+    load: f64,
+    wheel_radius: f64,
+    rail_crown_radius: f64,
+) -> f64 {
+    let delta = (load.max(0.0) / hertz_constant).powf(2.0 / 3.0);
+    let r_e = (wheel_radius * rail_crown_radius).sqrt();
+    (r_e * delta).sqrt() * (wheel_radius / rail_crown_radius).powf(1.0 / 3.0)
+}
+
+/// The contact filter: the Hertz patch averages the combined irregularity over its length,
+/// so wavelengths shorter than the patch reach the contact attenuated.
+///
+/// `Hertz` weights the irregularity with the Hertz pressure distribution along the patch,
+/// `p(xi) ~ sqrt(1 - xi^2 / a^2)`, the one-dimensional averaging of Remington (J. Acoust. Soc.
+/// Am. 81 (1987) 1805-1823); its amplitude response to a wavenumber k is the analytic
+/// `H(k) = 2 J1(k a) / (k a)` (-3 dB at k a = 1.62: a wavelength of 3.9 a, 25 mm here).
+/// The patch is that of the static load (the filter is linear, as in the rolling-noise
+/// models); Ford & Thompson's 2-D models (J. Sound Vib. 291 (2006)) attenuate the short waves
+/// further because roughness is not fully correlated across the rail head.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ContactFilter {
+    /// Point contact: the irregularity at the contact point.
+    None,
+    /// Pressure-weighted averaging over the patch of semi-length `half_length` [m].
+    Hertz { half_length: f64 },
+}
+
+impl ContactFilter {
+    /// Discrete weights (odd count, summing to 1) for a table of spacing `spacing` [m].
+    pub fn weights(&self, spacing: f64) -> Vec<f64> {
+        match *self {
+            ContactFilter::None => vec![1.0],
+            ContactFilter::Hertz { half_length } => {
+                let half = (half_length / spacing).floor() as usize;
+                if half == 0 {
+                    return vec![1.0];
+                }
+                let w: Vec<f64> = (0..=2 * half)
+                    .map(|i| {
+                        let xi = (i as f64 - half as f64) * spacing / half_length;
+                        (1.0 - xi * xi).max(0.0).sqrt()
+                    })
+                    .collect();
+                let total: f64 = w.iter().sum();
+                w.into_iter().map(|v| v / total).collect()
+            }
+        }
+    }
+
+    /// Amplitude response to wavenumber `k` [rad/m]: 2 J1(k a)/(k a), 1 for point contact.
+    pub fn attenuation(&self, k: f64) -> f64 {
+        match *self {
+            ContactFilter::None => 1.0,
+            ContactFilter::Hertz { half_length } => {
+                let x = k * half_length;
+                if x.abs() < 1e-8 {
+                    1.0
+                } else {
+                    2.0 * bessel_j1(x) / x
+                }
+            }
+        }
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            ContactFilter::None => "none",
+            ContactFilter::Hertz { .. } => "hertz",
+        }
+    }
+}
+
+/// Bessel function J1 by its power series (accurate to 1e-10 for |x| <= 25).
+pub fn bessel_j1(x: f64) -> f64 {
+    let half = 0.5 * x;
+    let mut term = half;
+    let mut sum = term;
+    for m in 1..80 {
+        term *= -half * half / (m as f64 * (m + 1) as f64);
+        sum += term;
+        if term.abs() < 1e-17 * sum.abs().max(1e-300) {
+            break;
+        }
+    }
+    sum
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -100,5 +195,48 @@ mod tests {
         // The linearised stiffness at 70 kN: 1.5 C_H^(2/3) Q^(1/3) = 1.28 GN/m.
         let k = h.stiffness(70e3);
         assert!((k - 1.28e9).abs() < 0.01e9, "{k}");
+    }
+
+    /// The patch of the default wheel (R 0.458 m) on a 0.30 m crown at 70 kN: from the
+    /// Hertz formulas written out (E* = 3 C_H / (4 sqrt(R_e)), c^3 = 3 Q R_e / (4 E*)).
+    #[test]
+    fn patch_half_length_follows_hertz() {
+        let (c_h, q, rx, ry): (f64, f64, f64, f64) = (9.38e10, 70e3, 0.45836624, 0.30);
+        let r_e = (rx * ry).sqrt();
+        let e_star = 3.0 * c_h / (4.0 * r_e.sqrt());
+        let c = (3.0 * q * r_e / (4.0 * e_star)).powf(1.0 / 3.0);
+        let a = c * (rx / ry).powf(1.0 / 3.0);
+        let got = patch_half_length(c_h, q, rx, ry);
+        assert!((got - a).abs() < 1e-12, "{got} vs {a}");
+        assert!((got - 6.4e-3).abs() < 0.1e-3, "{got}");
+    }
+
+    /// The discrete filter on a sampled cosine has the analytic response 2 J1(ka)/(ka)
+    /// (J1 checked against tabulated values: J1(1) = 0.4400505857, J1(3.8317) = 0, Abramowitz
+    /// & Stegun table 9.1).
+    #[test]
+    fn filter_matches_its_analytic_attenuation() {
+        assert!((bessel_j1(1.0) - 0.440_050_585_7).abs() < 1e-9);
+        assert!(bessel_j1(3.831_705_970_2).abs() < 1e-9);
+        let a = 6.4e-3;
+        let f = ContactFilter::Hertz { half_length: a };
+        let spacing = 0.05e-3;
+        let w = f.weights(spacing);
+        for lambda in [0.1, 0.04, 0.02, 0.01, 0.006] {
+            let k = 2.0 * std::f64::consts::PI / lambda;
+            let half = w.len() / 2;
+            let filtered: f64 = w
+                .iter()
+                .enumerate()
+                .map(|(i, wi)| wi * (k * (i as f64 - half as f64) * spacing).cos())
+                .sum();
+            let analytic = f.attenuation(k);
+            assert!(
+                (filtered - analytic).abs() < 2e-3,
+                "{lambda} m: {filtered} vs {analytic}"
+            );
+        }
+        assert!(f.attenuation(2.0 * std::f64::consts::PI / 0.01).abs() < 0.2);
+        assert_eq!(ContactFilter::None.weights(1e-3), vec![1.0]);
     }
 }

@@ -2,9 +2,10 @@
 //!
 //! An elastic wheelset (Timoshenko axle with rigid bodies, symmetric modes) rolls on a
 //! ballasted track (infinite Timoshenko rail on periodic discrete supports) through a
-//! nonlinear Hertz contact; the wheel is polygonal or measured. The equations are those of the
-//! paper in `../shared/seed/polygonal-wheel-paper.txt` (numbers in the docs refer to it), solved
-//! in the time domain with the Green's matrix of the track (eqs 18-21).
+//! nonlinear Hertz contact; the wheel is polygonal, flat or measured, the rail rough or
+//! defective. The equations are those of T. Mazilu et al., "Wheel/rail interaction due to the
+//! polygonal wheel" (U.P.B. Scientific Bulletin, Series D; equation numbers in the docs refer
+//! to it), solved in the time domain with the Green's matrix of the track (eqs 18-21).
 //!
 //! The layout follows the physics: [`wheelset`], [`track`], [`contact`], [`excitation`], and the
 //! [`engine`] that puts them together; [`analysis`] reads the results. None of these modules

@@ -30,8 +30,8 @@ fn run(
     let e = polygon(amplitude);
     let chunk = run_constant_speed(kind, model, &e, speed, duration, grid).unwrap();
     assert!(chunk.force.iter().all(|q| q.is_finite() && *q >= 0.0));
-    let lc = common_wavelength(model.track.spacing, model.wheel_radius, &e);
-    summarize(&chunk, 0.25, lc, 500.0).unwrap()
+    let lc = common_wavelength(model.track.spacing, model.wheel_radius, &e.wheel);
+    summarize(&chunk, 0.25, lc, true, 500.0).unwrap()
 }
 
 fn close(a: f64, b: f64, tol: f64, what: &str) {

@@ -52,6 +52,7 @@ fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
                 bag: Some(bag),
                 status_line: false,
                 profile: None,
+                rail_profile: None,
             },
         )?;
         let bag_bytes: u64 = std::fs::read_dir(scratch.join(name))?
@@ -155,7 +156,7 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
     let gm_s = t.elapsed().as_secs_f64() / reps as f64;
     println!("  Green's matrix for one speed (from the grid):             {:8.2} ms  (target < 500 ms with h(t))", gm_s * 1e3);
 
-    let excitation = wheelrail::engine::excitation_from_config(config, None)?;
+    let excitation = wheelrail::engine::excitation_from_config(config, None, None)?;
     let mut solver = GreensMatrixSolver::with_grid(model.clone(), grid.clone(), excitation, 62.0)?;
     let _ = solver.advance(2000)?;
     let steps = 200_000;

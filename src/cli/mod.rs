@@ -30,8 +30,24 @@ pub fn load_profile(config: &Config, flag: Option<&Path>) -> Result<Option<Vec<(
         .or_else(|| config.excitation.profile_csv.as_ref().map(Into::into));
     path.map(|p| {
         let text = std::fs::read_to_string(&p)
-            .with_context(|| format!("reading profile {}", p.display()))?;
-        Ok(wheelrail::excitation::Excitation::parse_profile_csv(&text)?)
+            .with_context(|| format!("reading wheel profile {}", p.display()))?;
+        wheelrail::excitation::WheelDefects::parse_profile_csv(&text)
+            .with_context(|| format!("wheel profile {}", p.display()))
+    })
+    .transpose()
+}
+
+/// The measured rail profile of `--rail-profile FILE` or of the config's
+/// `excitation.rail.profile_csv`.
+pub fn load_rail_profile(config: &Config, flag: Option<&Path>) -> Result<Option<Vec<(f64, f64)>>> {
+    let path = flag
+        .map(Path::to_path_buf)
+        .or_else(|| config.excitation.rail.profile_csv.as_ref().map(Into::into));
+    path.map(|p| {
+        let text = std::fs::read_to_string(&p)
+            .with_context(|| format!("reading rail profile {}", p.display()))?;
+        wheelrail::excitation::RailIrregularity::parse_profile_csv(&text)
+            .with_context(|| format!("rail profile {}", p.display()))
     })
     .transpose()
 }

@@ -139,6 +139,7 @@ pub fn run(config: &Config, args: &NodeArgs) -> Result<()> {
         bag: bag.clone(),
         status_line: !args.quiet,
         profile: super::load_profile(&config, args.profile.as_deref())?,
+        rail_profile: super::load_rail_profile(&config, None)?,
     };
     if !args.quiet {
         eprintln!(

@@ -5,11 +5,15 @@ use clap::{Args, ValueEnum};
 use serde::Serialize;
 use std::io::Write;
 use std::path::PathBuf;
-use wheelrail::analysis::{amplitude_spectrum, common_wavelength, summarize, Summary};
-use wheelrail::config::{check_harmonic, check_range, Config};
+use wheelrail::analysis::{
+    amplitude_spectrum, common_wavelength, defect_events, summarize, DefectEvent, Summary,
+};
+use wheelrail::config::{check_harmonic, check_range, Config, FilterKind};
 use wheelrail::engine::finite_element::FiniteElementSettings;
 use wheelrail::engine::{excitation_from_config, run_constant_speed, Chunk, Model, SolverKind};
-use wheelrail::excitation::{Excitation, Harmonic};
+use wheelrail::excitation::{
+    Excitation, Flat, FlatShape, Harmonic, RailDefect, RailDefectKind, RoughnessSpec, Spectrum,
+};
 use wheelrail::plot::{write_figure, Panel, Series};
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
@@ -30,16 +34,58 @@ pub struct CaseArgs {
     /// Polygon order n (replaces the config's harmonics by this single one).
     #[arg(long)]
     pub order: Option<u32>,
-    /// Polygon amplitude [m] (with --order, or scaling the config's single harmonic).
+    /// Polygon amplitude [m] (with --order, or replacing the config's first harmonic); 0
+    /// leaves the polygon out.
     #[arg(long)]
     pub amplitude: Option<f64>,
     /// Polygon phase [rad].
     #[arg(long)]
     pub phase: Option<f64>,
-    /// Measured radius-deviation profile: CSV of angle_rad, deviation_m (added to the
-    /// harmonics; replaces the config's excitation.profile_csv).
+    /// Measured radius-deviation profile: CSV of angle_rad, deviation_m, interpolated in
+    /// angle (added to the harmonics; replaces the config's excitation.profile_csv).
     #[arg(long, value_name = "CSV")]
     pub profile: Option<PathBuf>,
+    /// A wheel flat: length, depth and start arc [m] (repeatable; replaces the config's
+    /// flats). A new flat's depth may be 0: its chord's sagitta.
+    #[arg(long, value_name = "L,D,S")]
+    pub flat: Vec<String>,
+    /// Shape of the --flat flats.
+    #[arg(long, value_name = "rounded|new", default_value = "rounded")]
+    pub flat_shape: String,
+    /// Measured rail profile: CSV with a header, position_m,height_m (replaces the config's
+    /// excitation.rail.profile_csv); zero outside its samples.
+    #[arg(long, value_name = "CSV")]
+    pub rail_profile: Option<PathBuf>,
+    /// Repeat the measured rail profile with the period of its extent.
+    #[arg(long)]
+    pub rail_profile_periodic: bool,
+    /// Random rail roughness from published spectra, comma-separated: iso3095 (short waves,
+    /// 3 mm-28 cm), german-low, german-high (track irregularity, 1-100 m). Replaces the
+    /// config's.
+    #[arg(long, value_name = "SPECTRA")]
+    pub roughness: Option<String>,
+    /// Seed of the roughness realisation (the same seed, the same rail).
+    #[arg(long, default_value_t = 1)]
+    pub roughness_seed: u64,
+    /// Level offset of the roughness spectra [dB].
+    #[arg(long, default_value_t = 0.0)]
+    pub roughness_offset: f64,
+    /// A dipped joint (V-shaped dip) at X with depth D over length L [m] (repeatable).
+    #[arg(long, value_name = "X,D,L")]
+    pub joint: Vec<String>,
+    /// A dipped weld (cosine dip) at X, depth D, length L [m] (repeatable).
+    #[arg(long, value_name = "X,D,L")]
+    pub weld: Vec<String>,
+    /// A squat (short cosine dip) at X, depth D, length L [m] (repeatable).
+    #[arg(long, value_name = "X,D,L")]
+    pub squat: Vec<String>,
+    /// A bump (cosine) at X, height H, length L [m] (repeatable).
+    #[arg(long, value_name = "X,H,L")]
+    pub bump: Vec<String>,
+    /// Contact filter: none (point contact) or hertz (pressure-weighted averaging over the
+    /// Hertz patch) [contact.filter].
+    #[arg(long, value_enum)]
+    pub contact_filter: Option<FilterKind>,
     /// Simulated time [s].
     #[arg(long)]
     pub duration: Option<f64>,
@@ -106,8 +152,16 @@ impl CaseArgs {
             1.0,
             config.numerics.sample_rate / 2.0,
         )?;
+        if let Some(f) = self.contact_filter {
+            config.contact.filter = f;
+        }
         let profile = super::load_profile(&config, self.profile.as_deref())?;
-        let mut excitation = excitation_from_config(&config, profile.as_deref())?;
+        let rail_profile = super::load_rail_profile(&config, self.rail_profile.as_deref())?;
+        if self.rail_profile_periodic {
+            config.excitation.rail.profile_periodic = true;
+        }
+        let mut excitation =
+            excitation_from_config(&config, profile.as_deref(), rail_profile.as_deref())?;
         if self.order.is_some() || self.amplitude.is_some() || self.phase.is_some() {
             let base = config.excitation.harmonics.first();
             let h = Harmonic {
@@ -119,16 +173,14 @@ impl CaseArgs {
                 phase: self.phase.or(base.map(|b| b.phase)).unwrap_or(0.0),
             };
             check_harmonic("--order/--amplitude/--phase", h.order, h.amplitude, h.phase)?;
-            let mut harmonics = vec![h];
-            if let Some(samples) = profile.as_deref() {
-                harmonics.extend(
-                    Excitation::from_profile(samples, config.excitation.profile_max_order)?
-                        .harmonics,
-                );
-            }
-            excitation = Excitation::new(harmonics)?;
+            excitation.wheel.harmonics = if h.amplitude > 0.0 { vec![h] } else { vec![] };
         }
+        self.apply_defect_flags(&mut excitation, config.wheel.radius)?;
         let mut model = Model::from_config(&config);
+        let preroll_travel = speed * model.preroll_samples(speed) as f64 * model.time_step();
+        excitation
+            .rail
+            .check_within(-preroll_travel, speed * duration, "rail defects")?;
         if self.rigid_wheelset {
             model = model.with_rigid_wheelset();
         }
@@ -158,6 +210,88 @@ impl CaseArgs {
     }
 }
 
+/// `a,b,c` as three numbers, naming the flag.
+fn triple(flag: &str, text: &str) -> Result<[f64; 3]> {
+    let v = super::parse_list(flag, text)?;
+    anyhow::ensure!(
+        v.len() == 3,
+        "{flag} {text}: expected three comma-separated numbers"
+    );
+    Ok([v[0], v[1], v[2]])
+}
+
+impl CaseArgs {
+    /// Flats, roughness and rail defects from the flags (each list given replaces the
+    /// config's), checked.
+    fn apply_defect_flags(&self, e: &mut Excitation, radius: f64) -> Result<()> {
+        let shape = match self.flat_shape.as_str() {
+            "rounded" => FlatShape::Rounded,
+            "new" => FlatShape::New,
+            other => anyhow::bail!("--flat-shape {other}: allowed rounded or new"),
+        };
+        if !self.flat.is_empty() {
+            e.wheel.flats = self
+                .flat
+                .iter()
+                .map(|t| {
+                    let [length, depth, start] = triple("--flat", t)?;
+                    let depth = if shape == FlatShape::New && depth == 0.0 {
+                        wheelrail::excitation::sagitta(radius, length)
+                    } else {
+                        depth
+                    };
+                    Ok(Flat {
+                        length,
+                        depth,
+                        start,
+                        shape,
+                    })
+                })
+                .collect::<Result<_>>()?;
+        }
+        e.wheel.validate(radius, "--flat")?;
+        if let Some(list) = &self.roughness {
+            e.rail.roughness = list
+                .split(',')
+                .map(|name| {
+                    let spectrum = Spectrum::parse(name).ok_or_else(|| {
+                        anyhow::anyhow!(
+                            "--roughness {name}: allowed iso3095, german-low, german-high"
+                        )
+                    })?;
+                    Ok(RoughnessSpec {
+                        spectrum,
+                        seed: self.roughness_seed,
+                        offset_db: self.roughness_offset,
+                    })
+                })
+                .collect::<Result<_>>()?;
+        }
+        let mut defects = Vec::new();
+        for (flag, kind, list) in [
+            ("--joint", RailDefectKind::Joint, &self.joint),
+            ("--weld", RailDefectKind::Weld, &self.weld),
+            ("--squat", RailDefectKind::Squat, &self.squat),
+            ("--bump", RailDefectKind::Bump, &self.bump),
+        ] {
+            for t in list {
+                let [position, depth, length] = triple(flag, t)?;
+                defects.push(RailDefect {
+                    kind,
+                    position,
+                    depth,
+                    length,
+                });
+            }
+        }
+        if !defects.is_empty() {
+            e.rail.defects = defects;
+        }
+        e.rail.validate("rail defects")?;
+        Ok(())
+    }
+}
+
 #[derive(Args, Default)]
 pub struct SimulateArgs {
     #[command(flatten)]
@@ -172,6 +306,10 @@ pub struct SimulateArgs {
     /// figures 3, 4 and 6.
     #[arg(long, value_name = "FILE")]
     pub plot: Option<PathBuf>,
+    /// Write the rail irregularity the run saw (after the contact filter) to FILE (CSV of
+    /// position_m,height_m, one row per sample).
+    #[arg(long, value_name = "FILE")]
+    pub rail_profile_out: Option<PathBuf>,
 }
 
 /// The `simulate --json` object.
@@ -183,7 +321,31 @@ pub struct CaseJson {
     pub rigid_wheelset: bool,
     pub modal_damping: f64,
     pub harmonics: Vec<HarmonicJson>,
+    pub flats: Vec<FlatJson>,
+    pub rail_defects: Vec<RailDefectJson>,
+    pub roughness: Vec<String>,
+    pub contact_filter: &'static str,
+    /// Whether the analysis window holds whole common periods (no rail irregularity).
+    pub periodic: bool,
+    /// Every entry of a flat or rail defect into the contact, in time order.
+    pub events: Vec<DefectEvent>,
     pub compute_seconds: f64,
+}
+
+#[derive(Serialize)]
+pub struct FlatJson {
+    pub shape: &'static str,
+    pub length_m: f64,
+    pub depth_m: f64,
+    pub start_m: f64,
+}
+
+#[derive(Serialize)]
+pub struct RailDefectJson {
+    pub kind: &'static str,
+    pub position_m: f64,
+    pub depth_m: f64,
+    pub length_m: f64,
 }
 
 #[derive(Serialize)]
@@ -211,20 +373,60 @@ pub fn run_case(
     let lc = common_wavelength(
         case.model.track.spacing,
         case.model.wheel_radius,
-        &case.excitation,
+        &case.excitation.wheel,
     );
-    let summary = summarize(&chunk, case.settle, lc, case.lines_up_to)?;
+    let summary = summarize(
+        &chunk,
+        case.settle,
+        lc,
+        case.excitation.is_periodic(),
+        case.lines_up_to,
+    )?;
     Ok((chunk, summary, seconds))
 }
 
-pub fn case_json(case: &Case, summary: Summary, seconds: f64) -> CaseJson {
+/// The JSON of a case; `chunk` gives the events (None: no event list).
+pub fn case_json(case: &Case, summary: Summary, seconds: f64, chunk: Option<&Chunk>) -> CaseJson {
+    let e = &case.excitation;
     CaseJson {
+        flats: e
+            .wheel
+            .flats
+            .iter()
+            .map(|f| FlatJson {
+                shape: wheelrail::excitation::DefectKind::of_flat(f.shape).name(),
+                length_m: f.length,
+                depth_m: f.depth,
+                start_m: f.start,
+            })
+            .collect(),
+        rail_defects: e
+            .rail
+            .defects
+            .iter()
+            .map(|d| RailDefectJson {
+                kind: d.kind.name(),
+                position_m: d.position,
+                depth_m: d.depth,
+                length_m: d.length,
+            })
+            .collect(),
+        roughness: e
+            .rail
+            .roughness
+            .iter()
+            .map(|r| format!("{} seed {} {:+} dB", r.spectrum.name(), r.seed, r.offset_db))
+            .collect(),
+        contact_filter: case.model.filter.name(),
+        periodic: e.is_periodic(),
+        events: chunk.map_or_else(Vec::new, |c| defect_events(c, e, 1)),
         summary,
         solver: case.solver_name,
         rigid_wheelset: case.model.wheelset.modes.is_empty(),
         modal_damping: case.model.wheelset.damping,
         harmonics: case
             .excitation
+            .wheel
             .harmonics
             .iter()
             .map(|h| HarmonicJson {
@@ -247,15 +449,19 @@ pub fn run(config: &Config, args: &SimulateArgs) -> Result<()> {
     }
     let (chunk, summary, seconds) = run_case(&case, None)?;
     if let Some(path) = &args.csv {
-        write_csv(path, &chunk)?;
+        write_csv(path, &chunk, &case.excitation)?;
         eprintln!("wrote {}", path.display());
     }
     if let Some(path) = &args.plot {
         plot_case(path, &chunk, &summary)?;
         eprintln!("wrote {}", path.display());
     }
+    if let Some(path) = &args.rail_profile_out {
+        write_rail_profile(path, &chunk)?;
+        eprintln!("wrote {}", path.display());
+    }
     if args.json {
-        super::print_json(&case_json(&case, summary, seconds))?;
+        super::print_json(&case_json(&case, summary, seconds, Some(&chunk)))?;
     } else {
         print_summary(&case, &summary, seconds);
     }
@@ -300,18 +506,50 @@ pub fn print_summary(case: &Case, s: &Summary, seconds: f64) {
     }
 }
 
-fn write_csv(path: &std::path::Path, c: &Chunk) -> Result<()> {
+fn write_rail_profile(path: &std::path::Path, c: &Chunk) -> Result<()> {
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(w, "position_m,height_m")?;
+    for (x, h) in c.position.iter().zip(&c.rail_irregularity) {
+        writeln!(w, "{x:.6},{h:.6e}")?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+fn write_csv(path: &std::path::Path, c: &Chunk, e: &Excitation) -> Result<()> {
     let file =
         std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = std::io::BufWriter::new(file);
     writeln!(
         w,
-        "time_s,position_m,speed_m_per_s,force_n,wheel_displacement_m,rail_displacement_m,deflection_m,in_contact,axle_box_displacement_m,axle_box_velocity_m_per_s,axle_box_acceleration_m_per_s2"
+        "time_s,position_m,speed_m_per_s,force_n,wheel_displacement_m,rail_displacement_m,deflection_m,in_contact,axle_box_displacement_m,axle_box_velocity_m_per_s,axle_box_acceleration_m_per_s2,wheel_angle_rad,revolution,wheel_irregularity_m,rail_irregularity_m,defect_in_contact"
     )?;
+    let label = |i: usize| -> String {
+        let mut parts = Vec::new();
+        if let Some(f) = c.wheel_defect[i]
+            .checked_sub(1)
+            .map(|k| &e.wheel.flats[k as usize])
+        {
+            let k = c.wheel_defect[i] - 1;
+            parts.push(format!(
+                "{}:{k}",
+                wheelrail::excitation::DefectKind::of_flat(f.shape).name()
+            ));
+        }
+        if let Some(d) = c.rail_defect[i]
+            .checked_sub(1)
+            .map(|k| &e.rail.defects[k as usize])
+        {
+            parts.push(format!("{}:{}", d.kind.name(), c.rail_defect[i] - 1));
+        }
+        parts.join("+")
+    };
     for i in 0..c.len() {
         writeln!(
             w,
-            "{:.8},{:.6},{:.6},{:.3},{:.6e},{:.6e},{:.6e},{},{:.6e},{:.6e},{:.6e}",
+            "{:.8},{:.6},{:.6},{:.3},{:.6e},{:.6e},{:.6e},{},{:.6e},{:.6e},{:.6e},{:.6},{},{:.6e},{:.6e},{}",
             c.time(i),
             c.position[i],
             c.speed[i],
@@ -322,7 +560,12 @@ fn write_csv(path: &std::path::Path, c: &Chunk) -> Result<()> {
             u8::from(c.in_contact[i]),
             c.axle_box_displacement[i],
             c.axle_box_velocity[i],
-            c.axle_box_acceleration[i]
+            c.axle_box_acceleration[i],
+            c.wheel_angle[i],
+            c.revolution[i],
+            c.wheel_irregularity[i],
+            c.rail_irregularity[i],
+            label(i)
         )?;
     }
     w.flush()?;

@@ -88,7 +88,7 @@ pub fn sweep(
                 .with_context(|| format!("sweep point {v}"))?;
             let (_, summary, seconds) = run_case(&point, grid.clone())?;
             bar.inc(1);
-            Ok(case_json(&point, summary, seconds))
+            Ok(case_json(&point, summary, seconds, None))
         })
         .collect::<Result<_>>()?;
     bar.finish_and_clear();

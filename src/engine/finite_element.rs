@@ -7,9 +7,9 @@
 //! Hertz iteration: per step, one band solve for the load history and one for the unit force
 //! at the contact point.
 
-use super::{check_speed, Chunk, EngineError, Kinematics, Model, Profile, Sample};
+use super::{check_speed, Chunk, EngineError, Model, Rolling, Sample};
 use crate::banded::{BandLdl, SymmetricBand};
-use crate::excitation::Excitation;
+use crate::excitation::{Excitation, RailIrregularity, WheelDefects};
 use crate::track::fe::{FiniteTrack, FiniteTrackError, RailPoint};
 use crate::wheelset::WheelsetStepper;
 
@@ -46,8 +46,7 @@ pub struct FiniteElementSolver {
     work: Vec<f64>,
     rhs: Vec<f64>,
     unit: Vec<f64>,
-    kinematics: Kinematics,
-    profile: Profile,
+    rolling: Rolling,
     wheelset: WheelsetStepper,
     wheel_offset: f64,
     deflection: f64,
@@ -73,9 +72,11 @@ impl FiniteElementSolver {
     ) -> Result<Self, EngineError> {
         check_speed(speed, model.numerics.max_speed)?;
         let d = model.track.spacing;
-        let bays = (travel / d).ceil() as usize + 2 * settings.margin_bays + 1;
-        let rail = FiniteTrack::new(&model.track, bays, settings.elements_per_bay)?;
         let dt = model.time_step();
+        let preroll = model.preroll_samples(speed);
+        let preroll_travel = speed * dt * preroll as f64;
+        let bays = ((travel + preroll_travel) / d).ceil() as usize + 2 * settings.margin_bays + 1;
+        let rail = FiniteTrack::new(&model.track, bays, settings.elements_per_bay)?;
         let n = rail.dofs();
         let bw = 8;
         let mut eff = SymmetricBand::<f64>::zeros(n, bw);
@@ -91,10 +92,11 @@ impl FiniteElementSolver {
             }
         }
         let effective = eff.factor().map_err(FiniteTrackError::from)?;
-        let start = settings.margin_bays as f64 * d;
-        // Static equilibrium under Q0 at the start.
+        // x = 0 of the run (a support) lies the pre-roll's travel after the margin.
+        let start = (settings.margin_bays as f64 + (preroll_travel / d).ceil()) * d;
+        // Static equilibrium under Q0 where the pre-roll begins.
         let q0 = model.static_load;
-        let point = rail.rail_point(start)?;
+        let point = rail.rail_point(start - preroll_travel)?;
         let mut u = vec![0.0; n];
         for k in 0..4 {
             u[point.dofs[k]] += point.shape[k] * q0;
@@ -105,10 +107,9 @@ impl FiniteElementSolver {
             .solve_in_place(&mut u);
         let static_deflection = model.contact.deflection(q0);
         let wheel_offset = static_deflection + dot_point(&point, &u);
-        Ok(Self {
+        let mut solver = Self {
             wheelset: WheelsetStepper::new(&model.wheelset, dt),
-            kinematics: Kinematics::new(speed, model.max_acceleration, dt, model.wheel_radius),
-            profile: Profile::new(excitation, dt),
+            rolling: Rolling::new(&model, &excitation, speed, preroll),
             model,
             effective,
             start,
@@ -122,7 +123,11 @@ impl FiniteElementSolver {
             wheel_offset,
             deflection: static_deflection,
             index: 0,
-        })
+        };
+        solver.advance(preroll)?;
+        solver.rolling.start_clock();
+        solver.index = 0;
+        Ok(solver)
     }
 
     /// Number of DOFs of the rail model.
@@ -132,20 +137,28 @@ impl FiniteElementSolver {
 
     pub fn set_target_speed(&mut self, speed: f64) -> Result<(), EngineError> {
         check_speed(speed, self.model.numerics.max_speed)?;
-        self.kinematics.target = speed;
+        self.rolling.target = speed;
         Ok(())
     }
 
-    pub fn set_excitation(&mut self, excitation: Excitation) {
-        self.profile.set(excitation);
+    /// A new wheel and, if given, a new nominal rolling radius [m] (cross-faded).
+    pub fn set_wheel(
+        &mut self,
+        wheel: &WheelDefects,
+        radius: Option<f64>,
+    ) -> Result<(), EngineError> {
+        let radius = radius.unwrap_or(self.model.wheel_radius);
+        super::check_wheel_radius(radius)?;
+        wheel.validate(radius, "flats")?;
+        self.rolling.input.set_wheel(wheel, radius);
+        self.model.wheel_radius = radius;
+        Ok(())
     }
 
-    /// A new nominal rolling radius [m] from now on (the rolled angle stays continuous; the
-    /// Hertz constant is not changed).
-    pub fn set_wheel_radius(&mut self, radius: f64) -> Result<(), EngineError> {
-        super::check_wheel_radius(radius)?;
-        self.kinematics.set_radius(radius);
-        self.model.wheel_radius = radius;
+    /// A new rail irregularity (cross-faded).
+    pub fn set_rail(&mut self, rail: &RailIrregularity) -> Result<(), EngineError> {
+        rail.validate("rail.defects")?;
+        self.rolling.input.set_rail(rail);
         Ok(())
     }
 
@@ -165,8 +178,8 @@ impl FiniteElementSolver {
         );
         let mut chunk = Chunk::with_capacity(self.index + 1, 1.0 / dt, n);
         for _ in 0..n {
-            self.kinematics.step();
-            let x = self.kinematics.position;
+            let input = self.rolling.step();
+            let x = self.rolling.position;
             let point = self.rail.rail_point(self.start + x)?;
             // Load of the known state: M (c0 u + c2 v + c3 a) + C (c1 u + c4 v + c5 a).
             for i in 0..self.u.len() {
@@ -191,9 +204,8 @@ impl FiniteElementSolver {
 
             let alpha_w = self.wheelset.compliance();
             let z_free = self.wheel_offset + self.wheelset.free_displacement() + alpha_w * q0;
-            let roughness = self.profile.deviation(self.kinematics.rolled_angle());
             let (q, deflection) = self.model.contact.solve_step(
-                z_free - w_past + roughness,
+                z_free - w_past + input.wheel + input.rail,
                 alpha_w + w_now,
                 self.deflection,
             );
@@ -209,7 +221,7 @@ impl FiniteElementSolver {
             self.index += 1;
             chunk.push(Sample {
                 position: x,
-                speed: self.kinematics.speed,
+                speed: self.rolling.speed,
                 force: q,
                 wheel: self.wheel_offset + self.wheelset.wheel_displacement(),
                 rail: w_past + w_now * q,
@@ -219,6 +231,8 @@ impl FiniteElementSolver {
                     self.wheelset.axle_box_velocity(),
                     self.wheelset.axle_box_acceleration(),
                 ],
+                rolled_angle: self.rolling.input.rolled_angle(),
+                input,
             });
         }
         Ok(chunk)

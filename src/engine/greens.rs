@@ -14,8 +14,8 @@
 //! the Green's matrix of the new speed (quantised to [`SPEED_QUANTUM`]) is taken from a cache or
 //! built from the speed-independent grid in milliseconds, and the force history carries over.
 
-use super::{check_speed, Chunk, EngineError, Kinematics, Model, Profile, Sample};
-use crate::excitation::Excitation;
+use super::{check_speed, Chunk, EngineError, Model, Rolling, Sample};
+use crate::excitation::{Excitation, RailIrregularity, WheelDefects};
 use crate::track::green::{GreensMatrix, RailGreenGrid};
 use crate::wheelset::WheelsetStepper;
 use std::collections::HashMap;
@@ -38,8 +38,7 @@ pub struct GreensMatrixSolver {
     /// During a ramp: the matrices of the two nearest multiples of the ramp speed step and the
     /// weight of the upper one.
     blend: Option<(Arc<GreensMatrix>, Arc<GreensMatrix>, f64)>,
-    kinematics: Kinematics,
-    profile: Profile,
+    rolling: Rolling,
     wheelset: WheelsetStepper,
     /// Static offset of the wheel centre [m]: z = offset + wheelset motion.
     wheel_offset: f64,
@@ -78,26 +77,29 @@ impl GreensMatrixSolver {
         cache.insert(speed_key(speed), matrix.clone());
         let (w_past, w_now) = matrix.response(0.0, &history[..taps - 1]);
         let static_deflection = model.contact.deflection(q0);
-        let profile = Profile::new(excitation, dt);
-        // Static equilibrium with the wheel's own radius at the start angle left out: the wheel
-        // centre sits the static deflection below the loaded rail.
+        let preroll = model.preroll_samples(speed);
+        // Static equilibrium on a smooth rail and a round wheel (the excitation fades in over
+        // the pre-roll): the wheel centre sits the static deflection below the loaded rail.
         let wheel_offset = static_deflection + w_past + w_now * q0;
-        Ok(Self {
+        let mut solver = Self {
             wheelset: WheelsetStepper::new(&model.wheelset, dt),
-            kinematics: Kinematics::new(speed, model.max_acceleration, dt, model.wheel_radius),
+            rolling: Rolling::new(&model, &excitation, speed, preroll),
             model,
             grid,
             cache,
             matrix,
             blend: None,
-            profile,
             wheel_offset,
             history,
             head: 0,
             deflection: static_deflection,
             index: 0,
             build_seconds,
-        })
+        };
+        solver.advance(preroll)?;
+        solver.rolling.start_clock();
+        solver.index = 0;
+        Ok(solver)
     }
 
     /// The speed-independent grid (shareable with other solvers).
@@ -112,37 +114,46 @@ impl GreensMatrixSolver {
     /// Sets the speed to follow from now on (with the model's maximum acceleration).
     pub fn set_target_speed(&mut self, speed: f64) -> Result<(), EngineError> {
         check_speed(speed, self.model.numerics.max_speed)?;
-        self.kinematics.target = speed;
+        self.rolling.target = speed;
         Ok(())
     }
 
-    /// Replaces the wheel profile (cross-faded over [`super::PROFILE_FADE_TIME`]).
-    pub fn set_excitation(&mut self, excitation: Excitation) {
-        self.profile.set(excitation);
+    /// A new wheel and, if given, a new nominal rolling radius [m] (cross-faded over
+    /// [`crate::excitation::CHANGE_FADE_TIME`]; the rolled angle stays continuous; the Hertz
+    /// constant and the contact filter are not changed).
+    pub fn set_wheel(
+        &mut self,
+        wheel: &WheelDefects,
+        radius: Option<f64>,
+    ) -> Result<(), EngineError> {
+        let radius = radius.unwrap_or(self.model.wheel_radius);
+        super::check_wheel_radius(radius)?;
+        wheel.validate(radius, "flats")?;
+        self.rolling.input.set_wheel(wheel, radius);
+        self.model.wheel_radius = radius;
+        Ok(())
     }
 
-    /// A new nominal rolling radius [m] from now on (the rolled angle stays continuous; the
-    /// Hertz constant is not changed).
-    pub fn set_wheel_radius(&mut self, radius: f64) -> Result<(), EngineError> {
-        super::check_wheel_radius(radius)?;
-        self.kinematics.set_radius(radius);
-        self.model.wheel_radius = radius;
+    /// A new rail irregularity (cross-faded).
+    pub fn set_rail(&mut self, rail: &RailIrregularity) -> Result<(), EngineError> {
+        rail.validate("rail.defects")?;
+        self.rolling.input.set_rail(rail);
         Ok(())
     }
 
     /// Current speed [m/s].
     pub fn speed(&self) -> f64 {
-        self.kinematics.speed
+        self.rolling.speed
     }
 
     /// Target speed [m/s].
     pub fn target_speed(&self) -> f64 {
-        self.kinematics.target
+        self.rolling.target
     }
 
     /// Current position [m].
     pub fn position(&self) -> f64 {
-        self.kinematics.position
+        self.rolling.position
     }
 
     /// Samples produced so far.
@@ -160,9 +171,9 @@ impl GreensMatrixSolver {
     /// `ramp_speed_step`): linear interpolation in speed between the two nearest multiples of
     /// the step, so that a fast ramp costs a build per step instead of one per quantum.
     fn update_matrix(&mut self) -> Result<(), EngineError> {
-        let v = self.kinematics.speed;
+        let v = self.rolling.speed;
         let step = self.model.numerics.ramp_speed_step;
-        let ramping = self.kinematics.target != v;
+        let ramping = self.rolling.target != v;
         if ramping && step > 0.0 {
             let below = (v / step).floor() * step;
             let weight = (v - below) / step;
@@ -205,9 +216,9 @@ impl GreensMatrixSolver {
         let q0 = self.model.static_load;
         let taps1 = self.matrix.taps() - 1;
         for _ in 0..n {
-            self.kinematics.step();
+            let input = self.rolling.step();
             self.update_matrix()?;
-            let x = self.kinematics.position;
+            let x = self.rolling.position;
             let window = &self.history[self.head..self.head + taps1];
             let (w_past, w_now) = match &self.blend {
                 None => self.matrix.response(x, window),
@@ -219,8 +230,7 @@ impl GreensMatrixSolver {
             };
             let alpha_w = self.wheelset.compliance();
             let z_free = self.wheel_offset + self.wheelset.free_displacement() + alpha_w * q0;
-            let roughness = self.profile.deviation(self.kinematics.rolled_angle());
-            let free = z_free - w_past + roughness;
+            let free = z_free - w_past + input.wheel + input.rail;
             let (q, deflection) =
                 self.model
                     .contact
@@ -233,7 +243,7 @@ impl GreensMatrixSolver {
             self.index += 1;
             chunk.push(Sample {
                 position: x,
-                speed: self.kinematics.speed,
+                speed: self.rolling.speed,
                 force: q,
                 wheel: self.wheel_offset + self.wheelset.wheel_displacement(),
                 rail: w_past + w_now * q,
@@ -243,6 +253,8 @@ impl GreensMatrixSolver {
                     self.wheelset.axle_box_velocity(),
                     self.wheelset.axle_box_acceleration(),
                 ],
+                rolled_angle: self.rolling.input.rolled_angle(),
+                input,
             });
         }
         Ok(chunk)

@@ -11,12 +11,16 @@
 pub mod finite_element;
 pub mod greens;
 
-use crate::config::Config;
-use crate::contact::HertzContact;
-use crate::excitation::{Excitation, ExcitationError, Harmonic};
+use crate::config::{Config, FilterKind};
+use crate::contact::{patch_half_length, ContactFilter, HertzContact};
+use crate::excitation::{
+    ContactInput, ContactSample, Excitation, ExcitationError, Harmonic, MeasuredRail,
+    RailIrregularity, WheelDefects,
+};
 use crate::track::green::GreenSettings;
 use crate::track::Track;
 use crate::wheelset::{ModalWheelset, Wheelset};
+use std::f64::consts::TAU;
 
 pub use finite_element::FiniteElementSolver;
 pub use greens::GreensMatrixSolver;
@@ -27,6 +31,8 @@ pub struct Model {
     pub wheelset: ModalWheelset,
     pub track: Track,
     pub contact: HertzContact,
+    /// How the contact patch filters the irregularities.
+    pub filter: ContactFilter,
     /// Nominal wheel radius R_0 [m].
     pub wheel_radius: f64,
     /// Static wheel load Q_0 [N].
@@ -34,6 +40,8 @@ pub struct Model {
     pub numerics: GreenSettings,
     /// Largest rate of speed change when following a new target [m/s^2].
     pub max_acceleration: f64,
+    /// Simulated time before t = 0, during which the excitation is faded in [s].
+    pub preroll: f64,
 }
 
 impl Model {
@@ -45,10 +53,12 @@ impl Model {
             contact: HertzContact {
                 constant: c.contact.hertz_constant,
             },
+            filter: contact_filter(c, c.contact.filter),
             wheel_radius: c.wheel.radius,
             static_load: c.wheelset.static_load,
             numerics: GreenSettings::from_config(&c.numerics),
             max_acceleration: c.run.max_acceleration,
+            preroll: c.run.preroll,
         }
     }
 
@@ -62,29 +72,69 @@ impl Model {
     pub fn time_step(&self) -> f64 {
         self.numerics.time_step()
     }
+
+    /// Samples of the pre-roll at `speed` (none at standstill).
+    pub fn preroll_samples(&self, speed: f64) -> usize {
+        if speed > 0.0 {
+            (self.preroll * self.numerics.sample_rate).round() as usize
+        } else {
+            0
+        }
+    }
 }
 
-/// The excitation of a config: its harmonics (a measured profile is read by the caller and
-/// passed as samples).
+/// The contact filter of a config: `kind` at the patch of the static load.
+pub fn contact_filter(c: &Config, kind: FilterKind) -> ContactFilter {
+    match kind {
+        FilterKind::None => ContactFilter::None,
+        FilterKind::Hertz => ContactFilter::Hertz {
+            half_length: patch_half_length(
+                c.contact.hertz_constant,
+                c.wheelset.static_load,
+                c.wheel.radius,
+                c.contact.rail_crown_radius,
+            ),
+        },
+    }
+}
+
+/// The excitation of a config. Measured profiles are read by the caller and passed as
+/// samples: the wheel's (angle [rad], r - R0 [m]) and the rail's (position [m], height [m]).
 pub fn excitation_from_config(
     c: &Config,
-    profile: Option<&[(f64, f64)]>,
+    wheel_profile: Option<&[(f64, f64)]>,
+    rail_profile: Option<&[(f64, f64)]>,
 ) -> Result<Excitation, ExcitationError> {
-    let mut harmonics: Vec<Harmonic> = c
-        .excitation
-        .harmonics
-        .iter()
-        .map(|h| Harmonic {
-            order: h.order,
-            amplitude: h.amplitude,
-            phase: h.phase,
-        })
-        .collect();
-    if let Some(samples) = profile {
-        harmonics
-            .extend(Excitation::from_profile(samples, c.excitation.profile_max_order)?.harmonics);
-    }
-    Excitation::new(harmonics)
+    let e = &c.excitation;
+    let wheel = WheelDefects {
+        harmonics: e
+            .harmonics
+            .iter()
+            .map(|h| Harmonic {
+                order: h.order,
+                amplitude: h.amplitude,
+                phase: h.phase,
+            })
+            .collect(),
+        flats: e.flats.iter().map(|f| f.to_flat(c.wheel.radius)).collect(),
+        measured: wheel_profile.map(<[_]>::to_vec),
+    };
+    wheel.validate(c.wheel.radius, "excitation.flats")?;
+    let rail = RailIrregularity {
+        measured: rail_profile.map(|s| MeasuredRail {
+            samples: s.to_vec(),
+            periodic: e.rail.profile_periodic,
+        }),
+        roughness: e
+            .rail
+            .roughness
+            .iter()
+            .map(|r| r.to_spec())
+            .collect::<Result<_, _>>()?,
+        defects: e.rail.defects.iter().map(|d| d.to_defect()).collect(),
+    };
+    rail.validate("excitation.rail.defects")?;
+    Ok(Excitation { wheel, rail })
 }
 
 /// Errors of the solvers' inputs.
@@ -98,6 +148,8 @@ pub enum EngineError {
     FiniteTrack(#[from] crate::track::fe::FiniteTrackError),
     #[error(transparent)]
     Invalid(#[from] crate::config::ConfigError),
+    #[error(transparent)]
+    Excitation(#[from] ExcitationError),
 }
 
 /// Refuses a rolling radius outside the range the config accepts for `wheel.radius`.
@@ -127,7 +179,7 @@ fn check_speed(speed: f64, max: f64) -> Result<(), EngineError> {
 /// include the static deflection; the wheel's is that of its centre.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Chunk {
-    /// Index of the first sample since the start (sample 0 is the static state at t = 0).
+    /// Index of the first sample since the start (sample 0 is the state at t = 0).
     pub first_index: u64,
     /// Sample rate [Hz].
     pub sample_rate: f64,
@@ -151,6 +203,18 @@ pub struct Chunk {
     pub axle_box_velocity: Vec<f64>,
     /// Axle-box vertical acceleration [m/s^2].
     pub axle_box_acceleration: Vec<f64>,
+    /// Rolled angle of the wheel within its revolution [rad], in [0, 2 pi).
+    pub wheel_angle: Vec<f64>,
+    /// Revolutions completed since t = 0 (negative during nothing recorded).
+    pub revolution: Vec<i64>,
+    /// Wheel radius deviation at the contact, through the contact filter [m].
+    pub wheel_irregularity: Vec<f64>,
+    /// Rail surface height at the contact, through the contact filter [m].
+    pub rail_irregularity: Vec<f64>,
+    /// 1 + index of the wheel flat in contact (0: none).
+    pub wheel_defect: Vec<u16>,
+    /// 1 + index of the rail defect in contact (0: none).
+    pub rail_defect: Vec<u16>,
 }
 
 impl Chunk {
@@ -169,6 +233,12 @@ impl Chunk {
             axle_box_displacement: v(),
             axle_box_velocity: v(),
             axle_box_acceleration: v(),
+            wheel_angle: v(),
+            revolution: Vec::with_capacity(n),
+            wheel_irregularity: v(),
+            rail_irregularity: v(),
+            wheel_defect: Vec::with_capacity(n),
+            rail_defect: Vec::with_capacity(n),
         }
     }
 
@@ -196,6 +266,8 @@ struct Sample {
     rail: f64,
     deflection: f64,
     axle_box: [f64; 3],
+    rolled_angle: f64,
+    input: ContactSample,
 }
 
 impl Chunk {
@@ -210,114 +282,68 @@ impl Chunk {
         self.axle_box_displacement.push(s.axle_box[0]);
         self.axle_box_velocity.push(s.axle_box[1]);
         self.axle_box_acceleration.push(s.axle_box[2]);
+        self.wheel_angle.push(s.rolled_angle.rem_euclid(TAU));
+        self.revolution.push((s.rolled_angle / TAU).floor() as i64);
+        self.wheel_irregularity.push(s.input.wheel);
+        self.rail_irregularity.push(s.input.rail);
+        self.wheel_defect.push(s.input.wheel_defect);
+        self.rail_defect.push(s.input.rail_defect);
     }
 }
 
-/// Position, speed and rolled angle of the wheelset: follows a target speed with a bounded
-/// acceleration; rolls without slip on its nominal radius.
-#[derive(Debug, Clone, Copy)]
-struct Kinematics {
+/// Position and speed of the wheelset (following a target speed with a bounded
+/// acceleration) and what its contact sees: the part of a time step both solvers share.
+#[derive(Debug, Clone)]
+struct Rolling {
     position: f64,
     speed: f64,
     target: f64,
     max_acceleration: f64,
     dt: f64,
-    radius: f64,
-    /// Rolled angle at `radius_since` (the angle stays continuous when the radius changes).
-    angle_at_change: f64,
-    radius_since: f64,
+    input: ContactInput,
 }
 
-impl Kinematics {
-    fn new(speed: f64, max_acceleration: f64, dt: f64, radius: f64) -> Self {
+impl Rolling {
+    /// At `speed`, `preroll` samples before t = 0 (the excitation fades in over them).
+    fn new(model: &Model, excitation: &Excitation, speed: f64, preroll: usize) -> Self {
+        let dt = model.time_step();
+        let position = -speed * dt * preroll as f64;
+        let mut input = ContactInput::new(
+            excitation,
+            model.wheel_radius,
+            model.filter,
+            dt,
+            position / model.wheel_radius,
+        );
+        input.fade_in(preroll);
         Self {
-            position: 0.0,
+            position,
             speed,
             target: speed,
-            max_acceleration,
+            max_acceleration: model.max_acceleration,
             dt,
-            radius,
-            angle_at_change: 0.0,
-            radius_since: 0.0,
+            input,
         }
     }
 
-    /// Rolled angle of the wheel [rad]: x / R0 for a radius that never changed.
-    fn rolled_angle(&self) -> f64 {
-        self.angle_at_change + (self.position - self.radius_since) / self.radius
-    }
-
-    /// A new nominal rolling radius from the current position on.
-    fn set_radius(&mut self, radius: f64) {
-        self.angle_at_change = self.rolled_angle();
-        self.radius_since = self.position;
-        self.radius = radius;
-    }
-
-    /// Moves one time step: the speed approaches the target, the position advances with the
-    /// mean speed of the step.
-    fn step(&mut self) {
+    /// Moves one time step (the speed approaches the target, the position advances with the
+    /// mean speed of the step) and reads the contact's inputs there.
+    fn step(&mut self) -> ContactSample {
         let dv = (self.target - self.speed).clamp(
             -self.max_acceleration * self.dt,
             self.max_acceleration * self.dt,
         );
         let v0 = self.speed;
         self.speed += dv;
-        self.position += 0.5 * (v0 + self.speed) * self.dt;
-    }
-}
-
-/// The wheel profile in use, with a linear cross-fade from the previous one after a change
-/// (a wheel cannot change its shape between two samples; a jump would be an impact).
-#[derive(Debug, Clone)]
-struct Profile {
-    current: Excitation,
-    previous: Excitation,
-    /// Remaining cross-fade, as a fraction of the fade (1 -> 0).
-    fade: f64,
-    fade_step: f64,
-}
-
-/// Length of the cross-fade between two wheel profiles [s].
-pub const PROFILE_FADE_TIME: f64 = 0.05;
-
-impl Profile {
-    fn new(excitation: Excitation, dt: f64) -> Self {
-        Self {
-            current: excitation.clone(),
-            previous: excitation,
-            fade: 0.0,
-            fade_step: dt / PROFILE_FADE_TIME,
-        }
+        let ds = 0.5 * (v0 + self.speed) * self.dt;
+        self.position += ds;
+        self.input.advance(ds, self.position)
     }
 
-    fn set(&mut self, excitation: Excitation) {
-        // Freeze the blend in progress as the old profile (exact when no fade is running).
-        if self.fade > 0.0 {
-            let f = self.fade;
-            let mut blended = self.current.harmonics.clone();
-            blended.iter_mut().for_each(|h| h.amplitude *= 1.0 - f);
-            blended.extend(self.previous.harmonics.iter().map(|h| Harmonic {
-                amplitude: h.amplitude * f,
-                ..*h
-            }));
-            self.previous = Excitation { harmonics: blended };
-        } else {
-            self.previous = std::mem::take(&mut self.current);
-        }
-        self.current = excitation;
-        self.fade = 1.0;
-    }
-
-    /// Radius deviation at the rolled angle theta, advancing the fade by one sample.
-    fn deviation(&mut self, theta: f64) -> f64 {
-        let now = self.current.radius_deviation(theta);
-        if self.fade <= 0.0 {
-            return now;
-        }
-        let value = (1.0 - self.fade) * now + self.fade * self.previous.radius_deviation(theta);
-        self.fade = (self.fade - self.fade_step).max(0.0);
-        value
+    /// The end of the pre-roll is t = 0: position and rolled angle exactly 0.
+    fn start_clock(&mut self) {
+        self.position = 0.0;
+        self.input.set_rolled_angle(0.0);
     }
 }
 
@@ -372,17 +398,21 @@ impl Solver {
         }
     }
 
-    pub fn set_excitation(&mut self, excitation: Excitation) {
+    pub fn set_wheel(
+        &mut self,
+        wheel: &WheelDefects,
+        radius: Option<f64>,
+    ) -> Result<(), EngineError> {
         match self {
-            Solver::GreensMatrix(s) => s.set_excitation(excitation),
-            Solver::FiniteElement(s) => s.set_excitation(excitation),
+            Solver::GreensMatrix(s) => s.set_wheel(wheel, radius),
+            Solver::FiniteElement(s) => s.set_wheel(wheel, radius),
         }
     }
 
-    pub fn set_wheel_radius(&mut self, radius: f64) -> Result<(), EngineError> {
+    pub fn set_rail(&mut self, rail: &RailIrregularity) -> Result<(), EngineError> {
         match self {
-            Solver::GreensMatrix(s) => s.set_wheel_radius(radius),
-            Solver::FiniteElement(s) => s.set_wheel_radius(radius),
+            Solver::GreensMatrix(s) => s.set_rail(rail),
+            Solver::FiniteElement(s) => s.set_rail(rail),
         }
     }
 }
@@ -397,7 +427,7 @@ pub fn run_constant_speed(
     grid: Option<std::sync::Arc<crate::track::RailGreenGrid>>,
 ) -> Result<Chunk, EngineError> {
     let samples = (duration * model.numerics.sample_rate).round() as usize;
-    let travel = speed * duration + model.track.spacing;
+    let travel = speed * (duration + model.preroll) + model.track.spacing;
     let mut solver = Solver::new(kind, model.clone(), excitation.clone(), speed, travel, grid)?;
     solver.advance(samples)
 }

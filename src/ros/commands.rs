@@ -3,7 +3,7 @@
 
 use super::msgs::PolygonalDefect;
 use crate::config::NodeLimits;
-use crate::excitation::{Excitation, Harmonic};
+use crate::excitation::Harmonic;
 
 /// Why an input was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -39,10 +39,10 @@ pub fn check_speed(speed: f64, limits: &NodeLimits) -> Result<f64, InputError> {
     }
 }
 
-/// A valid defect: the wheel profile and, if given (non-zero), a new rolling radius [m].
+/// A valid defect: the wheel's harmonics and, if given (non-zero), a new rolling radius [m].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Defect {
-    pub excitation: Excitation,
+    pub harmonics: Vec<Harmonic>,
     pub wheel_radius: Option<f64>,
 }
 
@@ -118,12 +118,14 @@ pub fn check_defect(msg: &PolygonalDefect, limits: &NodeLimits) -> Result<Defect
             ),
         ));
     };
-    let excitation = Excitation::new(harmonics).map_err(|e| InputError::Invalid {
-        field: "defect".into(),
-        reason: e.to_string(),
+    crate::excitation::WheelDefects::harmonics(harmonics.clone()).map_err(|e| {
+        InputError::Invalid {
+            field: "defect".into(),
+            reason: e.to_string(),
+        }
     })?;
     Ok(Defect {
-        excitation,
+        harmonics,
         wheel_radius,
     })
 }
@@ -162,7 +164,7 @@ mod tests {
     #[test]
     fn valid_defect_is_accepted() {
         let d = check_defect(&defect(&[3, 6], &[1e-4, 2e-5], &[0.0, 1.0], 0.0), &limits()).unwrap();
-        assert_eq!(d.excitation.harmonics.len(), 2);
+        assert_eq!(d.harmonics.len(), 2);
         assert_eq!(d.wheel_radius, None);
         let d = check_defect(&defect(&[5], &[0.0], &[0.0], 0.42), &limits()).unwrap();
         assert_eq!(d.wheel_radius, Some(0.42));

@@ -31,6 +31,7 @@ use super::outputs::OutputBuilder;
 use crate::analysis::RollingStats;
 use crate::config::Config;
 use crate::engine::{excitation_from_config, Chunk, EngineError, GreensMatrixSolver, Model};
+use crate::excitation::WheelDefects;
 use crate::record::{BagMetadata, BagOptions, BagWriter, QosProfile, TopicId, TopicInfo};
 use crate::track::RailGreenGrid;
 use ros2_client::qos::{Durability, History, QosProfile as Qos, WhenFull};
@@ -77,9 +78,10 @@ pub struct RunOptions {
     pub bag: Option<PathBuf>,
     /// Live one-line status on the terminal.
     pub status_line: bool,
-    /// A measured wheel profile (angle [rad], radius deviation [m]) to start from instead of the
-    /// config's harmonics.
+    /// A measured wheel profile (angle [rad], radius deviation [m]) to start from.
     pub profile: Option<Vec<(f64, f64)>>,
+    /// A measured rail profile (position [m], height [m]).
+    pub rail_profile: Option<Vec<(f64, f64)>>,
 }
 
 /// What a run did.
@@ -416,7 +418,12 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
         None => None,
     };
     let model = Model::from_config(config);
-    let excitation = excitation_from_config(config, options.profile.as_deref())?;
+    let excitation = excitation_from_config(
+        config,
+        options.profile.as_deref(),
+        options.rail_profile.as_deref(),
+    )?;
+    let wheel = excitation.wheel.clone();
     let started = Instant::now();
     let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics)?);
     if options.status_line {
@@ -547,7 +554,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
     let static_load = solver.model().static_load;
     let (command_tx, command_rx) = std::sync::mpsc::channel();
     let (solved_tx, solved_rx) = tokio::sync::mpsc::channel(1);
-    let solver_thread = spawn_solver(solver, samples, command_rx, solved_tx)?;
+    let solver_thread = spawn_solver(solver, wheel, samples, command_rx, solved_tx)?;
     let report = chunk_loop(&mut sim, command_tx, solved_rx, static_load, options).await;
     // The loop dropped the receiving end: the thread stops at its next chunk.
     let _ = solver_thread.join();
@@ -586,6 +593,7 @@ struct Solved {
 /// cores solving and publishing overlap). Commands apply at the next chunk the thread starts.
 fn spawn_solver(
     mut solver: GreensMatrixSolver,
+    mut wheel: WheelDefects,
     samples: usize,
     commands: std::sync::mpsc::Receiver<Command>,
     out: tokio::sync::mpsc::Sender<Result<Solved, EngineError>>,
@@ -597,10 +605,19 @@ fn spawn_solver(
             while let Ok(command) = commands.try_recv() {
                 let result = match command {
                     Command::Speed(v) => solver.set_target_speed(v),
-                    Command::Defect(d) => d
-                        .wheel_radius
-                        .map_or(Ok(()), |r| solver.set_wheel_radius(r))
-                        .map(|()| solver.set_excitation(d.excitation)),
+                    Command::Defect(d) => {
+                        // The polygon replaces the harmonics; flats and a measured profile
+                        // stay.
+                        let next = WheelDefects {
+                            harmonics: d.harmonics,
+                            ..wheel.clone()
+                        };
+                        let result = solver.set_wheel(&next, d.wheel_radius);
+                        if result.is_ok() {
+                            wheel = next;
+                        }
+                        result
+                    }
                 };
                 if let Err(e) = result {
                     rejected.push(e.to_string());

@@ -236,6 +236,7 @@ mod tests {
             axle_box_displacement: vec![0.0; n],
             axle_box_velocity: vec![0.0; n],
             axle_box_acceleration: vec![2.0; n],
+            ..Default::default()
         }
     }
 

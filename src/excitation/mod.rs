@@ -1,0 +1,415 @@
+//! What the contact sees besides the motion of wheel and rail: the wheel's out-of-roundness
+//! ([`wheel`]: harmonics of eq 17, flats, measured profiles) and the rail's surface
+//! irregularity ([`rail`]: measured profiles, random roughness from published spectra
+//! ([`roughness`]), discrete defects), both seen through the contact filter
+//! ([`crate::contact::ContactFilter`]).
+//!
+//! Every source is turned into tables once ([`SampledProfile`]); per time step the solvers
+//! read one wheel table (by the rolled arc) and the rail tables (by the track position) in a
+//! [`ContactInput`], which also says which discrete defect is in contact (the ground truth
+//! that monitoring pipelines are scored against). Changes mid-run are cross-faded, and a run
+//! starts with the whole excitation faded in during a pre-roll, so that no sample sees a
+//! defect appear at full size.
+
+pub mod profile;
+pub mod rail;
+pub mod roughness;
+pub mod wheel;
+
+pub use profile::SampledProfile;
+pub use rail::{MeasuredRail, RailDefect, RailDefectKind, RailIrregularity, RailTables};
+pub use roughness::{RoughnessSpec, Spectrum};
+pub use wheel::{sagitta, Flat, FlatShape, Harmonic, WheelDefects};
+
+use crate::contact::ContactFilter;
+use std::f64::consts::TAU;
+
+/// Errors of the excitation input.
+#[derive(Debug, thiserror::Error)]
+pub enum ExcitationError {
+    #[error(transparent)]
+    Invalid(#[from] crate::config::ConfigError),
+    #[error("{key} = {value} is out of range: allowed {range}")]
+    OutOfRange {
+        key: String,
+        value: String,
+        range: String,
+    },
+    #[error("CSV line {line}: {reason}")]
+    Csv { line: usize, reason: String },
+    #[error("profile: {0}")]
+    Profile(String),
+}
+
+/// Checks `min <= value <= max`, finite, naming the key and the unit.
+pub(crate) fn check_finite_range(
+    key: &str,
+    value: f64,
+    min: f64,
+    max: f64,
+    unit: &str,
+) -> Result<(), ExcitationError> {
+    if value.is_finite() && (min..=max).contains(&value) {
+        Ok(())
+    } else {
+        Err(ExcitationError::OutOfRange {
+            key: key.to_string(),
+            value: value.to_string(),
+            range: format!("[{min}, {max}] {unit}"),
+        })
+    }
+}
+
+/// Two numeric columns per line; a header line and lines starting with '#' are skipped.
+fn parse_two_columns(text: &str, columns: &str) -> Result<Vec<(f64, f64)>, ExcitationError> {
+    let mut out = Vec::new();
+    let mut first_content = true;
+    for (i, line) in text.lines().enumerate() {
+        let t = line.trim();
+        if t.is_empty() || t.starts_with('#') {
+            continue;
+        }
+        let is_first = std::mem::replace(&mut first_content, false);
+        let fields: Vec<&str> = t.split(',').map(str::trim).collect();
+        if fields.len() != 2 {
+            return Err(ExcitationError::Csv {
+                line: i + 1,
+                reason: format!("expected 2 fields ({columns}), found {}", fields.len()),
+            });
+        }
+        match (fields[0].parse::<f64>(), fields[1].parse::<f64>()) {
+            (Ok(a), Ok(r)) if a.is_finite() && r.is_finite() => out.push((a, r)),
+            (Ok(_), Ok(_)) => {
+                return Err(ExcitationError::Csv {
+                    line: i + 1,
+                    reason: format!("values must be finite, found '{t}'"),
+                })
+            }
+            _ if is_first => continue, // header
+            _ => {
+                return Err(ExcitationError::Csv {
+                    line: i + 1,
+                    reason: format!("cannot read numbers from '{t}'"),
+                })
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The excitation of one wheel on its rail.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Excitation {
+    pub wheel: WheelDefects,
+    pub rail: RailIrregularity,
+}
+
+impl Excitation {
+    /// A wheel with these harmonics on a smooth rail, validated.
+    pub fn new(harmonics: Vec<Harmonic>) -> Result<Self, ExcitationError> {
+        Ok(Self {
+            wheel: WheelDefects::harmonics(harmonics)?,
+            rail: RailIrregularity::default(),
+        })
+    }
+
+    /// A round wheel on a smooth rail.
+    pub fn round() -> Self {
+        Self::default()
+    }
+
+    /// True when wheel and rail together repeat with the wheel's revolution and the bay: no
+    /// rail irregularity.
+    pub fn is_periodic(&self) -> bool {
+        self.rail.is_empty()
+    }
+}
+
+/// A kind of discrete defect, as the ground truth names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum DefectKind {
+    RoundedFlat,
+    NewFlat,
+    Rail(RailDefectKind),
+}
+
+impl DefectKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            DefectKind::RoundedFlat => "rounded_flat",
+            DefectKind::NewFlat => "new_flat",
+            DefectKind::Rail(k) => k.name(),
+        }
+    }
+
+    pub fn of_flat(shape: FlatShape) -> Self {
+        match shape {
+            FlatShape::Rounded => DefectKind::RoundedFlat,
+            FlatShape::New => DefectKind::NewFlat,
+        }
+    }
+}
+
+/// What the contact sees at one time step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactSample {
+    /// Wheel radius deviation (a new flat's centre drop) through the contact filter [m].
+    pub wheel: f64,
+    /// Rail surface height through the contact filter [m].
+    pub rail: f64,
+    /// 1 + index in `WheelDefects::flats` of the flat in contact, 0 for none.
+    pub wheel_defect: u16,
+    /// 1 + index in `RailIrregularity::defects` of the rail defect in contact, 0 for none.
+    pub rail_defect: u16,
+}
+
+/// A wheel's tables.
+#[derive(Debug, Clone)]
+struct WheelTable {
+    table: SampledProfile,
+    /// Flats as (start arc, length) [m].
+    flats: Vec<(f64, f64)>,
+    circumference: f64,
+}
+
+impl WheelTable {
+    fn new(defects: &WheelDefects, radius: f64, filter: &ContactFilter) -> Self {
+        let raw = defects.table(radius);
+        let table = raw.filtered(&filter.weights(raw.spacing));
+        Self {
+            table,
+            flats: defects.flats.iter().map(|f| (f.start, f.length)).collect(),
+            circumference: TAU * radius,
+        }
+    }
+
+    fn eval(&self, arc: f64) -> (f64, u16) {
+        let label = self
+            .flats
+            .iter()
+            .position(|&(start, length)| (arc - start).rem_euclid(self.circumference) < length)
+            .map_or(0, |i| i as u16 + 1);
+        (self.table.value_at(arc), label)
+    }
+}
+
+/// The rail's tables and a cursor over the discrete defects (the contact point only moves
+/// forward).
+#[derive(Debug, Clone)]
+struct RailTable {
+    tables: RailTables,
+    /// For each discrete table, 1 + its defect's index in `RailIrregularity::defects`.
+    labels: Vec<u16>,
+    cursor: usize,
+}
+
+impl RailTable {
+    fn new(rail: &RailIrregularity, filter: &ContactFilter) -> Self {
+        let (tables, order) = rail.tables();
+        let weights = filter.weights(rail::RAIL_TABLE_SPACING);
+        let filter_all = |v: Vec<SampledProfile>| -> Vec<SampledProfile> {
+            v.into_iter()
+                .map(|t| t.filtered(&filter.weights(t.spacing)))
+                .collect()
+        };
+        let discrete = tables
+            .discrete
+            .into_iter()
+            .map(|t| t.filtered(&weights))
+            .collect();
+        Self {
+            tables: RailTables {
+                continuous: filter_all(tables.continuous),
+                discrete,
+            },
+            labels: order.iter().map(|&i| i as u16 + 1).collect(),
+            cursor: 0,
+        }
+    }
+
+    fn eval(&mut self, x: f64) -> (f64, u16) {
+        let mut h: f64 = self.tables.continuous.iter().map(|t| t.value_at(x)).sum();
+        let d = &self.tables.discrete;
+        while self.cursor < d.len() && d[self.cursor].end() < x {
+            self.cursor += 1;
+        }
+        let mut label = 0;
+        for (t, &l) in d[self.cursor..].iter().zip(&self.labels[self.cursor..]) {
+            if t.origin > x {
+                break;
+            }
+            h += t.value_at(x);
+            if label == 0 {
+                label = l;
+            }
+        }
+        (h, label)
+    }
+}
+
+/// A table in use and, during a cross-fade, the one it replaces.
+#[derive(Debug, Clone)]
+struct Faded<T> {
+    current: T,
+    previous: Option<T>,
+    /// Weight of the previous table, 1 -> 0 over the fade.
+    remaining: f64,
+}
+
+impl<T> Faded<T> {
+    fn new(current: T) -> Self {
+        Self {
+            current,
+            previous: None,
+            remaining: 0.0,
+        }
+    }
+
+    fn replace(&mut self, next: T) {
+        // A fade in progress is cut short: its old table goes (the step from the blend to
+        // the new one is the fade's remaining fraction of their difference).
+        self.previous = Some(std::mem::replace(&mut self.current, next));
+        self.remaining = 1.0;
+    }
+
+    fn eval(&mut self, step: f64, mut f: impl FnMut(&mut T) -> (f64, u16)) -> (f64, u16) {
+        let (now, label) = f(&mut self.current);
+        let Some(previous) = self.previous.as_mut() else {
+            return (now, label);
+        };
+        let (before, _) = f(previous);
+        let value = (1.0 - self.remaining) * now + self.remaining * before;
+        self.remaining -= step;
+        if self.remaining <= 0.0 {
+            self.previous = None;
+        }
+        (value, label)
+    }
+}
+
+/// Length of the cross-fade when the wheel or rail changes mid-run [s].
+pub const CHANGE_FADE_TIME: f64 = 0.05;
+
+/// The contact's inputs over a run, sample by sample.
+#[derive(Debug, Clone)]
+pub struct ContactInput {
+    filter: ContactFilter,
+    radius: f64,
+    wheel: Faded<WheelTable>,
+    rail: Faded<RailTable>,
+    /// Rolled angle of the wheel [rad], unwrapped (0 at t = 0).
+    theta: f64,
+    /// Fade step per sample of a change.
+    fade_step: f64,
+    /// Scale of the whole excitation during the onset (0 -> 1), and its step per sample.
+    onset: f64,
+    onset_step: f64,
+    onset_done: f64,
+}
+
+impl ContactInput {
+    /// The inputs of a wheel of radius `radius` whose rolled angle is `theta` now, for a
+    /// solver of time step `dt`.
+    pub fn new(
+        excitation: &Excitation,
+        radius: f64,
+        filter: ContactFilter,
+        dt: f64,
+        theta: f64,
+    ) -> Self {
+        Self {
+            wheel: Faded::new(WheelTable::new(&excitation.wheel, radius, &filter)),
+            rail: Faded::new(RailTable::new(&excitation.rail, &filter)),
+            filter,
+            radius,
+            theta,
+            fade_step: dt / CHANGE_FADE_TIME,
+            onset: 1.0,
+            onset_step: 0.0,
+            onset_done: 1.0,
+        }
+    }
+
+    /// Fades the whole excitation in over the next `samples` samples (a raised cosine: no
+    /// step or kink that would be an impact the wheel never had).
+    pub fn fade_in(&mut self, samples: usize) {
+        if samples > 0 {
+            self.onset_done = 0.0;
+            self.onset_step = 1.0 / samples as f64;
+            self.onset = 0.0;
+        }
+    }
+
+    /// A new wheel (and radius), cross-faded in.
+    pub fn set_wheel(&mut self, defects: &WheelDefects, radius: f64) {
+        self.radius = radius;
+        self.wheel
+            .replace(WheelTable::new(defects, radius, &self.filter));
+    }
+
+    /// A new rail irregularity, cross-faded in.
+    pub fn set_rail(&mut self, rail: &RailIrregularity) {
+        self.rail.replace(RailTable::new(rail, &self.filter));
+    }
+
+    /// Rolled angle [rad], unwrapped.
+    pub fn rolled_angle(&self) -> f64 {
+        self.theta
+    }
+
+    /// Sets the rolled angle (the start of the recorded run is at 0).
+    pub fn set_rolled_angle(&mut self, theta: f64) {
+        self.theta = theta;
+    }
+
+    /// Rolls `ds` metres further and reads the inputs at track position `x`.
+    pub fn advance(&mut self, ds: f64, x: f64) -> ContactSample {
+        self.theta += ds / self.radius;
+        let arc = self.theta.rem_euclid(TAU) * self.radius;
+        let step = self.fade_step;
+        let (wheel, wheel_defect) = self.wheel.eval(step, |t| t.eval(arc));
+        let (rail, rail_defect) = self.rail.eval(step, |t| t.eval(x));
+        if self.onset_done < 1.0 {
+            self.onset_done = (self.onset_done + self.onset_step).min(1.0);
+            self.onset = 0.5 * (1.0 - (std::f64::consts::PI * self.onset_done).cos());
+        }
+        ContactSample {
+            wheel: self.onset * wheel,
+            rail: self.onset * rail,
+            wheel_defect,
+            rail_defect,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn onset_and_cross_fade_have_no_step() {
+        let e = Excitation::new(vec![Harmonic {
+            order: 3,
+            amplitude: 1e-4,
+            phase: 0.0,
+        }])
+        .unwrap();
+        let dt = 5e-5;
+        let mut input = ContactInput::new(&e, 0.46, ContactFilter::None, dt, 0.0);
+        input.fade_in(4000);
+        let ds = 62.0 * dt;
+        let mut last = 0.0;
+        let mut worst: f64 = 0.0;
+        for n in 0..10_000 {
+            if n == 6000 {
+                input.set_wheel(&WheelDefects::harmonics(vec![]).unwrap(), 0.46);
+            }
+            let s = input.advance(ds, n as f64 * ds);
+            worst = worst.max((s.wheel - last).abs());
+            last = s.wheel;
+        }
+        // The steady polygon changes by at most a ds 3/R = 4e-6 m per sample.
+        assert!(worst < 1e-4 * ds * 3.0 / 0.46 * 1.2, "{worst}");
+        assert_eq!(last, 0.0);
+    }
+}

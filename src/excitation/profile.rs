@@ -1,0 +1,167 @@
+//! A height profile sampled on a uniform grid and read by linear interpolation: the form in
+//! which every excitation reaches the solvers (one table lookup per step, whatever the
+//! defect), and on which the contact filter acts.
+
+/// Uniformly sampled profile. Periodic profiles repeat every `values.len() * spacing`;
+/// others are zero outside `[origin, origin + (len - 1) spacing]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SampledProfile {
+    pub origin: f64,
+    pub spacing: f64,
+    pub values: Vec<f64>,
+    pub periodic: bool,
+}
+
+impl SampledProfile {
+    /// Samples `f` at `origin + i spacing`, i = 0..n.
+    pub fn sample(
+        origin: f64,
+        spacing: f64,
+        n: usize,
+        periodic: bool,
+        f: impl Fn(f64) -> f64,
+    ) -> Self {
+        Self {
+            origin,
+            spacing,
+            values: (0..n).map(|i| f(origin + i as f64 * spacing)).collect(),
+            periodic,
+        }
+    }
+
+    /// Period of a periodic profile, extent of the others [m].
+    pub fn length(&self) -> f64 {
+        let n = self.values.len();
+        if self.periodic {
+            n as f64 * self.spacing
+        } else {
+            n.saturating_sub(1) as f64 * self.spacing
+        }
+    }
+
+    /// End of a non-periodic profile (beyond it the profile is zero) [m].
+    pub fn end(&self) -> f64 {
+        self.origin + self.length()
+    }
+
+    /// Linear interpolation at `x`.
+    pub fn value_at(&self, x: f64) -> f64 {
+        let n = self.values.len();
+        if n == 0 {
+            return 0.0;
+        }
+        let mut u = (x - self.origin) / self.spacing;
+        if self.periodic {
+            u = u.rem_euclid(n as f64);
+        } else if !(0.0..=(n - 1) as f64).contains(&u) {
+            return 0.0;
+        }
+        let i = (u as usize).min(n - 1);
+        let f = u - i as f64;
+        let j = if i + 1 == n {
+            if self.periodic {
+                0
+            } else {
+                return self.values[i];
+            }
+        } else {
+            i + 1
+        };
+        self.values[i] + f * (self.values[j] - self.values[i])
+    }
+
+    /// The profile convolved with symmetric `weights` (odd length, centred, summing to 1):
+    /// periodic profiles wrap around; others grow by the half-width at both ends.
+    pub fn filtered(&self, weights: &[f64]) -> Self {
+        let half = weights.len() / 2;
+        if half == 0 || self.values.is_empty() {
+            return self.clone();
+        }
+        let n = self.values.len();
+        if self.periodic {
+            let values = (0..n)
+                .map(|i| {
+                    weights
+                        .iter()
+                        .enumerate()
+                        .map(|(k, w)| {
+                            let j = (i + k) as isize - half as isize;
+                            w * self.values[j.rem_euclid(n as isize) as usize]
+                        })
+                        .sum()
+                })
+                .collect();
+            return Self {
+                values,
+                ..self.clone()
+            };
+        }
+        let padded = |i: isize| -> f64 {
+            if i < 0 || i >= n as isize {
+                0.0
+            } else {
+                self.values[i as usize]
+            }
+        };
+        let values = (0..n + 2 * half)
+            .map(|i| {
+                weights
+                    .iter()
+                    .enumerate()
+                    .map(|(k, w)| w * padded(i as isize + k as isize - 2 * half as isize))
+                    .sum()
+            })
+            .collect();
+        Self {
+            origin: self.origin - half as f64 * self.spacing,
+            spacing: self.spacing,
+            values,
+            periodic: false,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn interpolation_periodic_and_bounded() {
+        let p = SampledProfile {
+            origin: 1.0,
+            spacing: 0.5,
+            values: vec![0.0, 1.0, 3.0],
+            periodic: false,
+        };
+        assert_eq!(p.value_at(1.25), 0.5);
+        assert_eq!(p.value_at(2.0), 3.0);
+        assert_eq!(p.value_at(0.9), 0.0);
+        assert_eq!(p.value_at(2.1), 0.0);
+        let q = SampledProfile {
+            periodic: true,
+            ..p.clone()
+        };
+        assert_eq!(q.length(), 1.5);
+        assert_eq!(q.value_at(2.25), 1.5); // between the last sample and the first again
+        assert_eq!(q.value_at(1.25 - 1.5), 0.5);
+    }
+
+    #[test]
+    fn filter_keeps_the_mean_and_spreads_a_spike() {
+        let p = SampledProfile {
+            origin: 0.0,
+            spacing: 1.0,
+            values: vec![0.0, 0.0, 4.0, 0.0, 0.0],
+            periodic: false,
+        };
+        let f = p.filtered(&[0.25, 0.5, 0.25]);
+        assert_eq!(f.origin, -1.0);
+        assert_eq!(f.values, vec![0.0, 0.0, 1.0, 2.0, 1.0, 0.0, 0.0]);
+        let q = SampledProfile {
+            periodic: true,
+            ..p
+        };
+        let g = q.filtered(&[0.25, 0.5, 0.25]);
+        assert_eq!(g.values, vec![0.0, 1.0, 2.0, 1.0, 0.0]);
+    }
+}

@@ -1,0 +1,221 @@
+//! Random rail roughness realised from published spectra: a seeded sum of cosines on the
+//! wavenumber lines of a periodic table (2^20 samples of 0.25 mm, 262 m), amplitudes from
+//! the spectrum, phases uniform; the realisation repeats after 262 m.
+//!
+//! Spectra (each from its source; levels and PSDs of the *rail* surface):
+//! - [`Spectrum::Iso3095`]: the short-wave limit spectrum of ISO 3095:2013 (acoustic type
+//!   tests; measured as in EN 15610), one-third-octave band levels in dB re 1 um for
+//!   wavelengths 3.15 mm to 25 cm (transcribed from the standard's table as reproduced in the
+//!   rolling-noise literature). Within a band the PSD is constant, so a realisation has
+//!   exactly the band level.
+//! - [`Spectrum::GermanLow`] / [`Spectrum::GermanHigh`]: the German track-irregularity
+//!   spectra (low / high disturbance) for the vertical profile,
+//!   `S(W) = A W_c^2 / ((W^2 + W_r^2)(W^2 + W_c^2))` [m^2/(rad/m)], W_c = 0.8246 rad/m,
+//!   W_r = 0.0206 rad/m, A = 4.032e-7 / 1.080e-6 m rad (as given by Zhai, Vehicle-Track
+//!   Coupled Dynamics, Springer 2020, ch. 3), used here for wavelengths 1 m to 100 m.
+
+use super::{check_finite_range, ExcitationError, SampledProfile};
+use rand::{rngs::StdRng, RngExt, SeedableRng};
+use rustfft::num_complex::Complex64;
+use std::f64::consts::PI;
+
+/// A published roughness spectrum.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Spectrum {
+    #[serde(rename = "iso3095")]
+    Iso3095,
+    #[serde(rename = "german-low")]
+    GermanLow,
+    #[serde(rename = "german-high")]
+    GermanHigh,
+}
+
+impl Spectrum {
+    pub fn name(self) -> &'static str {
+        match self {
+            Spectrum::Iso3095 => "iso3095",
+            Spectrum::GermanLow => "german-low",
+            Spectrum::GermanHigh => "german-high",
+        }
+    }
+
+    pub fn parse(text: &str) -> Option<Self> {
+        [Spectrum::Iso3095, Spectrum::GermanLow, Spectrum::GermanHigh]
+            .into_iter()
+            .find(|s| s.name() == text.trim())
+    }
+
+    /// Wavelengths the spectrum covers [m].
+    pub fn wavelength_range(self) -> (f64, f64) {
+        match self {
+            Spectrum::Iso3095 => (
+                ISO3095_LIMIT[ISO3095_LIMIT.len() - 1].0 * 1e-2 * THIRD_OCTAVE_HALF.recip(),
+                ISO3095_LIMIT[0].0 * 1e-2 * THIRD_OCTAVE_HALF,
+            ),
+            Spectrum::GermanLow | Spectrum::GermanHigh => (1.0, 100.0),
+        }
+    }
+
+    /// One-sided PSD at wavenumber k [m^2/(rad/m)] (0 outside the wavelength range).
+    pub fn psd(self, k: f64) -> f64 {
+        let (lmin, lmax) = self.wavelength_range();
+        let lambda = 2.0 * PI / k;
+        if !(lmin..=lmax).contains(&lambda) {
+            return 0.0;
+        }
+        match self {
+            Spectrum::Iso3095 => {
+                // The band whose centre wavelength is nearest in log.
+                let (centre_cm, level) = ISO3095_LIMIT
+                    .iter()
+                    .copied()
+                    .min_by(|a, b| {
+                        (a.0 * 1e-2 / lambda)
+                            .ln()
+                            .abs()
+                            .total_cmp(&(b.0 * 1e-2 / lambda).ln().abs())
+                    })
+                    .expect("non-empty table");
+                let rms = 1e-6 * 10f64.powf(level / 20.0);
+                let kc = 2.0 * PI / (centre_cm * 1e-2);
+                rms * rms / (kc * (THIRD_OCTAVE_HALF - THIRD_OCTAVE_HALF.recip()))
+            }
+            Spectrum::GermanLow | Spectrum::GermanHigh => {
+                let a = if self == Spectrum::GermanLow {
+                    4.032e-7
+                } else {
+                    1.080e-6
+                };
+                let (wc, wr) = (0.8246, 0.0206);
+                a * wc * wc / ((k * k + wr * wr) * (k * k + wc * wc))
+            }
+        }
+    }
+}
+
+/// 2^(1/6): the edges of a one-third-octave band lie at its centre times this or divided.
+pub const THIRD_OCTAVE_HALF: f64 = 1.122_462_048_309_373;
+
+/// ISO 3095:2013 rail roughness limit: (band centre wavelength [cm], level [dB re 1 um]).
+pub const ISO3095_LIMIT: [(f64, f64); 20] = [
+    (25.0, 15.0),
+    (20.0, 13.0),
+    (16.0, 11.0),
+    (12.5, 9.0),
+    (10.0, 7.0),
+    (8.0, 4.9),
+    (6.3, 2.9),
+    (5.0, 0.9),
+    (4.0, -1.1),
+    (3.15, -3.2),
+    (2.5, -5.0),
+    (2.0, -5.6),
+    (1.6, -6.2),
+    (1.25, -6.8),
+    (1.0, -7.4),
+    (0.8, -8.0),
+    (0.63, -8.6),
+    (0.5, -9.2),
+    (0.4, -9.8),
+    (0.315, -10.4),
+];
+
+/// One random roughness component.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoughnessSpec {
+    pub spectrum: Spectrum,
+    /// Seed of the random phases (the same seed gives the same profile).
+    pub seed: u64,
+    /// Level offset [dB] added to the whole spectrum (0: as published).
+    pub offset_db: f64,
+}
+
+impl RoughnessSpec {
+    pub fn validate(&self, key: &str) -> Result<(), ExcitationError> {
+        check_finite_range(
+            &format!("{key}.offset_db"),
+            self.offset_db,
+            -60.0,
+            40.0,
+            "dB",
+        )
+    }
+}
+
+/// Samples of a realisation: 2^20 of 0.25 mm (262.144 m).
+pub const REALISATION_POINTS: usize = 1 << 20;
+pub const REALISATION_SPACING: f64 = 0.25e-3;
+
+/// The sum of the components' realisations, a periodic table starting at x = 0.
+pub fn realise(specs: &[RoughnessSpec]) -> SampledProfile {
+    let n = REALISATION_POINTS;
+    let dk = 2.0 * PI / (n as f64 * REALISATION_SPACING);
+    let mut spectrum = vec![Complex64::new(0.0, 0.0); n];
+    for spec in specs {
+        let mut rng = StdRng::seed_from_u64(spec.seed);
+        let gain = 10f64.powf(spec.offset_db / 20.0);
+        for (line, bin) in spectrum.iter_mut().enumerate().take(n / 2).skip(1) {
+            let phase = rng.random::<f64>() * 2.0 * PI;
+            let amplitude = gain * (2.0 * spec.spectrum.psd(line as f64 * dk) * dk).sqrt();
+            // a cos(k x + phase) = Re(a e^{i phase} e^{i k x}); the inverse FFT sums
+            // c_k e^{+i k x} over the bins: put a/2 e^{i phase} at k and its conjugate at -k.
+            *bin += Complex64::from_polar(0.5 * amplitude, phase);
+        }
+    }
+    for k in 1..n / 2 {
+        spectrum[n - k] = spectrum[k].conj();
+    }
+    rustfft::FftPlanner::new()
+        .plan_fft_inverse(n)
+        .process(&mut spectrum);
+    SampledProfile {
+        origin: 0.0,
+        spacing: REALISATION_SPACING,
+        values: spectrum.iter().map(|c| c.re).collect(),
+        periodic: true,
+    }
+}
+
+/// One-third-octave band levels [dB re 1 um] of `samples` taken every `spacing` metres, for
+/// bands centred at `centres` [m]: periodogram power summed per band, with a Hann window, or
+/// none when the samples hold whole periods of a periodic profile (`whole_periods`: exact).
+pub fn third_octave_levels(
+    samples: &[f64],
+    spacing: f64,
+    centres: &[f64],
+    whole_periods: bool,
+) -> Vec<f64> {
+    let n = samples.len();
+    let mean = samples.iter().sum::<f64>() / n as f64;
+    let hann = |i: usize| {
+        if whole_periods {
+            1.0
+        } else {
+            0.5 - 0.5 * (2.0 * PI * i as f64 / n as f64).cos()
+        }
+    };
+    let window_power = (0..n).map(|i| hann(i).powi(2)).sum::<f64>() / n as f64;
+    let mut buf: Vec<Complex64> = samples
+        .iter()
+        .enumerate()
+        .map(|(i, &x)| Complex64::new((x - mean) * hann(i), 0.0))
+        .collect();
+    rustfft::FftPlanner::new()
+        .plan_fft_forward(n)
+        .process(&mut buf);
+    let dk = 2.0 * PI / (n as f64 * spacing);
+    centres
+        .iter()
+        .map(|&lambda| {
+            let kc = 2.0 * PI / lambda;
+            let (lo, hi) = (kc / THIRD_OCTAVE_HALF, kc * THIRD_OCTAVE_HALF);
+            // Mean square of the band: sum of |X_k|^2 over k and -k, normalised.
+            let power: f64 = (1..n / 2)
+                .filter(|&k| (lo..hi).contains(&(k as f64 * dk)))
+                .map(|k| 2.0 * buf[k].norm_sqr())
+                .sum::<f64>()
+                / (n as f64 * n as f64 * window_power);
+            10.0 * (power / 1e-12).log10()
+        })
+        .collect()
+}

@@ -1,0 +1,421 @@
+//! The wheel's out-of-roundness as a function of its rolled arc s (s = 0 at the contact point
+//! at t = 0, growing in the rolling direction): harmonics (eq 17, generalised), wheel flats
+//! and measured profiles, all combinable.
+//!
+//! Sign: the paper writes the deflection as `z - w - Delta r` with Delta r the "wheel/rail
+//! relative displacement"; we use the radius deviation itself, which *adds* to the deflection
+//! (a larger radius presses the wheel into the rail): `z_delta = z - w + (r - R_0)`, i.e.
+//! Delta r = -(r - R_0). For a single harmonic the two differ by a phase of pi only.
+//!
+//! ## Flats (Nielsen & Igeland, J. Sound Vib. 187 (1995) 825-839)
+//! - *rounded* (worn) flat of length L and depth D starting at arc S:
+//!   `r - R0 = -(D/2) (1 - cos(2 pi u / L))`, `0 <= u < L`, `u = (s - S) mod 2 pi R0`;
+//! - *new* (sharp-edged) flat, a chord of length L with depth (sagitta)
+//!   `D = R0 - sqrt(R0^2 - L^2/4)`: a rigid wheel rolling over it pivots on the flat's leading
+//!   edge, then on its trailing edge, so its centre drops by
+//!   `R0 - sqrt(R0^2 - min(u, L - u)^2)` (~ min(u, L-u)^2 / 2 R0), not by the chord's radius
+//!   deviation at the nominal contact point (which would be ~ D - (u - L/2)^2 / 2 R0, a
+//!   different shape with the same depth). The input is that centre drop; the small difference
+//!   between the chord L and the arc it replaces (R0 theta^3 / 3: 25 um for a 50 mm flat) is
+//!   neglected, as in the published models.
+//!
+//! The radius deviation at the contact point is used for everything else (the paper's eq 17
+//! neglects the offset between contact point and wheel centre).
+
+use super::{check_finite_range, ExcitationError};
+use crate::config::check_harmonic;
+use std::f64::consts::PI;
+
+/// One harmonic of the radius deviation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Harmonic {
+    /// Order n (waves around the circumference), >= 1.
+    pub order: u32,
+    /// Amplitude [m], >= 0.
+    pub amplitude: f64,
+    /// Phase [rad].
+    pub phase: f64,
+}
+
+/// Shape of a wheel flat.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FlatShape {
+    /// Worn flat: a cosine dip of the radius.
+    Rounded,
+    /// Sharp-edged flat: a chord, the wheel pivoting on its edges.
+    New,
+}
+
+/// A wheel flat.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Flat {
+    /// Length L along the tread [m] (the chord of a new flat).
+    pub length: f64,
+    /// Depth D [m] (for a new flat: the chord's sagitta).
+    pub depth: f64,
+    /// Rolled arc S at which the flat begins [m], in [0, circumference).
+    pub start: f64,
+    pub shape: FlatShape,
+}
+
+/// Greatest depth of a rounded flat [m] (published studies use 0.1-2 mm).
+pub const MAX_FLAT_DEPTH: f64 = 5e-3;
+/// Relative tolerance on a new flat's given depth against its chord's sagitta.
+pub const NEW_FLAT_DEPTH_TOLERANCE: f64 = 0.05;
+
+/// Depth of a chord of length `length` on a wheel of radius `radius` [m].
+pub fn sagitta(radius: f64, length: f64) -> f64 {
+    radius - (radius * radius - 0.25 * length * length).max(0.0).sqrt()
+}
+
+impl Flat {
+    /// Radius deviation (rounded) or wheel-centre drop (new, negative) at `u` metres into the
+    /// flat, 0 <= u < L.
+    fn deviation(&self, u: f64, radius: f64) -> f64 {
+        match self.shape {
+            FlatShape::Rounded => -0.5 * self.depth * (1.0 - (2.0 * PI * u / self.length).cos()),
+            FlatShape::New => {
+                let e = u.min(self.length - u);
+                -(radius - (radius * radius - e * e).sqrt())
+            }
+        }
+    }
+
+    /// Checks the flat on a wheel of radius `radius`, naming the field `key`.
+    fn check(&self, key: &str, radius: f64) -> Result<(), ExcitationError> {
+        let circumference = 2.0 * PI * radius;
+        let max_length = match self.shape {
+            FlatShape::Rounded => 0.5 * circumference,
+            FlatShape::New => radius,
+        };
+        check_finite_range(&format!("{key}.length"), self.length, 1e-4, max_length, "m")?;
+        check_finite_range(&format!("{key}.start"), self.start, 0.0, circumference, "m")?;
+        if self.start >= circumference {
+            return Err(ExcitationError::OutOfRange {
+                key: format!("{key}.start"),
+                value: self.start.to_string(),
+                range: format!("[0, {circumference}) m (the circumference)"),
+            });
+        }
+        match self.shape {
+            FlatShape::Rounded => check_finite_range(
+                &format!("{key}.depth"),
+                self.depth,
+                1e-7,
+                MAX_FLAT_DEPTH.min(0.5 * self.length),
+                "m",
+            ),
+            FlatShape::New => {
+                let d = sagitta(radius, self.length);
+                if (self.depth - d).abs() <= NEW_FLAT_DEPTH_TOLERANCE * d {
+                    Ok(())
+                } else {
+                    Err(ExcitationError::OutOfRange {
+                        key: format!("{key}.depth"),
+                        value: self.depth.to_string(),
+                        range: format!(
+                            "{d:.4e} m +- 5 %: a new flat of length {} m on a wheel of radius {radius} m \
+                             is a chord with that depth (give 0 to have it computed)",
+                            self.length
+                        ),
+                    })
+                }
+            }
+        }
+    }
+}
+
+/// Everything that makes a wheel out of round.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct WheelDefects {
+    pub harmonics: Vec<Harmonic>,
+    pub flats: Vec<Flat>,
+    /// A measured profile: (angle [rad], r - R0 [m]) over one revolution, interpolated
+    /// linearly in angle (periodic).
+    pub measured: Option<Vec<(f64, f64)>>,
+}
+
+/// Finest spacing of the wheel's profile table along the tread [m].
+pub const WHEEL_TABLE_SPACING: f64 = 0.25e-3;
+/// Most samples of a wheel's profile table.
+const MAX_WHEEL_TABLE: usize = 1 << 20;
+
+impl WheelDefects {
+    /// A wheel with harmonics only, validated.
+    pub fn harmonics(harmonics: Vec<Harmonic>) -> Result<Self, ExcitationError> {
+        let w = Self {
+            harmonics,
+            ..Default::default()
+        };
+        for (i, h) in w.harmonics.iter().enumerate() {
+            check_harmonic(&format!("harmonics[{i}]"), h.order, h.amplitude, h.phase)?;
+        }
+        Ok(w)
+    }
+
+    /// Checks every part on a wheel of radius `radius` [m]; the flats' keys are `{key}[i]`.
+    pub fn validate(&self, radius: f64, key: &str) -> Result<(), ExcitationError> {
+        for (i, h) in self.harmonics.iter().enumerate() {
+            check_harmonic(&format!("harmonics[{i}]"), h.order, h.amplitude, h.phase)?;
+        }
+        for (i, f) in self.flats.iter().enumerate() {
+            f.check(&format!("{key}[{i}]"), radius)?;
+        }
+        if let Some(m) = &self.measured {
+            if m.len() < 2 {
+                return Err(ExcitationError::Profile(format!(
+                    "a measured wheel profile needs at least 2 samples, found {}",
+                    m.len()
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// True for a perfectly round wheel.
+    pub fn is_round(&self) -> bool {
+        self.harmonics.iter().all(|h| h.amplitude == 0.0)
+            && self.flats.is_empty()
+            && self.measured.is_none()
+    }
+
+    /// The wheel repeats itself every 2 pi / n radians: n is the greatest common divisor of
+    /// the harmonic orders with a non-zero amplitude, 1 with a flat or a measured profile;
+    /// None for a round wheel.
+    pub fn fundamental_order(&self) -> Option<u32> {
+        if !self.flats.is_empty() || self.measured.is_some() {
+            return Some(1);
+        }
+        self.harmonics
+            .iter()
+            .filter(|h| h.amplitude > 0.0)
+            .map(|h| h.order)
+            .reduce(gcd)
+    }
+
+    /// The radius deviation (the new flats' centre drop) over one revolution of a wheel of
+    /// radius `radius`, as a periodic table of the rolled arc [m].
+    pub fn table(&self, radius: f64) -> super::SampledProfile {
+        let circumference = 2.0 * PI * radius;
+        let finest = self.measured.as_ref().map_or(WHEEL_TABLE_SPACING, |m| {
+            (circumference / m.len() as f64).min(WHEEL_TABLE_SPACING)
+        });
+        let n = ((circumference / finest).ceil() as usize).clamp(16, MAX_WHEEL_TABLE);
+        let spacing = circumference / n as f64;
+        let measured = self.measured.as_deref().map(periodic_interpolation);
+        super::SampledProfile::sample(0.0, spacing, n, true, |s| {
+            let theta = s / radius;
+            let mut r: f64 = self
+                .harmonics
+                .iter()
+                .map(|h| h.amplitude * (h.order as f64 * theta + h.phase).cos())
+                .sum();
+            if let Some(m) = &measured {
+                r += m(theta);
+            }
+            for f in &self.flats {
+                let u = (s - f.start).rem_euclid(circumference);
+                if u < f.length {
+                    r += f.deviation(u, radius);
+                }
+            }
+            r
+        })
+    }
+
+    /// Parses a profile CSV: one `angle_rad, deviation_m` pair per line; a header line and
+    /// lines starting with '#' are skipped.
+    pub fn parse_profile_csv(text: &str) -> Result<Vec<(f64, f64)>, ExcitationError> {
+        let samples = super::parse_two_columns(text, "angle_rad, deviation_m")?;
+        if samples.len() < 2 {
+            return Err(ExcitationError::Profile(format!(
+                "a wheel profile needs at least 2 samples, found {}",
+                samples.len()
+            )));
+        }
+        Ok(samples)
+    }
+}
+
+/// Periodic linear interpolation in angle of (angle, value) samples in any order.
+fn periodic_interpolation(samples: &[(f64, f64)]) -> impl Fn(f64) -> f64 {
+    let mut pts: Vec<(f64, f64)> = samples
+        .iter()
+        .map(|&(a, r)| (a.rem_euclid(2.0 * PI), r))
+        .collect();
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (first, last) = (pts[0], pts[pts.len() - 1]);
+    pts.insert(0, (last.0 - 2.0 * PI, last.1));
+    pts.push((first.0 + 2.0 * PI, first.1));
+    move |theta: f64| {
+        let theta = theta.rem_euclid(2.0 * PI);
+        let i = pts
+            .partition_point(|p| p.0 <= theta)
+            .clamp(1, pts.len() - 1);
+        let (a, b) = (pts[i - 1], pts[i]);
+        let span = b.0 - a.0;
+        if span <= 0.0 {
+            a.1
+        } else {
+            a.1 + (b.1 - a.1) * (theta - a.0) / span
+        }
+    }
+}
+
+pub(crate) fn gcd(a: u32, b: u32) -> u32 {
+    if b == 0 {
+        a
+    } else {
+        gcd(b, a % b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const R: f64 = 0.45836624;
+
+    #[test]
+    fn invalid_harmonics_are_refused_with_the_field() {
+        for (h, key) in [
+            ((0, 1e-4, 0.0), "order"),
+            ((3, -1e-4, 0.0), "amplitude"),
+            ((3, f64::NAN, 0.0), "amplitude"),
+            ((3, 1e-4, f64::INFINITY), "phase"),
+        ] {
+            let err = WheelDefects::harmonics(vec![Harmonic {
+                order: h.0,
+                amplitude: h.1,
+                phase: h.2,
+            }])
+            .unwrap_err()
+            .to_string();
+            assert!(err.contains(key), "{err}");
+        }
+    }
+
+    /// Rounded flat: the table holds the cosine dip of the definition at its place.
+    #[test]
+    fn rounded_flat_is_the_cosine_dip() {
+        let flat = Flat {
+            length: 0.05,
+            depth: 1e-3,
+            start: 0.1,
+            shape: FlatShape::Rounded,
+        };
+        let w = WheelDefects {
+            flats: vec![flat],
+            ..Default::default()
+        };
+        let t = w.table(R);
+        // Linear interpolation on the 0.25 mm table: error <= h^2/8 max|r''| = 6e-8 m.
+        let tol = (0.25e-3f64).powi(2) / 8.0 * 0.5e-3 * (2.0 * PI / 0.05f64).powi(2);
+        assert!(
+            (t.value_at(0.125) + 1e-3).abs() < tol,
+            "deepest in the middle"
+        );
+        assert_eq!(t.value_at(0.09), 0.0);
+        assert!((t.value_at(0.1 + 0.0125) + 0.5e-3).abs() < tol);
+        // Whole revolutions later it is back.
+        assert!((t.value_at(0.125 + 2.0 * 2.0 * PI * R) + 1e-3).abs() < tol);
+    }
+
+    /// New flat: depth = sagitta (0.68 mm for 50 mm on R = 0.458 m); the centre drop is the
+    /// pivot over the edges, ~ u^2 / 2R near an edge.
+    #[test]
+    fn new_flat_pivots_on_its_edges() {
+        let d = sagitta(R, 0.05);
+        assert!((d - 0.682e-3).abs() < 0.005e-3, "{d}");
+        let flat = Flat {
+            length: 0.05,
+            depth: d,
+            start: 0.0,
+            shape: FlatShape::New,
+        };
+        assert_eq!(flat.deviation(0.0, R), 0.0);
+        assert!((flat.deviation(0.025, R) + d).abs() < 1e-12);
+        let u = 0.01;
+        assert!((flat.deviation(u, R) + u * u / (2.0 * R)).abs() < 1e-3 * u * u / (2.0 * R));
+        let bad = Flat {
+            depth: 2.0 * d,
+            ..flat
+        };
+        let err = bad.check("flats[0]", R).unwrap_err().to_string();
+        assert!(err.contains("flats[0].depth"), "{err}");
+        assert!(err.contains("6.8"), "{err}");
+    }
+
+    #[test]
+    fn impossible_flats_are_refused_by_field() {
+        let ok = Flat {
+            length: 0.05,
+            depth: 1e-3,
+            start: 0.0,
+            shape: FlatShape::Rounded,
+        };
+        for (f, want) in [
+            (Flat { length: 3.0, ..ok }, "flats[0].length"),
+            (Flat { depth: -1e-3, ..ok }, "flats[0].depth"),
+            (Flat { depth: 0.03, ..ok }, "flats[0].depth"),
+            (Flat { start: 5.0, ..ok }, "flats[0].start"),
+            (
+                Flat {
+                    start: f64::NAN,
+                    ..ok
+                },
+                "flats[0].start = NaN",
+            ),
+        ] {
+            let e = WheelDefects {
+                flats: vec![f],
+                ..Default::default()
+            }
+            .validate(R, "flats")
+            .unwrap_err()
+            .to_string();
+            assert!(e.contains(want), "{e} should name {want}");
+        }
+    }
+
+    /// A measured profile is interpolated in angle, not truncated: a 1 mm wide notch survives.
+    #[test]
+    fn measured_profile_keeps_fine_detail() {
+        let n = 20_000;
+        let samples: Vec<(f64, f64)> = (0..n)
+            .map(|k| {
+                let a = 2.0 * PI * ((k * 7) % n) as f64 / n as f64;
+                let s = a * R;
+                (
+                    a,
+                    if (s - 1.0).abs() < 0.5e-3 {
+                        -50e-6
+                    } else {
+                        0.0
+                    },
+                )
+            })
+            .collect();
+        let w = WheelDefects {
+            measured: Some(samples),
+            ..Default::default()
+        };
+        let t = w.table(R);
+        assert!((t.value_at(1.0) + 50e-6).abs() < 1e-9);
+        assert_eq!(t.value_at(1.002), 0.0);
+        assert_eq!(w.fundamental_order(), Some(1));
+    }
+
+    #[test]
+    fn csv_errors_name_the_line() {
+        let err = WheelDefects::parse_profile_csv("angle,dev\n0.0,1e-5\n0.1;2e-5\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("line 3"), "{err}");
+        let ok =
+            WheelDefects::parse_profile_csv("# measured\nangle_rad,deviation_m\n0,1e-5\n1,2e-5\n")
+                .unwrap();
+        assert_eq!(ok.len(), 2);
+    }
+}
