@@ -9,6 +9,9 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PolygonalDefect.msg"
   "msg/SignalChunk.msg"
   "msg/SimulationStatus.msg"
+  "msg/WheelDefect.msg"
+  "msg/RailIrregularity.msg"
+  "msg/DefectEvent.msg"
   DEPENDENCIES std_msgs
 )
 

@@ -210,12 +210,14 @@ pub struct DefectEvent {
     pub id: usize,
 }
 
-/// The entries of flats and rail defects into the contact over a chunk (a defect already in
-/// contact at the chunk's first sample counts as entering there).
+/// The entries of flats and rail defects into the contact over a chunk. `before` holds the
+/// (wheel, rail) defect labels of the sample before the chunk; without it a defect already
+/// in contact at the chunk's first sample counts as entering there.
 pub fn defect_events(
     chunk: &Chunk,
     excitation: &crate::excitation::Excitation,
     wheelset: usize,
+    before: Option<(u16, u16)>,
 ) -> Vec<DefectEvent> {
     use crate::excitation::DefectKind;
     let mut events = Vec::new();
@@ -231,8 +233,15 @@ pub fn defect_events(
         })
     };
     for i in 0..chunk.len() {
-        let entered = |labels: &[u16]| labels[i] != 0 && (i == 0 || labels[i - 1] != labels[i]);
-        if entered(&chunk.wheel_defect) {
+        let entered = |labels: &[u16], previous: Option<u16>| {
+            let prior = if i == 0 {
+                previous
+            } else {
+                Some(labels[i - 1])
+            };
+            labels[i] != 0 && prior != Some(labels[i])
+        };
+        if entered(&chunk.wheel_defect, before.map(|b| b.0)) {
             let id = chunk.wheel_defect[i] as usize - 1;
             push(
                 i,
@@ -240,7 +249,7 @@ pub fn defect_events(
                 id,
             );
         }
-        if entered(&chunk.rail_defect) {
+        if entered(&chunk.rail_defect, before.map(|b| b.1)) {
             let id = chunk.rail_defect[i] as usize - 1;
             push(i, excitation.rail.defects[id].kind.name(), id);
         }
@@ -279,6 +288,78 @@ pub fn amplitude_spectrum(signal: &[f64], sample_rate: f64, max_hz: f64) -> Vec<
         .take_while(|&k| k as f64 * df <= max_hz)
         .map(|k| (k as f64 * df, 2.0 * buf[k].norm() / n as f64))
         .collect()
+}
+
+/// Order spectrum of `signal` (per-sample, with the wheel's unwrapped rolled angle
+/// `angle` [rad]): the signal resampled to `per_revolution` points per revolution (linear
+/// interpolation) over the whole revolutions it covers, then its single-sided amplitude
+/// spectrum against the order (cycles per revolution), up to `max_order`. What order
+/// tracking does in a monitoring pipeline: wheel-locked content falls on whole orders.
+pub fn order_spectrum(
+    signal: &[f64],
+    angle: &[f64],
+    per_revolution: usize,
+    max_order: f64,
+) -> Vec<(f64, f64)> {
+    let (Some(&first), Some(&last)) = (angle.first(), angle.last()) else {
+        return Vec::new();
+    };
+    let revolutions = ((last - first) / (2.0 * PI)).floor() as usize;
+    if revolutions == 0 {
+        return Vec::new();
+    }
+    let n = revolutions * per_revolution;
+    let step = 2.0 * PI / per_revolution as f64;
+    let mut j = 0;
+    let resampled: Vec<f64> = (0..n)
+        .map(|i| {
+            let a = first + i as f64 * step;
+            while j + 2 < angle.len() && angle[j + 1] < a {
+                j += 1;
+            }
+            let f = ((a - angle[j]) / (angle[j + 1] - angle[j])).clamp(0.0, 1.0);
+            signal[j] + f * (signal[j + 1] - signal[j])
+        })
+        .collect();
+    amplitude_spectrum(&resampled, per_revolution as f64, max_order)
+        .into_iter()
+        .collect()
+}
+
+/// Envelope spectrum: `signal` band-passed to [`low_hz`, `high_hz`] (by FFT masking), its
+/// Hilbert envelope, and the envelope's amplitude spectrum up to `max_hz` (the classic
+/// bearing and wheel-flat detector: impacts repeating at a rate show as lines at it).
+pub fn envelope_spectrum(
+    signal: &[f64],
+    sample_rate: f64,
+    low_hz: f64,
+    high_hz: f64,
+    max_hz: f64,
+) -> Vec<(f64, f64)> {
+    let n = signal.len();
+    if n < 4 {
+        return Vec::new();
+    }
+    let mean = signal.iter().sum::<f64>() / n as f64;
+    let mut buf: Vec<Complex64> = signal
+        .iter()
+        .map(|&x| Complex64::new(x - mean, 0.0))
+        .collect();
+    let mut planner = rustfft::FftPlanner::new();
+    planner.plan_fft_forward(n).process(&mut buf);
+    let df = sample_rate / n as f64;
+    // Analytic signal of the band: positive frequencies in the band doubled, the rest zero.
+    for (k, c) in buf.iter_mut().enumerate() {
+        let f = k as f64 * df;
+        *c = if k < n / 2 && f >= low_hz && f <= high_hz {
+            *c * 2.0
+        } else {
+            Complex64::new(0.0, 0.0)
+        };
+    }
+    planner.plan_fft_inverse(n).process(&mut buf);
+    let envelope: Vec<f64> = buf.iter().map(|c| c.norm() / n as f64).collect();
+    amplitude_spectrum(&envelope, sample_rate, max_hz)
 }
 
 #[cfg(test)]
@@ -332,6 +413,47 @@ mod tests {
         assert!((a2.amplitude_n - 2.5e3).abs() < 20.0, "{a2:?}");
         let rms = (28e3f64.powi(2) / 2.0 + 2.5e3f64.powi(2) / 2.0).sqrt();
         assert!((s.effective_force_n - rms).abs() < 1e-3 * rms);
+    }
+
+    /// A signal locked to the wheel's angle (order 3) at a speed that changes shows one line
+    /// at order 3 in the order spectrum; a 2 kHz carrier modulated at 7 Hz shows 7 Hz in the
+    /// envelope spectrum.
+    #[test]
+    fn order_and_envelope_spectra_find_what_is_locked() {
+        let fs = 20_000.0;
+        let n = 80_000;
+        let mut angle = Vec::with_capacity(n);
+        let mut theta = 0.0;
+        for i in 0..n {
+            let omega = 40.0 + 20.0 * i as f64 / n as f64; // rad/s, accelerating
+            theta += omega / fs;
+            angle.push(theta);
+        }
+        let signal: Vec<f64> = angle.iter().map(|a| (3.0 * a).cos()).collect();
+        let orders = order_spectrum(&signal, &angle, 64, 10.0);
+        let best = orders
+            .iter()
+            .copied()
+            .fold((0.0, 0.0), |b, x| if x.1 > b.1 { x } else { b });
+        assert!(
+            (best.0 - 3.0).abs() < 1e-9 && (best.1 - 1.0).abs() < 0.02,
+            "{best:?}"
+        );
+        let am: Vec<f64> = (0..n)
+            .map(|i| {
+                let t = i as f64 / fs;
+                (1.0 + 0.5 * (2.0 * PI * 7.0 * t).cos()) * (2.0 * PI * 2000.0 * t).cos()
+            })
+            .collect();
+        let env = envelope_spectrum(&am, fs, 1000.0, 3000.0, 50.0);
+        let best = env
+            .iter()
+            .copied()
+            .fold((0.0, 0.0), |b, x| if x.1 > b.1 { x } else { b });
+        assert!(
+            (best.0 - 7.0).abs() < 0.3 && (best.1 - 0.5).abs() < 0.02,
+            "{best:?}"
+        );
     }
 }
 

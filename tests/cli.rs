@@ -222,3 +222,102 @@ fn bag_command_reads_the_sample_bag() {
     let (ok, _, err) = wheelrail(&["bag", "/nonexistent/bag"]);
     assert!(!ok && err.contains("/nonexistent/bag"), "{err}");
 }
+
+/// Bad defect input gets an error naming the flag or field, the value and the allowed range
+/// (or the CSV line); nothing panics.
+#[test]
+fn bad_defect_input_names_the_field() {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("bad_defects");
+    std::fs::create_dir_all(&dir).unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.display().to_string()
+    };
+    let unsorted = write("unsorted.csv", "position_m,height_m\n0,0\n2,1e-4\n1,0\n");
+    let nan = write("nan.csv", "position_m,height_m\n0,0\n1,NaN\n");
+    let empty = write("empty.csv", "position_m,height_m\n");
+    let wheel_bad = write("wheel.csv", "angle_rad,deviation_m\n0,0\n1;2\n");
+    for (args, want) in [
+        (vec!["--flat", "3.5,1e-3,0"], "--flat[0].length = 3.5"),
+        (vec!["--flat", "0.05,-1e-3,0"], "--flat[0].depth = -0.001"),
+        (
+            vec!["--flat", "0.05,1e-3,0", "--flat-shape", "new"],
+            "sagitta",
+        ),
+        (vec!["--flat", "0.05,1e-3"], "three comma-separated numbers"),
+        (
+            vec!["--flat-shape", "square", "--flat", "0.05,1e-3,0"],
+            "allowed rounded or new",
+        ),
+        (vec!["--rail-profile", &unsorted], "sample 3"),
+        (vec!["--rail-profile", &nan], "line 3"),
+        (vec!["--rail-profile", &empty], "at least 2 samples"),
+        (vec!["--profile", &wheel_bad], "line 3"),
+        (
+            vec!["--joint", "500,1e-3,0.4"],
+            "rail defects[0].position = 500",
+        ),
+        (vec!["--joint", "5,-1e-3,0.4"], "rail defects[0].depth"),
+        (
+            vec!["--roughness", "pink"],
+            "allowed iso3095, german-low, german-high",
+        ),
+        (
+            vec!["--roughness", "iso3095", "--roughness-offset", "90"],
+            "offset_db = 90",
+        ),
+    ] {
+        let mut full = vec!["simulate", "--json", "--duration", "0.5"];
+        full.extend(args.iter().copied());
+        let (ok, _, stderr) = wheelrail(&full);
+        assert!(!ok, "{args:?} was accepted");
+        assert!(stderr.contains(want), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+    }
+}
+
+/// simulate --json and --csv carry the ground truth: the flat's events one revolution apart.
+#[test]
+fn simulate_reports_the_ground_truth() {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("truth");
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("run.csv");
+    let v = json(&[
+        "simulate",
+        "--json",
+        "--speed",
+        "20",
+        "--amplitude",
+        "0",
+        "--flat",
+        "0.05,0.3e-3,1.0",
+        "--joint",
+        "3,0.5e-3,0.4",
+        "--duration",
+        "0.6",
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    let events = v["events"].as_array().unwrap();
+    let flats: Vec<&serde_json::Value> = events
+        .iter()
+        .filter(|e| e["kind"] == "rounded_flat")
+        .collect();
+    // 12 m travelled: the flat (starting at arc 1.0 m) meets the rail at x = 1.0, 3.88, 6.76, 9.64 m.
+    assert_eq!(flats.len(), 4, "{events:?}");
+    for (k, e) in flats.iter().enumerate() {
+        let x = e["position_m"].as_f64().unwrap();
+        assert!((x - (1.0 + 2.8800 * k as f64)).abs() < 2e-3, "{x}");
+        assert_eq!(e["revolution"].as_i64().unwrap(), k as i64);
+    }
+    assert!(events.iter().any(|e| e["kind"] == "joint"));
+    assert_eq!(v["periodic"], false);
+    assert_eq!(v["contact_filter"], "hertz");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header = text.lines().next().unwrap();
+    assert!(header.ends_with(
+        "wheel_angle_rad,revolution,wheel_irregularity_m,rail_irregularity_m,defect_in_contact"
+    ));
+    assert!(text.contains(",rounded_flat:0\n") && text.contains(",joint:0\n"));
+}

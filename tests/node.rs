@@ -236,6 +236,7 @@ fn rclpy_peer_receives_outputs_and_commands_take_effect() {
     // Inputs are recorded too, the refused ones included, and the two warnings.
     assert_eq!(u(&counts["/wheel_rail/speed_cmd"]), 2);
     assert_eq!(u(&counts["/wheel_rail/defect"]), 2);
+    assert_eq!(u(&counts["/wheel_rail/wheel_defect"]), 1);
     assert_eq!(u(&counts["/rosout"]), 2);
     assert_eq!(bag["rosbags"]["defect"], serde_json::json!([[8], [3, 4]]));
 
@@ -266,8 +267,8 @@ fn rclpy_peer_receives_outputs_and_commands_take_effect() {
     eprintln!("one-shot sender: {oneshot}");
     assert_eq!(
         u(&last["accepted"]),
-        2,
-        "one-shot speed and defect accepted"
+        3,
+        "one-shot speed and defect, and the peer's wheel flat, accepted"
     );
     assert_eq!(
         u(&last["refused"]),
@@ -290,6 +291,33 @@ fn rclpy_peer_receives_outputs_and_commands_take_effect() {
     );
     assert!(warnings[1].contains("same length"), "{}", warnings[1]);
 
+    // Ground truth: once the flat is on the wheel, it enters the contact once per revolution,
+    // one circumference (2 pi R0 = 2.880 m) further along the track each time, at the same
+    // wheel angle (to the travel of one sample: 3.1 mm, 6.8 mrad at 62 m/s).
+    let events = peer["events"].as_array().unwrap();
+    assert!(events.len() > 20, "{} flat events", events.len());
+    for w in events.windows(2) {
+        assert_eq!(w[0]["kind"], "rounded_flat");
+        assert_eq!(u(&w[1]["revolution"]), u(&w[0]["revolution"]) + 1);
+        let dx = f(&w[1]["position"]) - f(&w[0]["position"]);
+        assert!((dx - 2.880).abs() < 3.5e-3, "flat events {dx} m apart");
+        assert!((f(&w[1]["wheel_angle"]) - f(&w[0]["wheel_angle"])).abs() < 8e-3);
+    }
+    let pulses: u64 = peer["signals"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            s["revolution_pulse"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(u)
+                .sum::<u64>()
+        })
+        .sum();
+    assert!(pulses > 20, "{pulses} once-per-revolution pulses");
+    assert!(u(&counts["/wheel_rail/defect_events"]) >= events.len() as u64);
     let imu = peer["imu"].as_array().unwrap();
     let expected_imu = (end - first as f64 * 0.05) * 1000.0;
     assert!(

@@ -2,9 +2,9 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 2997933905
+    nanoseconds: 2998587191
   starting_time:
-    nanoseconds_since_epoch: 1797218253610759085
+    nanoseconds_since_epoch: 1797324801950791885
   message_count: 6240
   topics_with_message_count:
     - topic_metadata:
@@ -29,7 +29,7 @@ rosbag2_bagfile_information:
         serialization_format: cdr
         offered_qos_profiles:
           - history: keep_last
-            depth: 10
+            depth: 250
             reliability: reliable
             durability: volatile
             deadline: {sec: 9223372036, nsec: 854775807}
@@ -45,7 +45,7 @@ rosbag2_bagfile_information:
         serialization_format: cdr
         offered_qos_profiles:
           - history: keep_last
-            depth: 10
+            depth: 250
             reliability: reliable
             durability: volatile
             deadline: {sec: 9223372036, nsec: 854775807}
@@ -120,6 +120,54 @@ rosbag2_bagfile_information:
         type_description_hash: ""
       message_count: 0
     - topic_metadata:
+        name: /wheel_rail/wheel_defect
+        type: wheel_rail_msgs/msg/WheelDefect
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: keep_last
+            depth: 10
+            reliability: reliable
+            durability: volatile
+            deadline: {sec: 9223372036, nsec: 854775807}
+            lifespan: {sec: 9223372036, nsec: 854775807}
+            liveliness: automatic
+            liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
+            avoid_ros_namespace_conventions: false
+        type_description_hash: ""
+      message_count: 0
+    - topic_metadata:
+        name: /wheel_rail/rail_irregularity
+        type: wheel_rail_msgs/msg/RailIrregularity
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: keep_last
+            depth: 10
+            reliability: reliable
+            durability: volatile
+            deadline: {sec: 9223372036, nsec: 854775807}
+            lifespan: {sec: 9223372036, nsec: 854775807}
+            liveliness: automatic
+            liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
+            avoid_ros_namespace_conventions: false
+        type_description_hash: ""
+      message_count: 0
+    - topic_metadata:
+        name: /wheel_rail/defect_events
+        type: wheel_rail_msgs/msg/DefectEvent
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: keep_last
+            depth: 10
+            reliability: reliable
+            durability: volatile
+            deadline: {sec: 9223372036, nsec: 854775807}
+            lifespan: {sec: 9223372036, nsec: 854775807}
+            liveliness: automatic
+            liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
+            avoid_ros_namespace_conventions: false
+        type_description_hash: ""
+      message_count: 0
+    - topic_metadata:
         name: /rosout
         type: rcl_interfaces/msg/Log
         serialization_format: cdr
@@ -142,9 +190,9 @@ rosbag2_bagfile_information:
   files:
     - path: sample_62mps_0.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797218253610759085
+        nanoseconds_since_epoch: 1797324801950791885
       duration:
-        nanoseconds: 2997933905
+        nanoseconds: 2998587191
       message_count: 6240
   custom_data: ~
   ros_distro: jazzy

@@ -18,3 +18,11 @@ float64[] rail_displacement      # [m] rail at the contact point w
 float64[] deflection             # [m] Hertz deflection z - w + (r - R0); negative out of contact
 uint8[] in_contact               # 1 while wheel and rail touch, 0 during loss of contact
 float64[] axle_box_acceleration  # [m/s^2] axle-box vertical acceleration (positive downwards, no gravity)
+
+# Ground truth, per sample:
+float64[] wheel_angle            # [rad] rolled angle of the wheel within its revolution, 0 .. 2 pi
+uint8[] revolution_pulse         # 1 at the first sample of each wheel revolution (once-per-revolution index), else 0
+float64[] wheel_irregularity     # [m] wheel radius deviation at the contact, through the contact filter
+float64[] rail_irregularity      # [m] rail surface height at the contact, through the contact filter
+uint16[] wheel_defect            # 1 + index of the wheel flat in contact, 0 for none
+uint16[] rail_defect             # 1 + index of the rail defect in contact, 0 for none

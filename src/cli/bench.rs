@@ -157,18 +157,52 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
     println!("  Green's matrix for one speed (from the grid):             {:8.2} ms  (target < 500 ms with h(t))", gm_s * 1e3);
 
     let excitation = wheelrail::engine::excitation_from_config(config, None, None)?;
-    let mut solver = GreensMatrixSolver::with_grid(model.clone(), grid.clone(), excitation, 62.0)?;
-    let _ = solver.advance(2000)?;
-    let steps = 200_000;
-    let t = Instant::now();
-    let _ = solver.advance(steps)?;
-    let per_step = t.elapsed().as_secs_f64() / steps as f64;
-    let rtf = 1.0 / (per_step * model.numerics.sample_rate);
+    let per_step = |excitation: wheelrail::excitation::Excitation| -> Result<f64> {
+        let mut solver =
+            GreensMatrixSolver::with_grid(model.clone(), grid.clone(), excitation, 62.0)?;
+        let _ = solver.advance(2000)?;
+        let steps = 200_000;
+        let t = Instant::now();
+        let _ = solver.advance(steps)?;
+        Ok(t.elapsed().as_secs_f64() / steps as f64)
+    };
+    let plain = per_step(excitation.clone())?;
+    let rtf = |s: f64| 1.0 / (s * model.numerics.sample_rate);
     println!(
         "  Green's-matrix solver: {:6.3} us/step = {:7.1} x real time at {} Hz (target >= 200 x)",
-        per_step * 1e6,
-        rtf,
+        plain * 1e6,
+        rtf(plain),
         model.numerics.sample_rate
+    );
+    let mut defective = excitation;
+    defective.wheel.flats.push(wheelrail::excitation::Flat {
+        length: 0.05,
+        depth: 0.3e-3,
+        start: 0.0,
+        shape: wheelrail::excitation::FlatShape::Rounded,
+    });
+    defective
+        .rail
+        .roughness
+        .push(wheelrail::excitation::RoughnessSpec {
+            spectrum: wheelrail::excitation::Spectrum::Iso3095,
+            seed: 1,
+            offset_db: 0.0,
+        });
+    defective.rail.defects = (0..20)
+        .map(|k| wheelrail::excitation::RailDefect {
+            kind: wheelrail::excitation::RailDefectKind::Joint,
+            position: 5.0 + 15.0 * k as f64,
+            depth: 0.5e-3,
+            length: 0.4,
+        })
+        .collect();
+    let with_defects = per_step(defective)?;
+    println!(
+        "    with a flat, ISO 3095 roughness and a joint every 15 m: {:6.3} us/step = {:7.1} x real time ({:+.1} %, target < +10 %)",
+        with_defects * 1e6,
+        rtf(with_defects),
+        100.0 * (with_defects / plain - 1.0)
     );
 
     if !args.no_fe {

@@ -60,12 +60,18 @@ Topics (under the namespace, default /wheel_rail):
   in   speed_cmd      std_msgs/msg/Float64              target speed [m/s], followed with run.max_acceleration
   in   defect         wheel_rail_msgs/msg/PolygonalDefect  harmonic orders, amplitudes [m], phases [rad],
                                                         wheel_radius [m] (0 = keep); applied at the next chunk
+  in   wheel_defect   wheel_rail_msgs/msg/WheelDefect   flats (length, depth, start arc, rounded/new) and a
+                                                        measured profile; replace the previous ones
+  in   rail_irregularity wheel_rail_msgs/msg/RailIrregularity  joints/welds/squats/bumps, roughness spectra
+                                                        and seeds, a measured rail profile
   out  signals        wheel_rail_msgs/msg/SignalChunk   every per-sample channel at the full sample rate
   out  axle_box/imu   sensor_msgs/msg/Imu               virtual axle-box accelerometer (REP-145, z up, gravity incl.)
   out  contact_force  geometry_msgs/msg/WrenchStamped   contact force Q in force.z [N], decimated like the IMU
   out  speed          std_msgs/msg/Float64              actual speed [m/s], one per chunk
   out  status         wheel_rail_msgs/msg/SimulationStatus  rolling force statistics, real-time factor, overruns,
                                                         refused inputs, one per chunk
+  out  defect_events  wheel_rail_msgs/msg/DefectEvent   ground truth: a flat or rail defect entered the contact
+                                                        (stamp, kind, id, position, wheel angle, revolution)
   out  /rosout        rcl_interfaces/msg/Log            refused inputs are logged here too
 
 QoS: reliable, volatile, keep-last node.qos_depth on every publisher; inputs accept volatile and

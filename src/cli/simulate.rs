@@ -306,6 +306,11 @@ pub struct SimulateArgs {
     /// figures 3, 4 and 6.
     #[arg(long, value_name = "FILE")]
     pub plot: Option<PathBuf>,
+    /// Draw what a monitoring engineer looks at to FILE (.png or .svg): the axle-box
+    /// acceleration with the discrete defects marked, its order spectrum (wheel-locked
+    /// content on whole orders) and its envelope spectrum.
+    #[arg(long, value_name = "FILE")]
+    pub monitor_plot: Option<PathBuf>,
     /// Write the rail irregularity the run saw (after the contact filter) to FILE (CSV of
     /// position_m,height_m, one row per sample).
     #[arg(long, value_name = "FILE")]
@@ -419,7 +424,7 @@ pub fn case_json(case: &Case, summary: Summary, seconds: f64, chunk: Option<&Chu
             .collect(),
         contact_filter: case.model.filter.name(),
         periodic: e.is_periodic(),
-        events: chunk.map_or_else(Vec::new, |c| defect_events(c, e, 1)),
+        events: chunk.map_or_else(Vec::new, |c| defect_events(c, e, 1, None)),
         summary,
         solver: case.solver_name,
         rigid_wheelset: case.model.wheelset.modes.is_empty(),
@@ -454,6 +459,10 @@ pub fn run(config: &Config, args: &SimulateArgs) -> Result<()> {
     }
     if let Some(path) = &args.plot {
         plot_case(path, &chunk, &summary)?;
+        eprintln!("wrote {}", path.display());
+    }
+    if let Some(path) = &args.monitor_plot {
+        plot_monitoring(path, &case, &chunk, args.case.settle.unwrap_or(case.settle))?;
         eprintln!("wrote {}", path.display());
     }
     if let Some(path) = &args.rail_profile_out {
@@ -640,6 +649,88 @@ pub fn plot_case(path: &std::path::Path, c: &Chunk, s: &Summary) -> Result<()> {
                     stems: true,
                 }],
                 markers: vec![],
+            },
+        ],
+    )?;
+    Ok(())
+}
+
+/// The monitoring figure: axle-box acceleration (defects marked), order spectrum, envelope
+/// spectrum (band 500 Hz - 5 kHz), over the samples after `settle` seconds.
+pub fn plot_monitoring(path: &std::path::Path, case: &Case, c: &Chunk, settle: f64) -> Result<()> {
+    let first = ((settle * c.sample_rate) as usize).min(c.len().saturating_sub(2));
+    let acc = &c.axle_box_acceleration[first..];
+    let angle: Vec<f64> = (first..c.len())
+        .map(|i| c.revolution[i] as f64 * std::f64::consts::TAU + c.wheel_angle[i])
+        .collect();
+    // Rail defects marked (the flats recur every revolution: see the order spectrum).
+    let markers: Vec<(f64, String)> = defect_events(c, &case.excitation, 1, None)
+        .iter()
+        .filter(|e| e.time_s >= settle && !e.kind.ends_with("flat"))
+        .map(|e| (e.time_s, format!("{} {}", e.kind, e.id)))
+        .collect();
+    // Min and max per bucket of ~ one pixel column keep every peak without 60k line pieces.
+    let bucket = (acc.len() / 1500).max(1);
+    let trace: Vec<(f64, f64)> = (first..c.len())
+        .step_by(bucket)
+        .flat_map(|i| {
+            let end = (i + bucket).min(c.len());
+            let part = &c.axle_box_acceleration[i..end];
+            let lo = part.iter().copied().fold(f64::MAX, f64::min);
+            let hi = part.iter().copied().fold(f64::MIN, f64::max);
+            [(c.time(i), lo), (c.time(i), hi)]
+        })
+        .collect();
+    let orders = wheelrail::analysis::order_spectrum(acc, &angle, 256, 12.0);
+    let envelope = wheelrail::analysis::envelope_spectrum(acc, c.sample_rate, 500.0, 5000.0, 60.0);
+    let v = case.speed;
+    let circumference = std::f64::consts::TAU * case.model.wheel_radius;
+    let rotation = v / circumference;
+    let mut env_markers = vec![(rotation, "wheel rotation".to_string())];
+    env_markers.extend((2..=4).map(|k| (k as f64 * rotation, format!("{k}x"))));
+    env_markers.push((v / case.model.track.spacing, "sleeper passing".to_string()));
+    let title = format!("{v:.1} m/s");
+    write_figure(
+        path,
+        &[
+            Panel {
+                title: &format!("Axle-box acceleration, {title} (downwards, no gravity)"),
+                x_label: "time [s]",
+                y_label: "acceleration [m/s^2]",
+                log_x: false,
+                log_y: false,
+                series: vec![Series {
+                    name: "axle box",
+                    points: trace,
+                    stems: false,
+                }],
+                markers,
+            },
+            Panel {
+                title: "Order spectrum (resampled to the wheel angle): the wheel's defects on whole orders",
+                x_label: "order [cycles per wheel revolution]",
+                y_label: "amplitude [m/s^2]",
+                log_x: false,
+                log_y: false,
+                series: vec![Series {
+                    name: "order spectrum",
+                    points: orders,
+                    stems: true,
+                }],
+                markers: (1..=12).map(|k| (k as f64, format!("{k}"))).collect(),
+            },
+            Panel {
+                title: "Envelope spectrum (500 Hz - 5 kHz band)",
+                x_label: "frequency [Hz]",
+                y_label: "envelope amplitude [m/s^2]",
+                log_x: false,
+                log_y: false,
+                series: vec![Series {
+                    name: "envelope spectrum",
+                    points: envelope,
+                    stems: true,
+                }],
+                markers: env_markers,
             },
         ],
     )?;

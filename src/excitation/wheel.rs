@@ -115,8 +115,8 @@ impl Flat {
                         key: format!("{key}.depth"),
                         value: self.depth.to_string(),
                         range: format!(
-                            "{d:.4e} m +- 5 %: a new flat of length {} m on a wheel of radius {radius} m \
-                             is a chord with that depth (give 0 to have it computed)",
+                            "{d:.4e} m +- 5 %, the sagitta of a {} m chord on a wheel of radius \
+                             {radius} m (give 0 to have it computed)",
                             self.length
                         ),
                     })

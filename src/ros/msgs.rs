@@ -38,6 +38,9 @@ pub fn definition(name: &str) -> Option<&'static str> {
         "wheel_rail_msgs/PolygonalDefect" => include_str!("../../msg/msg/PolygonalDefect.msg"),
         "wheel_rail_msgs/SignalChunk" => include_str!("../../msg/msg/SignalChunk.msg"),
         "wheel_rail_msgs/SimulationStatus" => include_str!("../../msg/msg/SimulationStatus.msg"),
+        "wheel_rail_msgs/WheelDefect" => include_str!("../../msg/msg/WheelDefect.msg"),
+        "wheel_rail_msgs/RailIrregularity" => include_str!("../../msg/msg/RailIrregularity.msg"),
+        "wheel_rail_msgs/DefectEvent" => include_str!("../../msg/msg/DefectEvent.msg"),
         _ => return None,
     })
 }
@@ -221,6 +224,50 @@ pub struct SignalChunk {
     pub deflection: Vec<f64>,
     pub in_contact: Vec<u8>,
     pub axle_box_acceleration: Vec<f64>,
+    pub wheel_angle: Vec<f64>,
+    pub revolution_pulse: Vec<u8>,
+    pub wheel_irregularity: Vec<f64>,
+    pub rail_irregularity: Vec<f64>,
+    pub wheel_defect: Vec<u16>,
+    pub rail_defect: Vec<u16>,
+}
+
+/// wheel_rail_msgs/WheelDefect (msg/msg/WheelDefect.msg).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct WheelDefect {
+    pub flat_lengths: Vec<f64>,
+    pub flat_depths: Vec<f64>,
+    pub flat_starts: Vec<f64>,
+    pub flat_shapes: Vec<u8>,
+    pub profile_angles: Vec<f64>,
+    pub profile_deviations: Vec<f64>,
+}
+
+/// wheel_rail_msgs/RailIrregularity (msg/msg/RailIrregularity.msg).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RailIrregularity {
+    pub defect_kinds: Vec<u8>,
+    pub defect_positions: Vec<f64>,
+    pub defect_depths: Vec<f64>,
+    pub defect_lengths: Vec<f64>,
+    pub roughness_spectra: Vec<String>,
+    pub roughness_seeds: Vec<u64>,
+    pub roughness_offsets_db: Vec<f64>,
+    pub profile_positions: Vec<f64>,
+    pub profile_heights: Vec<f64>,
+    pub profile_periodic: bool,
+}
+
+/// wheel_rail_msgs/DefectEvent (msg/msg/DefectEvent.msg).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DefectEvent {
+    pub header: Header,
+    pub wheelset: u32,
+    pub kind: String,
+    pub id: u32,
+    pub position: f64,
+    pub wheel_angle: f64,
+    pub revolution: i64,
 }
 
 /// wheel_rail_msgs/SimulationStatus (msg/msg/SimulationStatus.msg).
@@ -271,6 +318,9 @@ interface! {
     PolygonalDefect => "wheel_rail_msgs/PolygonalDefect",
     SignalChunk => "wheel_rail_msgs/SignalChunk",
     SimulationStatus => "wheel_rail_msgs/SimulationStatus",
+    WheelDefect => "wheel_rail_msgs/WheelDefect",
+    RailIrregularity => "wheel_rail_msgs/RailIrregularity",
+    DefectEvent => "wheel_rail_msgs/DefectEvent",
     Log => "rcl_interfaces/Log",
 }
 
@@ -350,6 +400,9 @@ mod tests {
         check::<PolygonalDefect>();
         check::<SignalChunk>();
         check::<SimulationStatus>();
+        check::<WheelDefect>();
+        check::<RailIrregularity>();
+        check::<DefectEvent>();
         check::<Log>();
     }
 

@@ -8,6 +8,9 @@
 //! |-----------------|-----------------------------------|-----------|-----------------|
 //! | `speed_cmd`     | std_msgs/msg/Float64 [m/s]        | in        | any             |
 //! | `defect`        | wheel_rail_msgs/msg/PolygonalDefect | in      | any             |
+//! | `wheel_defect`  | wheel_rail_msgs/msg/WheelDefect   | in        | any             |
+//! | `rail_irregularity` | wheel_rail_msgs/msg/RailIrregularity | in | any            |
+//! | `defect_events` | wheel_rail_msgs/msg/DefectEvent   | out       | per event       |
 //! | `signals`       | wheel_rail_msgs/msg/SignalChunk   | out       | 2 per chunk     |
 //! | `axle_box/imu`  | sensor_msgs/msg/Imu               | out       | node.imu.rate   |
 //! | `contact_force` | geometry_msgs/msg/WrenchStamped   | out       | node.imu.rate   |
@@ -23,15 +26,16 @@
 //! Threads: the solver runs in its own thread, a chunk ahead ([`spawn_solver`]); the chunk loop
 //! (validation of inputs, messages, publishing, recording) runs on the async runtime.
 
-use super::commands::{check_defect, check_speed, Defect};
+use super::commands::{check_defect, check_rail, check_speed, check_wheel_defect, Defect};
 use super::msgs::{
-    schema_text, to_cdr, Float64, Interface, Log, PolygonalDefect, SimulationStatus, Time,
+    schema_text, to_cdr, DefectEvent, Float64, Interface, Log, PolygonalDefect,
+    RailIrregularity as RailMsg, SimulationStatus, Time, WheelDefect,
 };
 use super::outputs::OutputBuilder;
 use crate::analysis::RollingStats;
 use crate::config::Config;
 use crate::engine::{excitation_from_config, Chunk, EngineError, GreensMatrixSolver, Model};
-use crate::excitation::WheelDefects;
+use crate::excitation::{Excitation, RailIrregularity, WheelDefects};
 use crate::record::{BagMetadata, BagOptions, BagWriter, QosProfile, TopicId, TopicInfo};
 use crate::track::RailGreenGrid;
 use ros2_client::qos::{Durability, History, QosProfile as Qos, WhenFull};
@@ -262,6 +266,9 @@ struct Sim<'a> {
     rosout_recorded: Option<TopicId>,
     speed_cmd: Input<Float64>,
     defect: Input<PolygonalDefect>,
+    wheel_defect: Input<WheelDefect>,
+    rail_irregularity: Input<RailMsg>,
+    defect_events: Output<DefectEvent>,
     node: Node,
     published: u64,
     publish_errors: u64,
@@ -338,18 +345,19 @@ impl Sim<'_> {
         }
     }
 
-    /// Applies the commands received since the last chunk.
+    /// Applies the commands received since the last chunk. A burst of messages of one kind is
+    /// coalesced: every one is checked, counted and recorded, the last valid one is applied.
     fn apply_inputs(&mut self, solver: &std::sync::mpsc::Sender<Command>) {
         let limits = self.config.node.limits.clone();
+        let radius = self.config.wheel.radius;
+        let mut last: [Option<Command>; 4] = Default::default();
         for sample in self.speed_cmd.take_all() {
             let outcome = match sample {
                 Ok((msg, info)) => {
                     self.record_input(self.speed_cmd.recorded, &msg, &info);
                     check_speed(msg.data, &limits)
                         .map_err(|e| e.to_string())
-                        .map(|v| {
-                            let _ = solver.send(Command::Speed(v));
-                        })
+                        .map(|v| last[0] = Some(Command::Speed(v)))
                 }
                 Err(e) => Err(format!("speed_cmd: cannot decode a message: {e}")),
             };
@@ -361,13 +369,38 @@ impl Sim<'_> {
                     self.record_input(self.defect.recorded, &msg, &info);
                     check_defect(&msg, &limits)
                         .map_err(|e| e.to_string())
-                        .map(|d| {
-                            let _ = solver.send(Command::Defect(d));
-                        })
+                        .map(|d| last[1] = Some(Command::Defect(d)))
                 }
                 Err(e) => Err(format!("defect: cannot decode a message: {e}")),
             };
             self.count(outcome, "defect");
+        }
+        for sample in self.wheel_defect.take_all() {
+            let outcome = match sample {
+                Ok((msg, info)) => {
+                    self.record_input(self.wheel_defect.recorded, &msg, &info);
+                    check_wheel_defect(&msg, radius)
+                        .map_err(|e| e.to_string())
+                        .map(|w| last[2] = Some(Command::Wheel(w)))
+                }
+                Err(e) => Err(format!("wheel_defect: cannot decode a message: {e}")),
+            };
+            self.count(outcome, "wheel_defect");
+        }
+        for sample in self.rail_irregularity.take_all() {
+            let outcome = match sample {
+                Ok((msg, info)) => {
+                    self.record_input(self.rail_irregularity.recorded, &msg, &info);
+                    check_rail(&msg)
+                        .map_err(|e| e.to_string())
+                        .map(|r| last[3] = Some(Command::Rail(Box::new(r))))
+                }
+                Err(e) => Err(format!("rail_irregularity: cannot decode a message: {e}")),
+            };
+            self.count(outcome, "rail_irregularity");
+        }
+        for command in last.into_iter().flatten() {
+            let _ = solver.send(command);
         }
     }
 
@@ -423,7 +456,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
         options.profile.as_deref(),
         options.rail_profile.as_deref(),
     )?;
-    let wheel = excitation.wheel.clone();
+    let current = excitation.clone();
     let started = Instant::now();
     let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics)?);
     if options.status_line {
@@ -523,6 +556,9 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
     let status = output!(SimulationStatus, "status", chunk_rate);
     let speed_cmd = input!(Float64, "speed_cmd");
     let defect = input!(PolygonalDefect, "defect");
+    let wheel_defect = input!(WheelDefect, "wheel_defect");
+    let rail_irregularity = input!(RailMsg, "rail_irregularity");
+    let defect_events = output!(DefectEvent, "defect_events", chunk_rate);
     let rosout_recorded = record_topic(
         "/rosout",
         "rcl_interfaces/Log",
@@ -545,6 +581,9 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
         rosout_recorded,
         speed_cmd,
         defect,
+        wheel_defect,
+        rail_irregularity,
+        defect_events,
         published: 0,
         publish_errors: 0,
         accepted: 0,
@@ -554,7 +593,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
     let static_load = solver.model().static_load;
     let (command_tx, command_rx) = std::sync::mpsc::channel();
     let (solved_tx, solved_rx) = tokio::sync::mpsc::channel(1);
-    let solver_thread = spawn_solver(solver, wheel, samples, command_rx, solved_tx)?;
+    let solver_thread = spawn_solver(solver, current, samples, command_rx, solved_tx)?;
     let report = chunk_loop(&mut sim, command_tx, solved_rx, static_load, options).await;
     // The loop dropped the receiving end: the thread stops at its next chunk.
     let _ = solver_thread.join();
@@ -576,7 +615,11 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
 /// A validated command for the solver thread.
 enum Command {
     Speed(f64),
+    /// New harmonics (and radius).
     Defect(Defect),
+    /// New flats and measured wheel profile (its harmonics unused).
+    Wheel(WheelDefects),
+    Rail(Box<RailIrregularity>),
 }
 
 /// A chunk from the solver thread.
@@ -584,6 +627,8 @@ struct Solved {
     chunk: Chunk,
     solve_time: f64,
     target_speed: f64,
+    /// Defects that entered the contact during the chunk.
+    events: Vec<crate::analysis::DefectEvent>,
     /// Commands the engine refused after validation (not expected: the limits are checked
     /// against the engine's ranges when the config is read).
     rejected: Vec<String>,
@@ -593,46 +638,59 @@ struct Solved {
 /// cores solving and publishing overlap). Commands apply at the next chunk the thread starts.
 fn spawn_solver(
     mut solver: GreensMatrixSolver,
-    mut wheel: WheelDefects,
+    mut excitation: Excitation,
     samples: usize,
     commands: std::sync::mpsc::Receiver<Command>,
     out: tokio::sync::mpsc::Sender<Result<Solved, EngineError>>,
 ) -> std::io::Result<std::thread::JoinHandle<()>> {
     std::thread::Builder::new()
         .name("wheelrail-solver".into())
-        .spawn(move || loop {
-            let mut rejected = Vec::new();
-            while let Ok(command) = commands.try_recv() {
-                let result = match command {
-                    Command::Speed(v) => solver.set_target_speed(v),
-                    Command::Defect(d) => {
-                        // The polygon replaces the harmonics; flats and a measured profile
-                        // stay.
-                        let next = WheelDefects {
-                            harmonics: d.harmonics,
-                            ..wheel.clone()
-                        };
-                        let result = solver.set_wheel(&next, d.wheel_radius);
-                        if result.is_ok() {
-                            wheel = next;
+        .spawn(move || {
+            let mut before = None;
+            loop {
+                let mut rejected = Vec::new();
+                while let Ok(command) = commands.try_recv() {
+                    // Harmonics, flats and profile, and the rail each replace their own part.
+                    let mut wheel = excitation.wheel.clone();
+                    let mut radius = None;
+                    let result = match command {
+                        Command::Speed(v) => solver.set_target_speed(v),
+                        Command::Defect(d) => {
+                            wheel.harmonics = d.harmonics;
+                            radius = d.wheel_radius;
+                            solver.set_wheel(&wheel, radius)
                         }
-                        result
+                        Command::Wheel(w) => {
+                            wheel.flats = w.flats;
+                            wheel.measured = w.measured;
+                            solver.set_wheel(&wheel, radius)
+                        }
+                        Command::Rail(rail) => solver.set_rail(&rail).map(|()| {
+                            excitation.rail = *rail;
+                        }),
+                    };
+                    match result {
+                        Ok(()) => excitation.wheel = wheel,
+                        Err(e) => rejected.push(e.to_string()),
                     }
-                };
-                if let Err(e) = result {
-                    rejected.push(e.to_string());
                 }
-            }
-            let t = Instant::now();
-            let result = solver.advance(samples).map(|chunk| Solved {
-                chunk,
-                solve_time: t.elapsed().as_secs_f64(),
-                target_speed: solver.target_speed(),
-                rejected,
-            });
-            let failed = result.is_err();
-            if out.blocking_send(result).is_err() || failed {
-                break;
+                let t = Instant::now();
+                let result = solver.advance(samples).map(|chunk| {
+                    let events = crate::analysis::defect_events(&chunk, &excitation, 1, before);
+                    let n = chunk.len();
+                    before = (n > 0).then(|| (chunk.wheel_defect[n - 1], chunk.rail_defect[n - 1]));
+                    Solved {
+                        chunk,
+                        solve_time: t.elapsed().as_secs_f64(),
+                        target_speed: solver.target_speed(),
+                        events,
+                        rejected,
+                    }
+                });
+                let failed = result.is_err();
+                if out.blocking_send(result).is_err() || failed {
+                    break;
+                }
             }
         })
 }
@@ -659,6 +717,7 @@ enum Pending {
     Imu(super::msgs::Imu, super::msgs::WrenchStamped),
     Speed(Float64),
     Status(SimulationStatus),
+    Event(DefectEvent),
 }
 
 impl Sim<'_> {
@@ -672,6 +731,7 @@ impl Sim<'_> {
             }
             Pending::Speed(m) => Self::emit(&mut self.bag, &self.speed, m, p, e),
             Pending::Status(m) => Self::emit(&mut self.bag, &self.status, m, p, e),
+            Pending::Event(m) => Self::emit(&mut self.bag, &self.defect_events, m, p, e),
         }
     }
 }
@@ -745,6 +805,7 @@ async fn chunk_loop(
             chunk,
             solve_time: solve,
             target_speed,
+            events,
             rejected,
         } = next?;
         for reason in rejected {
@@ -755,7 +816,10 @@ async fn chunk_loop(
         }
         let t1 = Instant::now();
         stats.push(&chunk.force, &chunk.in_contact);
-        let messages = outputs.build(&chunk);
+        let messages = outputs.build(&chunk, &events);
+        for (ready, event) in messages.events {
+            queue.push((ready, Pending::Event(event)));
+        }
         let last_index = chunk.first_index + chunk.len() as u64 - 1;
         for m in messages.signals {
             let ready = m.first_sample_index + m.contact_force.len() as u64 - 1;

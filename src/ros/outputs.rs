@@ -5,7 +5,10 @@
 //! factor of 1 they follow the wall clock. The decimated outputs are stamped at the time they
 //! represent: the anti-alias filter's linear-phase delay is taken off.
 
-use super::msgs::{Header, Imu, Quaternion, SignalChunk, Time, Vector3, Wrench, WrenchStamped};
+use super::msgs::{
+    DefectEvent, Header, Imu, Quaternion, SignalChunk, Time, Vector3, Wrench, WrenchStamped,
+};
+use crate::analysis::DefectEvent as Event;
 use crate::config::NodeConfig;
 use crate::engine::Chunk;
 use crate::sensor::{Accelerometer, Decimator, SensorSpec};
@@ -28,6 +31,8 @@ pub struct OutputBuilder {
     /// Index of the first sample ever fed to the decimators.
     first_input: Option<u64>,
     chunk_index: u64,
+    /// Revolution count of the last sample of the previous chunk.
+    last_revolution: Option<i64>,
     acceleration_scratch: Vec<f64>,
     imu_values: Vec<f64>,
     force_values: Vec<f64>,
@@ -39,6 +44,8 @@ pub struct ChunkMessages {
     pub signals: Vec<SignalChunk>,
     pub imu: Vec<Imu>,
     pub contact_force: Vec<WrenchStamped>,
+    /// Defects entering the contact, with the index of the sample at which they did.
+    pub events: Vec<(u64, DefectEvent)>,
     /// For each `imu` / `contact_force` pair: the index of the newest solver sample it depends
     /// on (when a real filter would have it).
     pub decimated_ready: Vec<u64>,
@@ -78,6 +85,7 @@ impl OutputBuilder {
             decimated: 0,
             first_input: None,
             chunk_index: 0,
+            last_revolution: None,
             acceleration_scratch: Vec::new(),
             imu_values: Vec::new(),
             force_values: Vec::new(),
@@ -95,19 +103,49 @@ impl OutputBuilder {
         index / self.sample_rate
     }
 
-    pub fn build(&mut self, chunk: &Chunk) -> ChunkMessages {
+    /// The messages of a chunk and of the defect events found in it.
+    pub fn build(&mut self, chunk: &Chunk, events: &[Event]) -> ChunkMessages {
         let mut out = ChunkMessages::default();
         if chunk.is_empty() {
             return out;
         }
         self.signals(chunk, &mut out.signals);
+        for e in events {
+            let index = (e.time_s * self.sample_rate).round() as u64;
+            out.events.push((
+                index,
+                DefectEvent {
+                    header: Header {
+                        stamp: self.stamp(e.time_s),
+                        frame_id: self.frame_id.clone(),
+                    },
+                    wheelset: e.wheelset as u32,
+                    kind: e.kind.to_string(),
+                    id: e.id as u32,
+                    position: e.position_m,
+                    wheel_angle: e.wheel_angle_rad,
+                    revolution: e.revolution,
+                },
+            ));
+        }
         self.decimated_outputs(chunk, &mut out);
         self.chunk_index += 1;
         out
     }
 
-    fn signals(&self, chunk: &Chunk, out: &mut Vec<SignalChunk>) {
+    fn signals(&mut self, chunk: &Chunk, out: &mut Vec<SignalChunk>) {
         let n = chunk.len();
+        let mut previous = self.last_revolution;
+        let pulse: Vec<u8> = chunk
+            .revolution
+            .iter()
+            .map(|&r| {
+                let p = previous.is_some_and(|q| q != r);
+                previous = Some(r);
+                u8::from(p)
+            })
+            .collect();
+        self.last_revolution = previous;
         let parts = n.div_ceil(self.max_samples);
         let per_part = n.div_ceil(parts);
         for start in (0..n).step_by(per_part) {
@@ -139,7 +177,13 @@ impl OutputBuilder {
                     .iter()
                     .map(|&c| c as u8)
                     .collect(),
-                axle_box_acceleration: chunk.axle_box_acceleration[r].to_vec(),
+                axle_box_acceleration: chunk.axle_box_acceleration[r.clone()].to_vec(),
+                wheel_angle: chunk.wheel_angle[r.clone()].to_vec(),
+                revolution_pulse: pulse[r.clone()].to_vec(),
+                wheel_irregularity: chunk.wheel_irregularity[r.clone()].to_vec(),
+                rail_irregularity: chunk.rail_irregularity[r.clone()].to_vec(),
+                wheel_defect: chunk.wheel_defect[r.clone()].to_vec(),
+                rail_defect: chunk.rail_defect[r].to_vec(),
             });
         }
     }
@@ -236,7 +280,12 @@ mod tests {
             axle_box_displacement: vec![0.0; n],
             axle_box_velocity: vec![0.0; n],
             axle_box_acceleration: vec![2.0; n],
-            ..Default::default()
+            wheel_angle: vec![0.0; n],
+            revolution: vec![0; n],
+            wheel_irregularity: vec![0.0; n],
+            rail_irregularity: vec![0.0; n],
+            wheel_defect: vec![0; n],
+            rail_defect: vec![0; n],
         }
     }
 
@@ -244,19 +293,20 @@ mod tests {
     fn signals_are_split_under_the_size_limit_without_gaps() {
         let c = Config::paper_default();
         let mut b = OutputBuilder::new(&c.node, 20_000.0, 70e3, START);
-        let m = b.build(&chunk(1, 1000, 20_000.0));
+        let m = b.build(&chunk(1, 1000, 20_000.0), &[]);
         assert_eq!(m.signals.len(), 2);
         assert_eq!(m.signals[0].first_sample_index, 1);
         assert_eq!(m.signals[1].first_sample_index, 501);
         assert!(m.signals.iter().all(|s| s.contact_force.len() == 500));
         let bytes = crate::ros::msgs::to_cdr(&m.signals[0]).len();
-        assert!(bytes < 32 * 1024, "{bytes} bytes");
+        // Well under the 64 KiB a Fast DDS reader takes without fragment trouble.
+        assert!(bytes < 40 * 1024, "{bytes} bytes");
         // 20 kHz -> 1 kHz: 50 IMU samples per 50 ms chunk, stamps 1 ms apart.
         assert_eq!(m.imu.len(), 50);
         let d = m.imu[1].header.stamp.nanos() as i64 - m.imu[0].header.stamp.nanos() as i64;
         assert_eq!(d, 1_000_000);
         assert_eq!(m.imu[0].orientation_covariance[0], -1.0);
-        let m2 = b.build(&chunk(1001, 1000, 20_000.0));
+        let m2 = b.build(&chunk(1001, 1000, 20_000.0), &[]);
         // Downward 2 m/s^2 reads as g - 2 along z up (once the filter has forgotten the start).
         let z = m2.imu[49].linear_acceleration.z;
         assert!((z - (c.node.imu.gravity - 2.0)).abs() < 1e-9, "{z}");
@@ -277,7 +327,7 @@ mod tests {
         let mut z = Vec::new();
         let mut covariance = 0.0;
         for k in 0..40u64 {
-            let m = b.build(&chunk(1 + k * 1000, 1000, 20_000.0));
+            let m = b.build(&chunk(1 + k * 1000, 1000, 20_000.0), &[]);
             covariance = m.imu[0].linear_acceleration_covariance[8];
             z.extend(
                 m.imu
@@ -310,7 +360,7 @@ mod tests {
         let mut b = OutputBuilder::new(&c.node, fs, 70e3, START);
         let mut wrenches = Vec::new();
         for k in 0..20u64 {
-            wrenches.extend(b.build(&chunk(1 + k * 1000, 1000, fs)).contact_force);
+            wrenches.extend(b.build(&chunk(1 + k * 1000, 1000, fs), &[]).contact_force);
         }
         for w in wrenches.iter().skip(100) {
             let t = (w.header.stamp.nanos() as i128 - START) as f64 * 1e-9;

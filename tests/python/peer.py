@@ -24,7 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
-from wheel_rail_msgs.msg import PolygonalDefect, SignalChunk, SimulationStatus
+from wheel_rail_msgs.msg import DefectEvent, PolygonalDefect, SignalChunk, SimulationStatus, WheelDefect
 
 
 def stamp_ns(header):
@@ -47,7 +47,8 @@ def main():
 
     rclpy.init()
     node = Node("wheelrail_test_peer")
-    got = {"signals": [], "imu": [], "contact_force": [], "speed": [], "status": [], "rosout": []}
+    got = {"signals": [], "imu": [], "contact_force": [], "speed": [], "status": [], "rosout": [],
+           "events": []}
 
     def on_signals(m):
         got["signals"].append({
@@ -60,6 +61,9 @@ def main():
             "contact_force": list(m.contact_force),
             "in_contact": list(m.in_contact),
             "n": len(m.contact_force),
+            "wheel_angle": list(m.wheel_angle),
+            "revolution_pulse": list(m.revolution_pulse),
+            "wheel_defect": list(m.wheel_defect),
         })
 
     def on_imu(m):
@@ -80,6 +84,11 @@ def main():
             "overruns": m.overruns, "stamp": stamp_ns(m.header),
         })
 
+    def on_event(m):
+        got["events"].append({"stamp": stamp_ns(m.header), "kind": m.kind, "id": m.id,
+                              "position": m.position, "wheel_angle": m.wheel_angle,
+                              "revolution": m.revolution, "wheelset": m.wheelset})
+
     def on_log(m):
         got["rosout"].append({"name": m.name, "level": m.level, "msg": m.msg})
 
@@ -95,11 +104,13 @@ def main():
     node.create_subscription(WrenchStamped, f"{ns}/contact_force", on_wrench, deep)
     node.create_subscription(Float64, f"{ns}/speed", on_speed, default)
     node.create_subscription(SimulationStatus, f"{ns}/status", on_status, default)
+    node.create_subscription(DefectEvent, f"{ns}/defect_events", on_event, default)
     node.create_subscription(Log, "/rosout", on_log, QoSProfile(
         depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE))
 
     speed_default = node.create_publisher(Float64, f"{ns}/speed_cmd", default)
     defect_default = node.create_publisher(PolygonalDefect, f"{ns}/defect", default)
+    wheel_default = node.create_publisher(WheelDefect, f"{ns}/wheel_defect", default)
 
     sent = {}
     start = time.monotonic()
@@ -110,8 +121,11 @@ def main():
             oneshot = subprocess.Popen(
                 [sys.executable, str(pathlib.Path(__file__).with_name("oneshot.py")),
                  "--namespace", ns, "--speed", str(a.speed), "--order", str(a.order),
-                 "--amplitude", str(a.amplitude), "--expect-accepted", "2"],
+                 "--amplitude", str(a.amplitude), "--expect-accepted", "3"],
                 stdout=subprocess.PIPE, text=True)
+            # A rounded flat (50 mm, 0.3 mm) from this process's own publisher, matched long ago.
+            wheel_default.publish(WheelDefect(flat_lengths=[0.05], flat_depths=[0.3e-3],
+                                              flat_starts=[0.0], flat_shapes=[0]))
             sent["valid"] = sim
         if sim >= a.invalid_at and "invalid" not in sent:
             speed_default.publish(Float64(data=math.nan))
