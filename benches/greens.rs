@@ -12,10 +12,12 @@ fn benches(c: &mut Criterion) {
     let model = Model::from_config(&config);
     let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics).unwrap());
     c.bench_function("greens_matrix_one_speed", |b| {
-        b.iter(|| grid.greens_matrix(62.0).unwrap())
+        b.iter(|| grid.greens_matrix(62.0, 0.0).unwrap())
     });
     let excitation = excitation_from_config(&config, None, None).unwrap();
-    let mut solver = GreensMatrixSolver::with_grid(model, grid, excitation, 62.0).unwrap();
+    let mut solver =
+        GreensMatrixSolver::with_grid(model, grid, std::slice::from_ref(&excitation), 62.0)
+            .unwrap();
     c.bench_function("solver_1000_steps", |b| {
         b.iter(|| solver.advance(1000).unwrap())
     });

@@ -36,9 +36,133 @@ pub struct Config {
     pub wheel: WheelConfig,
     #[serde(default)]
     pub excitation: ExcitationConfig,
+    #[serde(default)]
+    pub vehicle: VehicleConfig,
     pub run: RunConfig,
     pub numerics: NumericsConfig,
     pub node: NodeConfig,
+}
+
+/// `[vehicle]`: how many wheelsets of `[wheelset]` run on the rail, and the bogie frame.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleConfig {
+    /// Wheelsets, the first leading.
+    #[serde(default = "default_wheelsets")]
+    pub wheelsets: usize,
+    /// Distance between successive wheelsets [m].
+    #[serde(default = "default_spacing")]
+    pub spacing: f64,
+    /// The wheelset (1-based) that carries the wheel defects of `[excitation]`; 0: all.
+    #[serde(default)]
+    pub defect_on: usize,
+    #[serde(default)]
+    pub bogie: BogieConfig,
+}
+
+fn default_wheelsets() -> usize {
+    1
+}
+
+fn default_spacing() -> f64 {
+    2.5
+}
+
+impl Default for VehicleConfig {
+    fn default() -> Self {
+        Self {
+            wheelsets: 1,
+            spacing: 2.5,
+            defect_on: 0,
+            bogie: BogieConfig::default(),
+        }
+    }
+}
+
+/// `[vehicle.bogie]`: half a bogie frame (one side) on the primary suspensions of its axle
+/// boxes. Defaults: the passenger bogie of the Manchester benchmarks (Iwnicki, Vehicle System
+/// Dynamics 31 suppl. (1999)): frame 2615 kg, pitch inertia 1476 kg m^2, primary vertical
+/// suspension 1.22 MN/m and 4 kN s/m per axle box.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BogieConfig {
+    #[serde(default)]
+    pub enabled: bool,
+    #[serde(default = "default_frame_mass")]
+    pub mass: f64,
+    #[serde(default = "default_frame_inertia")]
+    pub pitch_inertia: f64,
+    #[serde(default = "default_primary_stiffness")]
+    pub primary_stiffness: f64,
+    #[serde(default = "default_primary_damping")]
+    pub primary_damping: f64,
+}
+
+fn default_frame_mass() -> f64 {
+    0.5 * 2615.0
+}
+
+fn default_frame_inertia() -> f64 {
+    0.5 * 1476.0
+}
+
+fn default_primary_stiffness() -> f64 {
+    1.22e6
+}
+
+fn default_primary_damping() -> f64 {
+    4.0e3
+}
+
+impl Default for BogieConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            mass: default_frame_mass(),
+            pitch_inertia: default_frame_inertia(),
+            primary_stiffness: default_primary_stiffness(),
+            primary_damping: default_primary_damping(),
+        }
+    }
+}
+
+/// Most wheelsets on one rail.
+pub const MAX_WHEELSETS: usize = 16;
+
+impl VehicleConfig {
+    /// Checks counts, spacing and the frame against the wheel radius (wheels may not touch).
+    pub fn validate(&self, wheel_radius: f64) -> Result<(), ConfigError> {
+        check_range(
+            "vehicle.wheelsets",
+            self.wheelsets as f64,
+            1.0,
+            MAX_WHEELSETS as f64,
+        )?;
+        check_range("vehicle.spacing", self.spacing, 2.0 * wheel_radius, 100.0)?;
+        check_range(
+            "vehicle.defect_on",
+            self.defect_on as f64,
+            0.0,
+            self.wheelsets as f64,
+        )?;
+        let b = &self.bogie;
+        if b.enabled {
+            if self.wheelsets < 2 {
+                return Err(ConfigError::Invalid {
+                    key: "vehicle.bogie.enabled".into(),
+                    reason: format!(
+                        "a bogie frame needs at least 2 wheelsets, vehicle.wheelsets = {}",
+                        self.wheelsets
+                    ),
+                });
+            }
+            positive("vehicle.bogie.mass", b.mass, 1e5)?;
+            positive("vehicle.bogie.pitch_inertia", b.pitch_inertia, 1e6)?;
+            positive("vehicle.bogie.primary_stiffness", b.primary_stiffness, 1e9)?;
+            check_range("vehicle.bogie.primary_damping", b.primary_damping, 0.0, 1e7)?;
+        }
+        Ok(())
+    }
 }
 
 /// Table 1 of the paper, plus modal damping and the modal band.
@@ -727,6 +851,7 @@ impl Config {
         check_range("numerics.max_speed", n.max_speed, 1.0, 150.0)?;
         check_range("numerics.ramp_speed_step", n.ramp_speed_step, 0.0, 5.0)?;
 
+        self.vehicle.validate(self.wheel.radius)?;
         let run = &self.run;
         check_range("run.speed", run.speed, 0.0, n.max_speed)?;
         positive("run.duration", run.duration, 1e6)?;

@@ -40,6 +40,8 @@ enum Command {
     Paper(cli::paper::PaperArgs),
     /// What a recorded bag holds (every message decoded), and a figure of it.
     Bag(cli::bag::BagArgs),
+    /// Two wheelsets on one rail: a flat's effect on the trailing wheel, Q_eff vs speed.
+    Bogie(cli::bogie::BogieArgs),
     /// Timings: Green's function grid, Green's matrix per speed, solvers, sweep.
     Bench(cli::bench::BenchArgs),
 }
@@ -56,6 +58,7 @@ fn main() {
         Some(Command::Paper(a)) => cli::paper::run(&config, &a),
         Some(Command::Bench(a)) => cli::bench::run(&config, &a),
         Some(Command::Bag(a)) => cli::bag::run(&a),
+        Some(Command::Bogie(a)) => cli::bogie::run(&config, &a),
     });
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -317,7 +317,64 @@ fn simulate_reports_the_ground_truth() {
     let text = std::fs::read_to_string(&csv).unwrap();
     let header = text.lines().next().unwrap();
     assert!(header.ends_with(
-        "wheel_angle_rad,revolution,wheel_irregularity_m,rail_irregularity_m,defect_in_contact"
+        "wheel_angle_rad,revolution,wheel_irregularity_m,rail_irregularity_m,defect_in_contact,wheelset"
     ));
-    assert!(text.contains(",rounded_flat:0\n") && text.contains(",joint:0\n"));
+    assert!(text.contains(",rounded_flat:0,1\n") && text.contains(",joint:0,1\n"));
+}
+
+/// Several wheelsets: the JSON adds `wheelsets` (leading first, the single-wheelset fields),
+/// the top level stays wheelset 1; `--defect-on` puts the defects on one wheelset only; bad
+/// counts, spacings and wheelset numbers are refused by name.
+#[test]
+fn wheelsets_in_json_and_their_bad_input() {
+    let v = json(&[
+        "simulate",
+        "--json",
+        "--duration",
+        "0.6",
+        "--wheelsets",
+        "2",
+        "--defect-on",
+        "1",
+    ]);
+    let ws = v["wheelsets"].as_array().unwrap();
+    assert_eq!(ws.len(), 2);
+    assert_eq!(ws[0]["max_force_n"], v["max_force_n"]);
+    assert_eq!(ws[1]["wheel_defects"], false);
+    assert_eq!(ws[1]["position_m"].as_f64().unwrap(), -2.5);
+    for key in [
+        "max_force_n",
+        "min_force_n",
+        "mean_force_n",
+        "effective_force_n",
+        "contact_loss_fraction",
+        "lines",
+    ] {
+        assert!(!ws[1][key].is_null(), "{key}");
+    }
+    assert!(ws[1]["axle_box"]["rms_m_per_s2"].as_f64().is_some());
+    // The round trailing wheel sees less than the polygonal leading one.
+    assert!(ws[1]["effective_force_n"].as_f64() < ws[0]["effective_force_n"].as_f64());
+    for (args, want) in [
+        (vec!["--wheelsets", "0"], "vehicle.wheelsets = 0"),
+        (
+            vec!["--wheelsets", "2", "--spacing", "0.5"],
+            "vehicle.spacing = 0.5",
+        ),
+        (
+            vec!["--wheelsets", "2", "--spacing", "1e9"],
+            "vehicle.spacing",
+        ),
+        (
+            vec!["--wheelsets", "2", "--defect-on", "3"],
+            "wheelset 3 does not exist",
+        ),
+        (vec!["--bogie"], "a bogie frame needs at least 2 wheelsets"),
+    ] {
+        let mut full = vec!["simulate", "--json", "--duration", "0.5"];
+        full.extend(args.iter().copied());
+        let (ok, _, stderr) = wheelrail(&full);
+        assert!(!ok, "{args:?} was accepted");
+        assert!(stderr.contains(want), "{args:?}: {stderr}");
+    }
 }

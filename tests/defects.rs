@@ -13,6 +13,20 @@ use wheelrail::excitation::{
 };
 use wheelrail::track::RailGreenGrid;
 
+/// One wheelset's run at constant speed.
+fn run_one(
+    kind: SolverKind,
+    model: &Model,
+    e: &Excitation,
+    speed: f64,
+    duration: f64,
+    grid: Option<Arc<RailGreenGrid>>,
+) -> wheelrail::engine::Chunk {
+    run_constant_speed(kind, model, std::slice::from_ref(e), speed, duration, grid)
+        .unwrap()
+        .remove(0)
+}
+
 fn flat(length: f64, depth: f64, shape: FlatShape) -> Excitation {
     Excitation {
         wheel: WheelDefects {
@@ -92,7 +106,11 @@ fn greens_matrix_agrees_with_the_fe_oracle_on_defects() {
         },
         ..Default::default()
     };
-    let new_flat = flat(0.05, sagitta(m.wheel_radius, 0.05), FlatShape::New);
+    let new_flat = flat(
+        0.05,
+        sagitta(m.leading().wheel_radius, 0.05),
+        FlatShape::New,
+    );
     for (name, e, speed, duration) in [
         (
             "rounded flat 20 m/s",
@@ -109,16 +127,15 @@ fn greens_matrix_agrees_with_the_fe_oracle_on_defects() {
         ("new flat 20 m/s", new_flat, 20.0, 0.35),
         ("joint and roughness 30 m/s", rail, 30.0, 0.2),
     ] {
-        let g = run_constant_speed(
+        let g = run_one(
             SolverKind::GreensMatrix,
             &m,
             &e,
             speed,
             duration,
             Some(grid.clone()),
-        )
-        .unwrap();
-        let f = run_constant_speed(fe, &m, &e, speed, duration, None).unwrap();
+        );
+        let f = run_one(fe, &m, &e, speed, duration, None);
         let (g, f) = (figures(&g, 0.02), figures(&f, 0.02));
         eprintln!("{name}: GM {g:?}\n{name}: FE {f:?}");
         close(g.max, f.max, 0.03, &format!("{name}: peak force"));
@@ -144,7 +161,7 @@ fn flat_impact_converges() {
     let base = model();
     let e = flat(0.05, 0.3e-3, FlatShape::Rounded);
     let peak = |m: &Model| {
-        let c = run_constant_speed(SolverKind::GreensMatrix, m, &e, 20.0, 0.2, None).unwrap();
+        let c = run_one(SolverKind::GreensMatrix, m, &e, 20.0, 0.2, None);
         figures(&c, 0.02).max
     };
     let mut small = base.clone();
@@ -173,15 +190,14 @@ fn flat_impact_grows_with_depth_and_speed() {
     let m = model();
     let grid = Arc::new(RailGreenGrid::build(&m.track, m.numerics).unwrap());
     let run = |depth: f64, speed: f64| {
-        let c = run_constant_speed(
+        let c = run_one(
             SolverKind::GreensMatrix,
             &m,
             &flat(0.1, depth, FlatShape::Rounded),
             speed,
             0.35,
             Some(grid.clone()),
-        )
-        .unwrap();
+        );
         figures(&c, 0.02)
     };
     let depths: Vec<Figures> = [0.25e-3, 0.5e-3, 1.0e-3]
@@ -199,7 +215,7 @@ fn flat_impact_grows_with_depth_and_speed() {
         speeds[2].loss > 0.0,
         "contact loss after a 1 mm flat at 30 m/s"
     );
-    assert!(speeds[2].max > 2.0 * m.static_load);
+    assert!(speeds[2].max > 2.0 * m.leading().static_load);
 }
 
 /// A realisation of each spectrum has the spectrum's one-third-octave levels within 1 dB,
@@ -275,15 +291,14 @@ fn the_run_starts_without_an_artificial_impact() {
     let m = Model::from_config(&config);
     let e = wheelrail::engine::excitation_from_config(&config, None, None).unwrap();
     let grid = Arc::new(RailGreenGrid::build(&m.track, m.numerics).unwrap());
-    let c = run_constant_speed(
+    let c = run_one(
         SolverKind::GreensMatrix,
         &m,
         &e,
         62.0,
         1.0,
         Some(grid.clone()),
-    )
-    .unwrap();
+    );
     let head = &c.force[..2000];
     let tail = &c.force[10_000..];
     let (hmax, tmax) = (
@@ -298,7 +313,6 @@ fn the_run_starts_without_an_artificial_impact() {
     );
     let mut abrupt = m.clone();
     abrupt.preroll = 0.0;
-    let c =
-        run_constant_speed(SolverKind::GreensMatrix, &abrupt, &e, 62.0, 0.1, Some(grid)).unwrap();
-    assert!(c.force[0] > 2.5 * m.static_load, "{}", c.force[0]);
+    let c = run_one(SolverKind::GreensMatrix, &abrupt, &e, 62.0, 0.1, Some(grid));
+    assert!(c.force[0] > 2.5 * m.leading().static_load, "{}", c.force[0]);
 }

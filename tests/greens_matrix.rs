@@ -80,7 +80,7 @@ fn moving_load_deflection_matches_direct_integration() {
     settings.max_speed = 62.0;
     let grid = RailGreenGrid::build(&track, settings).unwrap();
     for (speed, tol) in [(62.0, 3e-3), (20.0, 6e-3)] {
-        let gm = grid.greens_matrix(speed).unwrap();
+        let gm = grid.greens_matrix(speed, 0.0).unwrap();
         let history = vec![1.0; gm.taps() - 1];
         let fe = fe_moving_load(&track, speed, settings.time_step());
         let mut spread = (

@@ -10,6 +10,20 @@ use wheelrail::engine::{run_constant_speed, GreensMatrixSolver, Model, SolverKin
 use wheelrail::excitation::{Excitation, Harmonic};
 use wheelrail::track::{PeriodicTrack, RailGreenGrid};
 
+/// One wheelset's run at constant speed.
+fn run_one(
+    kind: SolverKind,
+    model: &Model,
+    e: &Excitation,
+    speed: f64,
+    duration: f64,
+    grid: Option<Arc<RailGreenGrid>>,
+) -> wheelrail::engine::Chunk {
+    run_constant_speed(kind, model, std::slice::from_ref(e), speed, duration, grid)
+        .unwrap()
+        .remove(0)
+}
+
 fn polygon(amplitude: f64) -> Excitation {
     Excitation::new(vec![Harmonic {
         order: 3,
@@ -28,9 +42,9 @@ fn run(
     grid: Option<Arc<RailGreenGrid>>,
 ) -> Summary {
     let e = polygon(amplitude);
-    let chunk = run_constant_speed(kind, model, &e, speed, duration, grid).unwrap();
+    let chunk = run_one(kind, model, &e, speed, duration, grid);
     assert!(chunk.force.iter().all(|q| q.is_finite() && *q >= 0.0));
-    let lc = common_wavelength(model.track.spacing, model.wheel_radius, &e.wheel);
+    let lc = common_wavelength(model.track.spacing, model.leading().wheel_radius, &e.wheel);
     summarize(&chunk, 0.25, lc, true, 500.0).unwrap()
 }
 
@@ -192,7 +206,7 @@ fn small_defects_follow_the_linear_frequency_domain_estimate() {
         1.0,
         Some(grid),
     );
-    let f = 3.0 * speed / (2.0 * PI * model.wheel_radius);
+    let f = 3.0 * speed / (2.0 * PI * model.leading().wheel_radius);
     let l1 = a1.line_near(f).unwrap().amplitude_n;
     let l2 = a2.line_near(f).unwrap().amplitude_n;
     close(l2 / l1, 2.0, 1e-3, "scaling with amplitude");
@@ -206,8 +220,8 @@ fn small_defects_follow_the_linear_frequency_domain_estimate() {
         })
         .sum::<num_complex::Complex64>()
         / n as f64;
-    let contact = 1.0 / model.contact.stiffness(model.static_load);
-    let estimate = 2e-6 / (model.wheelset.wheel_receptance(w) + rail + contact).norm();
+    let contact = 1.0 / model.contact.stiffness(model.leading().static_load);
+    let estimate = 2e-6 / (model.leading().wheelset.wheel_receptance(w) + rail + contact).norm();
     close(l1, estimate, 0.02, "linear estimate");
 }
 
@@ -236,7 +250,7 @@ fn contact_loss_only_when_the_dynamic_force_exceeds_the_static_load() {
     );
     assert!(big.contact_loss_fraction > 0.0, "{big:?}");
     assert_eq!(big.min_force_n, 0.0);
-    assert!(big.max_force_n > 1.5 * model.static_load);
+    assert!(big.max_force_n > 1.5 * model.leading().static_load);
 }
 
 /// A speed step 62 -> 62.5 m/s (followed at 1 m/s^2, with new Green's matrices on the way)
@@ -245,10 +259,10 @@ fn contact_loss_only_when_the_dynamic_force_exceeds_the_static_load() {
 #[test]
 fn speed_change_has_no_spike() {
     let model = Model::from_config(&Config::paper_default());
-    let mut s = GreensMatrixSolver::new(model, polygon(100e-6), 62.0).unwrap();
-    let steady = s.advance(10_000).unwrap();
+    let mut s = GreensMatrixSolver::new(model, &[polygon(100e-6)], 62.0).unwrap();
+    let steady = s.advance(10_000).unwrap().remove(0);
     s.set_target_speed(62.5).unwrap();
-    let ramp = s.advance(12_000).unwrap();
+    let ramp = s.advance(12_000).unwrap().remove(0);
     let jump = |q: &[f64]| {
         q.windows(2)
             .map(|w| (w[1] - w[0]).abs())
@@ -278,10 +292,10 @@ fn blended_ramp_matches_exact_matrices() {
         config.run.max_acceleration = 50.0;
         config.numerics.ramp_speed_step = step;
         let model = Model::from_config(&config);
-        let mut s = GreensMatrixSolver::new(model, polygon(100e-6), 62.0).unwrap();
-        let steady = s.advance(4_000).unwrap();
+        let mut s = GreensMatrixSolver::new(model, &[polygon(100e-6)], 62.0).unwrap();
+        let steady = s.advance(4_000).unwrap().remove(0);
         s.set_target_speed(55.1).unwrap();
-        (steady, s.advance(8_000).unwrap())
+        (steady, s.advance(8_000).unwrap().remove(0))
     };
     let (steady, blended) = run(0.25);
     let (_, exact) = run(0.0);

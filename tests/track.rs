@@ -214,7 +214,7 @@ fn greens_matrix_is_periodic_in_the_bay() {
     let mut settings = GreenSettings::from_config(&c.numerics);
     settings.points_per_bay = 24;
     let g = RailGreenGrid::build(&track(), settings).unwrap();
-    let gm = g.greens_matrix(62.0).unwrap();
+    let gm = g.greens_matrix(62.0, 0.0).unwrap();
     let history: Vec<f64> = (0..gm.taps() - 1)
         .map(|k| 7e4 + 1e4 * (k as f64 * 0.02).sin())
         .collect();

@@ -151,15 +151,19 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
     let t = Instant::now();
     let reps = 20;
     for k in 0..reps {
-        let _ = grid.greens_matrix(62.0 + 0.01 * k as f64)?;
+        let _ = grid.greens_matrix(62.0 + 0.01 * k as f64, 0.0)?;
     }
     let gm_s = t.elapsed().as_secs_f64() / reps as f64;
     println!("  Green's matrix for one speed (from the grid):             {:8.2} ms  (target < 500 ms with h(t))", gm_s * 1e3);
 
     let excitation = wheelrail::engine::excitation_from_config(config, None, None)?;
     let per_step = |excitation: wheelrail::excitation::Excitation| -> Result<f64> {
-        let mut solver =
-            GreensMatrixSolver::with_grid(model.clone(), grid.clone(), excitation, 62.0)?;
+        let mut solver = GreensMatrixSolver::with_grid(
+            model.clone(),
+            grid.clone(),
+            std::slice::from_ref(&excitation),
+            62.0,
+        )?;
         let _ = solver.advance(2000)?;
         let steps = 200_000;
         let t = Instant::now();
@@ -174,7 +178,7 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
         rtf(plain),
         model.numerics.sample_rate
     );
-    let mut defective = excitation;
+    let mut defective = excitation.clone();
     defective.wheel.flats.push(wheelrail::excitation::Flat {
         length: 0.05,
         depth: 0.3e-3,
@@ -205,19 +209,51 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
         100.0 * (with_defects / plain - 1.0)
     );
 
+    // Two wheelsets 2.5 m apart (a bogie), on a grid that reaches between them.
+    let bogie_model = model.clone().with_wheelsets(2, 2.5);
+    let t = Instant::now();
+    let bogie_grid = Arc::new(one_core(|| {
+        RailGreenGrid::build(&bogie_model.track, bogie_model.numerics)
+    })?);
+    let bogie_grid_s = t.elapsed().as_secs_f64();
+    let mut bogie = GreensMatrixSolver::with_grid(
+        bogie_model,
+        bogie_grid.clone(),
+        std::slice::from_ref(&excitation),
+        62.0,
+    )?;
+    let set_s = bogie.build_seconds;
+    let _ = bogie.advance(2000)?;
+    let steps = 100_000;
+    let t = Instant::now();
+    let _ = bogie.advance(steps)?;
+    let bogie_step = t.elapsed().as_secs_f64() / steps as f64;
+    println!(
+        "  bogie (2 wheelsets, 2.5 m): grid {:.2} s ({} bays, {:.0} MB), Green's matrices for a speed {:.1} ms (target < 500 ms), \
+         solver {:6.3} us/step = {:7.1} x real time = {:.2} of one wheelset's speed (target >= 0.25)",
+        bogie_grid_s,
+        bogie_grid.bays(),
+        bogie_grid.memory_bytes() as f64 / 1e6,
+        set_s * 1e3,
+        bogie_step * 1e6,
+        rtf(bogie_step),
+        plain / bogie_step
+    );
+    drop(bogie_grid);
+
     if !args.no_fe {
         let base = CaseArgs {
             duration: Some(0.6),
             ..CaseArgs::default()
         };
         let gm = base.resolve(config)?;
-        let (_, sg, tg) = run_case(&gm, Some(grid.clone()))?;
+        let (_, sg, tg) = run_case(&gm, Some(grid.clone()))?.leading();
         let fe = CaseArgs {
             solver: SolverChoice::Fe,
             ..base
         }
         .resolve(config)?;
-        let (_, sf, tf) = run_case(&fe, None)?;
+        let (_, sf, tf) = run_case(&fe, None)?.leading();
         println!(
             "  0.6 s at 62 m/s: Green's matrix {:.3} s, FE oracle ({} elements/bay) {:.2} s: {:.0} x faster; \
              max force {:.2} / {:.2} kN, effective {:.3} / {:.3} kN",

@@ -3,6 +3,7 @@
 
 pub mod bag;
 pub mod bench;
+pub mod bogie;
 pub mod modes;
 pub mod node;
 pub mod paper;

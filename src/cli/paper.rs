@@ -17,6 +17,12 @@ pub struct PaperArgs {
     /// Skip the two sweeps (Figs 5 and 7).
     #[arg(long)]
     pub no_sweeps: bool,
+    /// Run every case with this many wheelsets (the figures are the leading one's).
+    #[arg(long, value_name = "N")]
+    pub wheelsets: Option<usize>,
+    /// Distance between successive wheelsets [m].
+    #[arg(long, value_name = "M")]
+    pub spacing: Option<f64>,
 }
 
 /// One compared quantity.
@@ -36,6 +42,8 @@ pub fn run(config: &Config, args: &PaperArgs) -> Result<()> {
         speed: Some(62.0),
         order: Some(3),
         amplitude: Some(100e-6),
+        wheelsets: args.wheelsets,
+        spacing: args.spacing,
         ..CaseArgs::default()
     };
     let elastic = base.resolve(config)?;
@@ -49,8 +57,8 @@ pub fn run(config: &Config, args: &PaperArgs) -> Result<()> {
         &elastic.model.track,
         elastic.model.numerics,
     )?));
-    let (chunk, s, _) = run_case(&elastic, grid.clone())?;
-    let (_, r, _) = run_case(&rigid, grid.clone())?;
+    let (chunk, s, _) = run_case(&elastic, grid.clone())?.leading();
+    let (_, r, _) = run_case(&rigid, grid.clone())?.leading();
     plot_case(&fig("fig3_fig4_62ms_100um.png"), &chunk, &s)?;
     let line = |x: &wheelrail::analysis::Summary, f: f64| {
         x.line_near(f).map_or(f64::NAN, |l| l.amplitude_n / 1e3)
@@ -130,7 +138,7 @@ pub fn run(config: &Config, args: &PaperArgs) -> Result<()> {
             ..base.clone()
         }
         .resolve(config)?;
-        let (_, x, _) = run_case(&case, grid.clone())?;
+        let (_, x, _) = run_case(&case, grid.clone())?.leading();
         println!(
             "{:<34} {:>10.2} {:>10.2} {:>10.3} {:>12.2}",
             format!("elastic, zeta = {zeta}"),
@@ -155,7 +163,7 @@ pub fn run(config: &Config, args: &PaperArgs) -> Result<()> {
         ..base.clone()
     }
     .resolve(config)?;
-    let (chunk6, s6, _) = run_case(&big, grid)?;
+    let (chunk6, s6, _) = run_case(&big, grid)?.leading();
     plot_case(&fig("fig6_62ms_260um.png"), &chunk6, &s6)?;
     println!("\n62 m/s, 260 um (Fig. 6): paper: periodic shocks, maximum about twice the static load (140 kN)");
     println!(

@@ -86,6 +86,19 @@ pub struct CaseArgs {
     /// Hertz patch) [contact.filter].
     #[arg(long, value_enum)]
     pub contact_filter: Option<FilterKind>,
+    /// Wheelsets on the rail, the first leading [vehicle.wheelsets].
+    #[arg(long, value_name = "N")]
+    pub wheelsets: Option<usize>,
+    /// Distance between successive wheelsets [m] [vehicle.spacing].
+    #[arg(long, value_name = "M")]
+    pub spacing: Option<f64>,
+    /// The wheel defects (polygon flags, --flat, --profile) go to wheelset K (1-based) only;
+    /// the others are perfectly round. Without it they go to every wheelset.
+    #[arg(long, value_name = "K")]
+    pub defect_on: Option<usize>,
+    /// A bogie frame on primary suspensions above the wheelsets [vehicle.bogie].
+    #[arg(long)]
+    pub bogie: bool,
     /// Simulated time [s].
     #[arg(long)]
     pub duration: Option<f64>,
@@ -124,7 +137,10 @@ impl Default for CaseArgs {
 /// A case resolved against the config.
 pub struct Case {
     pub model: Model,
+    /// The defects given (wheel and rail).
     pub excitation: Excitation,
+    /// The wheelset (0-based) that has the wheel defects; None: every wheelset.
+    pub defect_on: Option<usize>,
     pub speed: f64,
     pub duration: f64,
     pub settle: f64,
@@ -155,6 +171,26 @@ impl CaseArgs {
         if let Some(f) = self.contact_filter {
             config.contact.filter = f;
         }
+        let v = &mut config.vehicle;
+        if let Some(n) = self.wheelsets {
+            v.wheelsets = n;
+        }
+        if let Some(m) = self.spacing {
+            v.spacing = m;
+        }
+        if let Some(k) = self.defect_on {
+            v.defect_on = k;
+            anyhow::ensure!(
+                (1..=v.wheelsets).contains(&k),
+                "--defect-on {k}: wheelset {k} does not exist: allowed 1..={}",
+                v.wheelsets
+            );
+        }
+        v.bogie.enabled |= self.bogie;
+        config
+            .vehicle
+            .validate(config.wheel.radius)
+            .context("--wheelsets / --spacing / --defect-on / --bogie")?;
         let profile = super::load_profile(&config, self.profile.as_deref())?;
         let rail_profile = super::load_rail_profile(&config, self.rail_profile.as_deref())?;
         if self.rail_profile_periodic {
@@ -200,6 +236,7 @@ impl CaseArgs {
         Ok(Case {
             model,
             excitation,
+            defect_on: config.vehicle.defect_on.checked_sub(1),
             speed,
             duration,
             settle,
@@ -317,11 +354,15 @@ pub struct SimulateArgs {
     pub rail_profile_out: Option<PathBuf>,
 }
 
-/// The `simulate --json` object.
+/// The `simulate --json` object: the leading wheelset's figures at the top level.
 #[derive(Serialize)]
 pub struct CaseJson {
     #[serde(flatten)]
     pub summary: Summary,
+    /// Every wheelset, leading first, with the same fields.
+    pub wheelsets: Vec<WheelsetJson>,
+    pub spacing_m: f64,
+    pub bogie: bool,
     pub solver: &'static str,
     pub rigid_wheelset: bool,
     pub modal_damping: f64,
@@ -335,6 +376,17 @@ pub struct CaseJson {
     /// Every entry of a flat or rail defect into the contact, in time order.
     pub events: Vec<DefectEvent>,
     pub compute_seconds: f64,
+}
+
+#[derive(Serialize)]
+pub struct WheelsetJson {
+    pub wheelset: usize,
+    /// Position at t = 0 [m].
+    pub position_m: f64,
+    /// Whether this wheelset's wheel has the defects (`--defect-on`).
+    pub wheel_defects: bool,
+    #[serde(flatten)]
+    pub summary: Summary,
 }
 
 #[derive(Serialize)]
@@ -360,40 +412,103 @@ pub struct HarmonicJson {
     pub phase_rad: f64,
 }
 
-/// Runs a case: returns every sample, the summary, and the compute time.
+impl Case {
+    /// Each wheelset's excitation: the wheel defects on `defect_on` (or all), the same rail.
+    pub fn excitations(&self) -> Vec<Excitation> {
+        (0..self.model.axles.len())
+            .map(|k| {
+                if self.defect_on.is_none_or(|d| d == k) {
+                    self.excitation.clone()
+                } else {
+                    Excitation {
+                        wheel: Default::default(),
+                        rail: self.excitation.rail.clone(),
+                    }
+                }
+            })
+            .collect()
+    }
+}
+
+/// A case's result: one chunk and one summary per wheelset (leading first), and the
+/// compute time [s].
+pub struct CaseRun {
+    pub chunks: Vec<Chunk>,
+    pub summaries: Vec<Summary>,
+    pub seconds: f64,
+}
+
+impl CaseRun {
+    /// The leading wheelset's chunk and summary, and the compute time.
+    pub fn leading(mut self) -> (Chunk, Summary, f64) {
+        (
+            self.chunks.swap_remove(0),
+            self.summaries.swap_remove(0),
+            self.seconds,
+        )
+    }
+}
+
+/// Runs a case.
 pub fn run_case(
     case: &Case,
     grid: Option<std::sync::Arc<wheelrail::track::RailGreenGrid>>,
-) -> Result<(Chunk, Summary, f64)> {
+) -> Result<CaseRun> {
     let started = std::time::Instant::now();
-    let chunk = run_constant_speed(
+    let chunks = run_constant_speed(
         case.solver,
         &case.model,
-        &case.excitation,
+        &case.excitations(),
         case.speed,
         case.duration,
         grid,
     )?;
     let seconds = started.elapsed().as_secs_f64();
+    // Every wheel is round or has the given defects: one common wavelength for all.
     let lc = common_wavelength(
         case.model.track.spacing,
-        case.model.wheel_radius,
+        case.model.leading().wheel_radius,
         &case.excitation.wheel,
     );
-    let summary = summarize(
-        &chunk,
-        case.settle,
-        lc,
-        case.excitation.is_periodic(),
-        case.lines_up_to,
-    )?;
-    Ok((chunk, summary, seconds))
+    let summaries = chunks
+        .iter()
+        .map(|c| {
+            summarize(
+                c,
+                case.settle,
+                lc,
+                case.excitation.is_periodic(),
+                case.lines_up_to,
+            )
+        })
+        .collect::<Result<_, _>>()?;
+    Ok(CaseRun {
+        chunks,
+        summaries,
+        seconds,
+    })
 }
 
-/// The JSON of a case; `chunk` gives the events (None: no event list).
-pub fn case_json(case: &Case, summary: Summary, seconds: f64, chunk: Option<&Chunk>) -> CaseJson {
+/// The JSON of a case; with `events`, the list of defects entering the contacts.
+pub fn case_json(case: &Case, run: &CaseRun, events: bool) -> CaseJson {
     let e = &case.excitation;
+    let excitations = case.excitations();
     CaseJson {
+        summary: run.summaries[0].clone(),
+        wheelsets: run
+            .summaries
+            .iter()
+            .enumerate()
+            .map(|(k, s)| WheelsetJson {
+                wheelset: k + 1,
+                position_m: -case.model.lag(k),
+                wheel_defects: !excitations[k].wheel.is_round(),
+                summary: s.clone(),
+            })
+            .collect(),
+        spacing_m: case.model.spacing,
+        bogie: case.model.bogie.is_some(),
+        compute_seconds: run.seconds,
         flats: e
             .wheel
             .flats
@@ -422,13 +537,24 @@ pub fn case_json(case: &Case, summary: Summary, seconds: f64, chunk: Option<&Chu
             .iter()
             .map(|r| format!("{} seed {} {:+} dB", r.spectrum.name(), r.seed, r.offset_db))
             .collect(),
-        contact_filter: case.model.filter.name(),
+        contact_filter: case.model.leading().filter.name(),
         periodic: e.is_periodic(),
-        events: chunk.map_or_else(Vec::new, |c| defect_events(c, e, 1, None)),
-        summary,
+        events: if events {
+            let mut all: Vec<DefectEvent> = run
+                .chunks
+                .iter()
+                .zip(&excitations)
+                .enumerate()
+                .flat_map(|(k, (c, e))| defect_events(c, e, k + 1, None))
+                .collect();
+            all.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
+            all
+        } else {
+            Vec::new()
+        },
         solver: case.solver_name,
-        rigid_wheelset: case.model.wheelset.modes.is_empty(),
-        modal_damping: case.model.wheelset.damping,
+        rigid_wheelset: case.model.leading().wheelset.modes.is_empty(),
+        modal_damping: case.model.leading().wheelset.damping,
         harmonics: case
             .excitation
             .wheel
@@ -440,7 +566,6 @@ pub fn case_json(case: &Case, summary: Summary, seconds: f64, chunk: Option<&Chu
                 phase_rad: h.phase,
             })
             .collect(),
-        compute_seconds: seconds,
     }
 }
 
@@ -452,27 +577,33 @@ pub fn run(config: &Config, args: &SimulateArgs) -> Result<()> {
             case.duration, case.speed, case.solver_name
         );
     }
-    let (chunk, summary, seconds) = run_case(&case, None)?;
+    let run = run_case(&case, None)?;
+    let chunk = &run.chunks[0];
     if let Some(path) = &args.csv {
-        write_csv(path, &chunk, &case.excitation)?;
+        write_csv(path, &run.chunks, &case.excitations())?;
         eprintln!("wrote {}", path.display());
     }
     if let Some(path) = &args.plot {
-        plot_case(path, &chunk, &summary)?;
+        plot_case(path, chunk, &run.summaries[0])?;
         eprintln!("wrote {}", path.display());
     }
     if let Some(path) = &args.monitor_plot {
-        plot_monitoring(path, &case, &chunk, args.case.settle.unwrap_or(case.settle))?;
+        plot_monitoring(path, &case, chunk, args.case.settle.unwrap_or(case.settle))?;
         eprintln!("wrote {}", path.display());
     }
     if let Some(path) = &args.rail_profile_out {
-        write_rail_profile(path, &chunk)?;
+        write_rail_profile(path, chunk)?;
         eprintln!("wrote {}", path.display());
     }
     if args.json {
-        super::print_json(&case_json(&case, summary, seconds, Some(&chunk)))?;
+        super::print_json(&case_json(&case, &run, true))?;
     } else {
-        print_summary(&case, &summary, seconds);
+        for (k, s) in run.summaries.iter().enumerate() {
+            if run.summaries.len() > 1 {
+                println!("wheelset {} of {}:", k + 1, run.summaries.len());
+            }
+            print_summary(&case, s, run.seconds);
+        }
     }
     Ok(())
 }
@@ -482,7 +613,7 @@ pub fn print_summary(case: &Case, s: &Summary, seconds: f64) {
         "speed {:.2} m/s, {} solver, {} wheelset, window {:.3} s ({} periods of {:.2} m), {:.2} s compute",
         s.speed_m_per_s,
         case.solver_name,
-        if case.model.wheelset.modes.is_empty() { "rigid" } else { "elastic" },
+        if case.model.leading().wheelset.modes.is_empty() { "rigid" } else { "elastic" },
         s.window_s,
         s.periods,
         s.common_wavelength_m,
@@ -527,38 +658,40 @@ fn write_rail_profile(path: &std::path::Path, c: &Chunk) -> Result<()> {
     Ok(())
 }
 
-fn write_csv(path: &std::path::Path, c: &Chunk, e: &Excitation) -> Result<()> {
+/// The time series, one row per sample and wheelset (the last column, 1 = leading).
+fn write_csv(path: &std::path::Path, chunks: &[Chunk], excitations: &[Excitation]) -> Result<()> {
     let file =
         std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = std::io::BufWriter::new(file);
     writeln!(
         w,
-        "time_s,position_m,speed_m_per_s,force_n,wheel_displacement_m,rail_displacement_m,deflection_m,in_contact,axle_box_displacement_m,axle_box_velocity_m_per_s,axle_box_acceleration_m_per_s2,wheel_angle_rad,revolution,wheel_irregularity_m,rail_irregularity_m,defect_in_contact"
+        "time_s,position_m,speed_m_per_s,force_n,wheel_displacement_m,rail_displacement_m,deflection_m,in_contact,axle_box_displacement_m,axle_box_velocity_m_per_s,axle_box_acceleration_m_per_s2,wheel_angle_rad,revolution,wheel_irregularity_m,rail_irregularity_m,defect_in_contact,wheelset"
     )?;
-    let label = |i: usize| -> String {
-        let mut parts = Vec::new();
-        if let Some(f) = c.wheel_defect[i]
-            .checked_sub(1)
-            .map(|k| &e.wheel.flats[k as usize])
-        {
-            let k = c.wheel_defect[i] - 1;
-            parts.push(format!(
-                "{}:{k}",
-                wheelrail::excitation::DefectKind::of_flat(f.shape).name()
-            ));
-        }
-        if let Some(d) = c.rail_defect[i]
-            .checked_sub(1)
-            .map(|k| &e.rail.defects[k as usize])
-        {
-            parts.push(format!("{}:{}", d.kind.name(), c.rail_defect[i] - 1));
-        }
-        parts.join("+")
-    };
-    for i in 0..c.len() {
-        writeln!(
+    for (k, (c, e)) in chunks.iter().zip(excitations).enumerate() {
+        let label = |i: usize| -> String {
+            let mut parts = Vec::new();
+            if let Some(f) = c.wheel_defect[i]
+                .checked_sub(1)
+                .map(|k| &e.wheel.flats[k as usize])
+            {
+                let k = c.wheel_defect[i] - 1;
+                parts.push(format!(
+                    "{}:{k}",
+                    wheelrail::excitation::DefectKind::of_flat(f.shape).name()
+                ));
+            }
+            if let Some(d) = c.rail_defect[i]
+                .checked_sub(1)
+                .map(|k| &e.rail.defects[k as usize])
+            {
+                parts.push(format!("{}:{}", d.kind.name(), c.rail_defect[i] - 1));
+            }
+            parts.join("+")
+        };
+        for i in 0..c.len() {
+            writeln!(
             w,
-            "{:.8},{:.6},{:.6},{:.3},{:.6e},{:.6e},{:.6e},{},{:.6e},{:.6e},{:.6e},{:.6},{},{:.6e},{:.6e},{}",
+            "{:.8},{:.6},{:.6},{:.3},{:.6e},{:.6e},{:.6e},{},{:.6e},{:.6e},{:.6e},{:.6},{},{:.6e},{:.6e},{},{}",
             c.time(i),
             c.position[i],
             c.speed[i],
@@ -574,8 +707,10 @@ fn write_csv(path: &std::path::Path, c: &Chunk, e: &Excitation) -> Result<()> {
             c.revolution[i],
             c.wheel_irregularity[i],
             c.rail_irregularity[i],
-            label(i)
+            label(i),
+            k + 1
         )?;
+        }
     }
     w.flush()?;
     Ok(())
@@ -684,7 +819,7 @@ pub fn plot_monitoring(path: &std::path::Path, case: &Case, c: &Chunk, settle: f
     let orders = wheelrail::analysis::order_spectrum(acc, &angle, 256, 12.0);
     let envelope = wheelrail::analysis::envelope_spectrum(acc, c.sample_rate, 500.0, 5000.0, 60.0);
     let v = case.speed;
-    let circumference = std::f64::consts::TAU * case.model.wheel_radius;
+    let circumference = std::f64::consts::TAU * case.model.leading().wheel_radius;
     let rotation = v / circumference;
     let mut env_markers = vec![(rotation, "wheel rotation".to_string())];
     env_markers.extend((2..=4).map(|k| (k as f64 * rotation, format!("{k}x"))));

@@ -86,9 +86,9 @@ pub fn sweep(
             let point = args
                 .resolve(config)
                 .with_context(|| format!("sweep point {v}"))?;
-            let (_, summary, seconds) = run_case(&point, grid.clone())?;
+            let run = run_case(&point, grid.clone())?;
             bar.inc(1);
-            Ok(case_json(&point, summary, seconds, None))
+            Ok(case_json(&point, &run, false))
         })
         .collect::<Result<_>>()?;
     bar.finish_and_clear();

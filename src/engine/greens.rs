@@ -1,23 +1,27 @@
-//! The Green's-matrix contact solver (eqs 19-21), chunked and resumable.
+//! The Green's-matrix contact solver (eqs 19-21), chunked and resumable, for one wheelset or
+//! several on the same rail.
 //!
 //! Per time step n -> n+1:
-//! 1. the wheelset moves (speed ramps towards its target, position advances);
-//! 2. wheel: z_{n+1} = z_free + alpha_w (Q0 - Q_{n+1}) from the exact modal stepper (eq 19);
-//! 3. rail: w_{n+1} = w_past + W_0 Q_{n+1} from the Green's matrix of the current speed (eq 20);
-//! 4. deflection z_delta = z - w + (r - R0) = D - (alpha_w + W_0) Q_{n+1}, and Q_{n+1} from the
-//!    Hertz law (eq 15) by a scalar Newton iteration: implicit in the current force, so the
-//!    ~1.3 GN/m contact stiffness costs no stability;
-//! 5. history and wheelset state move on.
+//! 1. the vehicle moves (speed ramps towards its target, position advances);
+//! 2. wheels: z_k = z_free,k + alpha_k (Q0_k - Q_k) from the exact modal steppers (eq 19);
+//! 3. rail under wheel i: w_i = sum over every wheel j of its past forces through the cross
+//!    Green's matrix of their distance, plus the current-step weights C_ij Q_j (eq 20);
+//! 4. deflections z_delta,i = z_i - w_i + (r - R0)_i + eta_i, and the forces Q_i from the
+//!    Hertz law (eq 15): implicit in the current forces (one scalar Newton per wheel; with
+//!    several wheels, Gauss-Seidel sweeps over the cross weights C_ij, which the shear-wave
+//!    travel time between wheels makes tiny);
+//! 5. histories and vehicle states move on.
 //!
-//! The start is the static equilibrium: a history of Q = Q0, the wheelset at rest, the wheel
-//! centre placed so that the deflection is the static Hertz deflection. When the speed changes,
-//! the Green's matrix of the new speed (quantised to [`SPEED_QUANTUM`]) is taken from a cache or
-//! built from the speed-independent grid in milliseconds, and the force history carries over.
+//! The start is the static equilibrium: histories of Q = Q0, the wheelsets at rest, each wheel
+//! centre placed so that its deflection is the static Hertz deflection; the excitation then
+//! fades in over the pre-roll. When the speed changes, the Green's matrices of the new speed
+//! (quantised to [`SPEED_QUANTUM`]) come from a cache or are built from the speed-independent
+//! grid in milliseconds, and the force histories carry over.
 
-use super::{check_speed, Chunk, EngineError, Model, Rolling, Sample};
-use crate::excitation::{Excitation, RailIrregularity, WheelDefects};
+use super::vehicle::Vehicle;
+use super::{check_speed, Chunk, EngineError, Kinematics, Model, Sample};
+use crate::excitation::{ContactInput, Excitation, RailIrregularity, WheelDefects};
 use crate::track::green::{GreensMatrix, RailGreenGrid};
-use crate::wheelset::WheelsetStepper;
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -25,27 +29,35 @@ use std::sync::Arc;
 /// whenever the speed has moved this much.
 pub const SPEED_QUANTUM: f64 = 0.01;
 
-/// Matrices kept in the cache (about 0.4 MB each at the defaults).
+/// Matrix sets kept in the cache (about 0.4 MB per wheel pair at the defaults).
 const CACHE_CAPACITY: usize = 128;
+
+/// Most Gauss-Seidel sweeps over the wheels' current-step coupling.
+const MAX_SWEEPS: usize = 50;
+
+/// The Green's matrices of one speed, one per distance between two wheels: index
+/// `(j - i) + N - 1` for the rail under wheel i from the force of wheel j.
+type MatrixSet = Vec<GreensMatrix>;
 
 /// The Green's-matrix solver.
 pub struct GreensMatrixSolver {
     model: Model,
     grid: Arc<RailGreenGrid>,
-    cache: HashMap<i64, Arc<GreensMatrix>>,
-    /// The matrix at constant speed.
-    matrix: Arc<GreensMatrix>,
-    /// During a ramp: the matrices of the two nearest multiples of the ramp speed step and the
-    /// weight of the upper one.
-    blend: Option<(Arc<GreensMatrix>, Arc<GreensMatrix>, f64)>,
-    rolling: Rolling,
-    wheelset: WheelsetStepper,
-    /// Static offset of the wheel centre [m]: z = offset + wheelset motion.
-    wheel_offset: f64,
-    /// Last taps-1 forces, twice, so that a contiguous window is always available.
-    history: Vec<f64>,
+    cache: HashMap<i64, Arc<MatrixSet>>,
+    /// The matrices at constant speed.
+    matrices: Arc<MatrixSet>,
+    /// During a ramp: the matrix sets of the two nearest multiples of the ramp speed step and
+    /// the weight of the upper one.
+    blend: Option<(Arc<MatrixSet>, Arc<MatrixSet>, f64)>,
+    kinematics: Kinematics,
+    inputs: Vec<ContactInput>,
+    vehicle: Vehicle,
+    /// Static offset of each wheel centre [m]: z = offset + wheelset motion.
+    wheel_offsets: Vec<f64>,
+    /// Each wheel's last taps-1 forces, twice, so that a contiguous window is always there.
+    histories: Vec<Vec<f64>>,
     head: usize,
-    deflection: f64,
+    deflections: Vec<f64>,
     index: u64,
     /// Time spent building Green's matrices [s].
     pub build_seconds: f64,
@@ -53,51 +65,78 @@ pub struct GreensMatrixSolver {
 
 impl GreensMatrixSolver {
     /// Builds the speed-independent grid for the model, then the solver.
-    pub fn new(model: Model, excitation: Excitation, speed: f64) -> Result<Self, EngineError> {
+    pub fn new(model: Model, excitations: &[Excitation], speed: f64) -> Result<Self, EngineError> {
         let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics)?);
-        Self::with_grid(model, grid, excitation, speed)
+        Self::with_grid(model, grid, excitations, speed)
     }
 
-    /// A solver sharing an existing grid (built for the same track and numerics).
+    /// A solver sharing an existing grid (built for the same track and numerics, reaching
+    /// at least as far as this model's wheels are apart). `excitations` holds one entry per
+    /// wheelset (their rails are the same rail), or one for all.
     pub fn with_grid(
         model: Model,
         grid: Arc<RailGreenGrid>,
-        excitation: Excitation,
+        excitations: &[Excitation],
         speed: f64,
     ) -> Result<Self, EngineError> {
         check_speed(speed, model.numerics.max_speed)?;
-        let dt = model.time_step();
+        let excitations = super::per_axle(&model, excitations)?;
         let started = std::time::Instant::now();
-        let matrix = Arc::new(grid.greens_matrix(speed)?);
+        let matrices = Arc::new(build_set(&grid, &model, speed)?);
         let build_seconds = started.elapsed().as_secs_f64();
-        let taps = matrix.taps();
-        let q0 = model.static_load;
-        let history = vec![q0; 2 * (taps - 1)];
+        let n = model.axles.len();
+        let taps = matrices[0].taps();
+        let histories: Vec<Vec<f64>> = model
+            .axles
+            .iter()
+            .map(|a| vec![a.static_load; 2 * (taps - 1)])
+            .collect();
         let mut cache = HashMap::new();
-        cache.insert(speed_key(speed), matrix.clone());
-        let (w_past, w_now) = matrix.response(0.0, &history[..taps - 1]);
-        let static_deflection = model.contact.deflection(q0);
+        cache.insert(speed_key(speed), matrices.clone());
         let preroll = model.preroll_samples(speed);
-        // Static equilibrium on a smooth rail and a round wheel (the excitation fades in over
-        // the pre-roll): the wheel centre sits the static deflection below the loaded rail.
-        let wheel_offset = static_deflection + w_past + w_now * q0;
+        let kinematics = Kinematics::new(&model, speed, preroll);
+        // Static equilibrium on a smooth rail and round wheels (the excitation fades in over
+        // the pre-roll): each wheel centre sits its static deflection below the loaded rail.
+        let mut wheel_offsets = Vec::with_capacity(n);
+        let mut deflections = Vec::with_capacity(n);
+        for (i, axle) in model.axles.iter().enumerate() {
+            let x = kinematics.position - model.lag(i);
+            let rail = |j: usize| {
+                let (past, now) = matrices[j + n - 1 - i].response(x, &histories[j][..taps - 1]);
+                (past, now * model.axles[j].static_load)
+            };
+            let cross: f64 = (0..n)
+                .filter(|&j| j != i)
+                .map(|j| rail(j).0 + rail(j).1)
+                .sum();
+            let (past, now) = rail(i);
+            let static_deflection = model.contact.deflection(axle.static_load);
+            wheel_offsets.push(static_deflection + past + now + cross);
+            deflections.push(static_deflection);
+        }
+        let inputs = super::contact_inputs(&model, &excitations, kinematics.position, preroll);
         let mut solver = Self {
-            wheelset: WheelsetStepper::new(&model.wheelset, dt),
-            rolling: Rolling::new(&model, &excitation, speed, preroll),
+            vehicle: Vehicle::new(&model),
+            kinematics,
+            inputs,
             model,
             grid,
             cache,
-            matrix,
+            matrices,
             blend: None,
-            wheel_offset,
-            history,
+            wheel_offsets,
+            histories,
             head: 0,
-            deflection: static_deflection,
+            deflections,
             index: 0,
             build_seconds,
         };
         solver.advance(preroll)?;
-        solver.rolling.start_clock();
+        solver.kinematics.position = 0.0;
+        solver
+            .inputs
+            .iter_mut()
+            .for_each(|i| i.set_rolled_angle(0.0));
         solver.index = 0;
         Ok(solver)
     }
@@ -114,46 +153,48 @@ impl GreensMatrixSolver {
     /// Sets the speed to follow from now on (with the model's maximum acceleration).
     pub fn set_target_speed(&mut self, speed: f64) -> Result<(), EngineError> {
         check_speed(speed, self.model.numerics.max_speed)?;
-        self.rolling.target = speed;
+        self.kinematics.target = speed;
         Ok(())
     }
 
-    /// A new wheel and, if given, a new nominal rolling radius [m] (cross-faded over
-    /// [`crate::excitation::CHANGE_FADE_TIME`]; the rolled angle stays continuous; the Hertz
-    /// constant and the contact filter are not changed).
+    /// A new wheel for wheelset `k` (0-based) and, if given, a new nominal rolling radius [m]
+    /// (cross-faded over [`crate::excitation::CHANGE_FADE_TIME`]; the rolled angle stays
+    /// continuous; the Hertz constant and the contact filter are not changed).
     pub fn set_wheel(
         &mut self,
+        k: usize,
         wheel: &WheelDefects,
         radius: Option<f64>,
     ) -> Result<(), EngineError> {
-        let radius = radius.unwrap_or(self.model.wheel_radius);
+        let axle = super::axle_mut(&mut self.model, k)?;
+        let radius = radius.unwrap_or(axle.wheel_radius);
         super::check_wheel_radius(radius)?;
         wheel.validate(radius, "flats")?;
-        self.rolling.input.set_wheel(wheel, radius);
-        self.model.wheel_radius = radius;
+        axle.wheel_radius = radius;
+        self.inputs[k].set_wheel(wheel, radius);
         Ok(())
     }
 
     /// A new rail irregularity (cross-faded).
     pub fn set_rail(&mut self, rail: &RailIrregularity) -> Result<(), EngineError> {
         rail.validate("rail.defects")?;
-        self.rolling.input.set_rail(rail);
+        self.inputs.iter_mut().for_each(|i| i.set_rail(rail));
         Ok(())
     }
 
     /// Current speed [m/s].
     pub fn speed(&self) -> f64 {
-        self.rolling.speed
+        self.kinematics.speed
     }
 
     /// Target speed [m/s].
     pub fn target_speed(&self) -> f64 {
-        self.rolling.target
+        self.kinematics.target
     }
 
-    /// Current position [m].
+    /// Current position of the leading wheelset [m].
     pub fn position(&self) -> f64 {
-        self.rolling.position
+        self.kinematics.position
     }
 
     /// Samples produced so far.
@@ -161,46 +202,47 @@ impl GreensMatrixSolver {
         self.index
     }
 
-    /// Number of cached Green's matrices.
+    /// Number of cached Green's-matrix sets.
     pub fn cached_matrices(&self) -> usize {
         self.cache.len()
     }
 
-    /// The matrix (or the blend of two) for the current speed. At constant speed: the exact
-    /// matrix of the speed quantised to [`SPEED_QUANTUM`]; during a ramp (with a non-zero
-    /// `ramp_speed_step`): linear interpolation in speed between the two nearest multiples of
-    /// the step, so that a fast ramp costs a build per step instead of one per quantum.
-    fn update_matrix(&mut self) -> Result<(), EngineError> {
-        let v = self.rolling.speed;
+    /// The matrices (or the blend of two sets) for the current speed. At constant speed: the
+    /// exact matrices of the speed quantised to [`SPEED_QUANTUM`]; during a ramp (with a
+    /// non-zero `ramp_speed_step`): linear interpolation in speed between the two nearest
+    /// multiples of the step, so that a fast ramp costs a build per step instead of one per
+    /// quantum.
+    fn update_matrices(&mut self) -> Result<(), EngineError> {
+        let v = self.kinematics.speed;
         let step = self.model.numerics.ramp_speed_step;
-        let ramping = self.rolling.target != v;
+        let ramping = self.kinematics.target != v;
         if ramping && step > 0.0 {
             let below = (v / step).floor() * step;
             let weight = (v - below) / step;
-            let low = self.cached_matrix(speed_key(below))?;
-            let high = self.cached_matrix(speed_key(below + step))?;
+            let low = self.cached_set(speed_key(below))?;
+            let high = self.cached_set(speed_key(below + step))?;
             self.blend = Some((low, high, weight));
             return Ok(());
         }
         self.blend = None;
-        if (v - self.matrix.speed).abs() < SPEED_QUANTUM {
+        if (v - self.matrices[0].speed).abs() < SPEED_QUANTUM {
             return Ok(());
         }
-        self.matrix = self.cached_matrix(speed_key(v))?;
+        self.matrices = self.cached_set(speed_key(v))?;
         Ok(())
     }
 
-    /// The matrix of speed `key * SPEED_QUANTUM`, from the cache or built.
-    fn cached_matrix(&mut self, key: i64) -> Result<Arc<GreensMatrix>, EngineError> {
+    /// The matrices of speed `key * SPEED_QUANTUM`, from the cache or built.
+    fn cached_set(&mut self, key: i64) -> Result<Arc<MatrixSet>, EngineError> {
         if let Some(m) = self.cache.get(&key) {
             return Ok(m.clone());
         }
         let speed = (key as f64 * SPEED_QUANTUM).min(self.model.numerics.max_speed);
         let started = std::time::Instant::now();
-        let m = Arc::new(self.grid.greens_matrix(speed)?);
+        let m = Arc::new(build_set(&self.grid, &self.model, speed)?);
         self.build_seconds += started.elapsed().as_secs_f64();
         if self.cache.len() >= CACHE_CAPACITY {
-            // Forget the matrix furthest from the current speed.
+            // Forget the set furthest from the current speed.
             if let Some(&far) = self.cache.keys().max_by_key(|&&k| (k - key).abs()) {
                 self.cache.remove(&far);
             }
@@ -209,56 +251,152 @@ impl GreensMatrixSolver {
         Ok(m)
     }
 
-    /// Advances `n` samples and returns them.
-    pub fn advance(&mut self, n: usize) -> Result<Chunk, EngineError> {
+    /// The rail under wheel i from the history of wheel j: (past forces, current weight).
+    fn response(&self, i: usize, j: usize, x: f64, window: &[f64]) -> (f64, f64) {
+        let m = j + self.model.axles.len() - 1 - i;
+        match &self.blend {
+            None => self.matrices[m].response(x, window),
+            Some((low, high, weight)) => {
+                let (pl, cl) = low[m].response(x, window);
+                let (ph, ch) = high[m].response(x, window);
+                (pl + weight * (ph - pl), cl + weight * (ch - cl))
+            }
+        }
+    }
+
+    /// Advances `n` samples and returns them, one chunk per wheelset (leading first).
+    pub fn advance(&mut self, n: usize) -> Result<Vec<Chunk>, EngineError> {
         let dt = self.model.time_step();
-        let mut chunk = Chunk::with_capacity(self.index + 1, 1.0 / dt, n);
-        let q0 = self.model.static_load;
-        let taps1 = self.matrix.taps() - 1;
+        let axles = self.model.axles.len();
+        let mut chunks: Vec<Chunk> = (0..axles)
+            .map(|_| Chunk::with_capacity(self.index + 1, 1.0 / dt, n))
+            .collect();
+        let taps1 = self.matrices[0].taps() - 1;
+        let mut free = vec![0.0; axles];
+        let mut rail_past = vec![0.0; axles];
+        let mut current = vec![0.0; axles * axles];
+        let mut forces = vec![0.0; axles];
+        let mut wheel_forces = vec![0.0; axles];
+        let mut inputs = Vec::with_capacity(axles);
         for _ in 0..n {
-            let input = self.rolling.step();
-            self.update_matrix()?;
-            let x = self.rolling.position;
-            let window = &self.history[self.head..self.head + taps1];
-            let (w_past, w_now) = match &self.blend {
-                None => self.matrix.response(x, window),
-                Some((low, high, weight)) => {
-                    let (pl, cl) = low.response(x, window);
-                    let (ph, ch) = high.response(x, window);
-                    (pl + weight * (ph - pl), cl + weight * (ch - cl))
+            let ds = self.kinematics.step();
+            self.update_matrices()?;
+            let x0 = self.kinematics.position;
+            inputs.clear();
+            for (i, input) in self.inputs.iter_mut().enumerate() {
+                inputs.push(input.advance(ds, x0 - self.model.lag(i)));
+            }
+            for i in 0..axles {
+                let x = x0 - self.model.lag(i);
+                let mut past = 0.0;
+                for j in 0..axles {
+                    let window = &self.histories[j][self.head..self.head + taps1];
+                    let (p, c) = self.response(i, j, x, window);
+                    past += p;
+                    current[i * axles + j] = c;
                 }
-            };
-            let alpha_w = self.wheelset.compliance();
-            let z_free = self.wheel_offset + self.wheelset.free_displacement() + alpha_w * q0;
-            let free = z_free - w_past + input.wheel + input.rail;
-            let (q, deflection) =
-                self.model
-                    .contact
-                    .solve_step(free, alpha_w + w_now, self.deflection);
-            self.deflection = deflection.max(0.0);
-            self.wheelset.advance(q0 - q);
-            self.history[self.head] = q;
-            self.history[self.head + taps1] = q;
+                rail_past[i] = past;
+                let stepper = &self.vehicle.steppers[i];
+                let alpha = stepper.compliance();
+                let q0 = self.model.axles[i].static_load;
+                let z_free = self.wheel_offsets[i] + stepper.free_displacement() + alpha * q0;
+                free[i] = z_free - past + inputs[i].wheel + inputs[i].rail;
+            }
+            self.solve_contacts(&free, &current, &mut forces);
+            for (w, (a, q)) in wheel_forces
+                .iter_mut()
+                .zip(self.model.axles.iter().zip(&forces))
+            {
+                *w = a.static_load - q;
+            }
+            self.vehicle.advance(&wheel_forces);
+            for (i, chunk) in chunks.iter_mut().enumerate() {
+                let q = forces[i];
+                let h = &mut self.histories[i];
+                h[self.head] = q;
+                h[self.head + taps1] = q;
+                let rail = rail_past[i]
+                    + (0..axles)
+                        .map(|j| current[i * axles + j] * forces[j])
+                        .sum::<f64>();
+                let s = &self.vehicle.steppers[i];
+                let offset = self.wheel_offsets[i];
+                chunk.push(Sample {
+                    position: x0 - self.model.lag(i),
+                    speed: self.kinematics.speed,
+                    force: q,
+                    wheel: offset + s.wheel_displacement(),
+                    rail,
+                    deflection: self.deflections[i],
+                    axle_box: [
+                        offset + s.axle_box_displacement(),
+                        s.axle_box_velocity(),
+                        s.axle_box_acceleration(),
+                    ],
+                    rolled_angle: self.inputs[i].rolled_angle(),
+                    input: inputs[i],
+                });
+            }
             self.head = (self.head + 1) % taps1;
             self.index += 1;
-            chunk.push(Sample {
-                position: x,
-                speed: self.rolling.speed,
-                force: q,
-                wheel: self.wheel_offset + self.wheelset.wheel_displacement(),
-                rail: w_past + w_now * q,
-                deflection,
-                axle_box: [
-                    self.wheel_offset + self.wheelset.axle_box_displacement(),
-                    self.wheelset.axle_box_velocity(),
-                    self.wheelset.axle_box_acceleration(),
-                ],
-                rolled_angle: self.rolling.input.rolled_angle(),
-                input,
-            });
         }
-        Ok(chunk)
+        Ok(chunks)
     }
+
+    /// The contact forces of the step: each wheel's deflection is `free_i - sum_j C_ij Q_j`
+    /// (C_ii includes the wheel's own compliance) and Q_i follows eq 15.
+    fn solve_contacts(&mut self, free: &[f64], current: &[f64], forces: &mut [f64]) {
+        let n = free.len();
+        let contact = self.model.contact;
+        let solve =
+            |i: usize, f: f64, guess: f64, steppers: &[crate::wheelset::WheelsetStepper]| {
+                contact.solve_step(f, steppers[i].compliance() + current[i * n + i], guess)
+            };
+        if n == 1 {
+            let (q, d) = solve(
+                0,
+                free[0],
+                self.deflections[0].max(0.0),
+                &self.vehicle.steppers,
+            );
+            forces[0] = q;
+            self.deflections[0] = d;
+            return;
+        }
+        // What each wheel's solve last saw: a wheel whose input did not change keeps its
+        // solution (uncoupled wheels come out exactly as they would alone).
+        let mut seen = vec![f64::NAN; n];
+        for sweep in 0..MAX_SWEEPS {
+            let mut change: f64 = 0.0;
+            for i in 0..n {
+                let coupled: f64 = (0..n)
+                    .filter(|&j| j != i)
+                    .map(|j| current[i * n + j] * forces[j])
+                    .sum();
+                let input = free[i] - coupled;
+                if input == seen[i] {
+                    continue;
+                }
+                seen[i] = input;
+                let guess = self.deflections[i].max(0.0);
+                let (q, d) = solve(i, input, guess, &self.vehicle.steppers);
+                change = change.max((q - forces[i]).abs());
+                forces[i] = q;
+                self.deflections[i] = d;
+            }
+            if sweep > 0 && change <= 1e-9 * self.model.axles[0].static_load {
+                break;
+            }
+        }
+    }
+}
+
+/// The matrices of one speed for every distance between two of the model's wheels.
+fn build_set(grid: &RailGreenGrid, model: &Model, speed: f64) -> Result<MatrixSet, EngineError> {
+    let n = model.axles.len() as i64;
+    ((1 - n)..n)
+        .map(|d| Ok(grid.greens_matrix(speed, d as f64 * model.spacing)?))
+        .collect()
 }
 
 fn speed_key(speed: f64) -> i64 {

@@ -10,6 +10,7 @@
 
 pub mod finite_element;
 pub mod greens;
+pub mod vehicle;
 
 use crate::config::{Config, FilterKind};
 use crate::contact::{patch_half_length, ContactFilter, HertzContact};
@@ -25,18 +26,32 @@ use std::f64::consts::TAU;
 pub use finite_element::FiniteElementSolver;
 pub use greens::GreensMatrixSolver;
 
-/// Everything the solvers need, as plain data (built from a [`Config`]).
+/// One wheelset of the vehicle as the contact sees it.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Model {
+pub struct Axle {
     pub wheelset: ModalWheelset,
-    pub track: Track,
-    pub contact: HertzContact,
-    /// How the contact patch filters the irregularities.
-    pub filter: ContactFilter,
+    /// The wheelset's structure (axle and bodies), which the FE oracle meshes itself; None
+    /// for a rigid wheelset.
+    pub structure: Option<Wheelset>,
     /// Nominal wheel radius R_0 [m].
     pub wheel_radius: f64,
     /// Static wheel load Q_0 [N].
     pub static_load: f64,
+    /// How the contact patch filters the irregularities (its patch is this axle's).
+    pub filter: ContactFilter,
+}
+
+/// Everything the solvers need, as plain data (built from a [`Config`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    /// The wheelsets, leading first; wheelset k runs `(k - 1) spacing` behind the first.
+    pub axles: Vec<Axle>,
+    /// Distance between successive wheelsets [m].
+    pub spacing: f64,
+    /// The bogie frame on primary suspensions (None: every wheelset carries its static load).
+    pub bogie: Option<BogieFrame>,
+    pub track: Track,
+    pub contact: HertzContact,
     pub numerics: GreenSettings,
     /// Largest rate of speed change when following a new target [m/s^2].
     pub max_acceleration: f64,
@@ -47,25 +62,62 @@ pub struct Model {
 impl Model {
     pub fn from_config(c: &Config) -> Self {
         let ws = Wheelset::from_config(&c.wheelset);
-        Self {
+        let axle = Axle {
             wheelset: ws.modal(c.wheelset.modal_damping, c.wheelset.mode_band),
+            structure: Some(ws),
+            wheel_radius: c.wheel.radius,
+            static_load: c.wheelset.static_load,
+            filter: contact_filter(c, c.contact.filter),
+        };
+        let n = c.vehicle.wheelsets;
+        let spacing = c.vehicle.spacing;
+        let mut numerics = GreenSettings::from_config(&c.numerics);
+        numerics.reach = spacing * (n.max(1) - 1) as f64;
+        Self {
+            axles: vec![axle; n],
+            spacing,
+            bogie: c.vehicle.bogie.enabled.then_some(BogieFrame {
+                mass: c.vehicle.bogie.mass,
+                pitch_inertia: c.vehicle.bogie.pitch_inertia,
+                stiffness: c.vehicle.bogie.primary_stiffness,
+                damping: c.vehicle.bogie.primary_damping,
+            }),
             track: Track::from_config(&c.track),
             contact: HertzContact {
                 constant: c.contact.hertz_constant,
             },
-            filter: contact_filter(c, c.contact.filter),
-            wheel_radius: c.wheel.radius,
-            static_load: c.wheelset.static_load,
-            numerics: GreenSettings::from_config(&c.numerics),
+            numerics,
             max_acceleration: c.run.max_acceleration,
             preroll: c.run.preroll,
         }
     }
 
-    /// The same model with the bending modes switched off (rigid wheelset, half mass only).
+    /// The same model with the bending modes switched off (rigid wheelsets, half mass only).
     pub fn with_rigid_wheelset(mut self) -> Self {
-        self.wheelset = ModalWheelset::rigid(self.wheelset.half_mass);
+        for a in &mut self.axles {
+            a.wheelset = ModalWheelset::rigid(a.wheelset.half_mass);
+            a.structure = None;
+        }
         self
+    }
+
+    /// The same model with `n` wheelsets like the first, `spacing` metres apart.
+    pub fn with_wheelsets(mut self, n: usize, spacing: f64) -> Self {
+        let first = self.axles[0].clone();
+        self.axles = vec![first; n];
+        self.spacing = spacing;
+        self.numerics.reach = spacing * (n.max(1) - 1) as f64;
+        self
+    }
+
+    /// The leading wheelset.
+    pub fn leading(&self) -> &Axle {
+        &self.axles[0]
+    }
+
+    /// Distance of wheelset `k` (0-based) behind the leading one [m].
+    pub fn lag(&self, k: usize) -> f64 {
+        k as f64 * self.spacing
     }
 
     /// Time step [s].
@@ -81,6 +133,19 @@ impl Model {
             0
         }
     }
+}
+
+/// A bogie frame (half of it: one side's axle boxes) on the primary suspensions, in bounce and
+/// pitch about its centre, which lies midway between its first and last wheelset.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BogieFrame {
+    /// Half the frame's mass [kg].
+    pub mass: f64,
+    /// Half the frame's pitch inertia [kg m^2].
+    pub pitch_inertia: f64,
+    /// Primary suspension per axle box, vertical: stiffness [N/m] and damping [N s/m].
+    pub stiffness: f64,
+    pub damping: f64,
 }
 
 /// The contact filter of a config: `kind` at the patch of the static load.
@@ -150,6 +215,8 @@ pub enum EngineError {
     Invalid(#[from] crate::config::ConfigError),
     #[error(transparent)]
     Excitation(#[from] ExcitationError),
+    #[error("{0}")]
+    Wheelsets(String),
 }
 
 /// Refuses a rolling radius outside the range the config accepts for `wheel.radius`.
@@ -291,44 +358,33 @@ impl Chunk {
     }
 }
 
-/// Position and speed of the wheelset (following a target speed with a bounded
-/// acceleration) and what its contact sees: the part of a time step both solvers share.
+/// Position and speed of the vehicle (its leading wheelset), following a target speed with
+/// a bounded acceleration.
 #[derive(Debug, Clone)]
-struct Rolling {
+struct Kinematics {
     position: f64,
     speed: f64,
     target: f64,
     max_acceleration: f64,
     dt: f64,
-    input: ContactInput,
 }
 
-impl Rolling {
-    /// At `speed`, `preroll` samples before t = 0 (the excitation fades in over them).
-    fn new(model: &Model, excitation: &Excitation, speed: f64, preroll: usize) -> Self {
+impl Kinematics {
+    /// At `speed`, `preroll` samples before t = 0.
+    fn new(model: &Model, speed: f64, preroll: usize) -> Self {
         let dt = model.time_step();
-        let position = -speed * dt * preroll as f64;
-        let mut input = ContactInput::new(
-            excitation,
-            model.wheel_radius,
-            model.filter,
-            dt,
-            position / model.wheel_radius,
-        );
-        input.fade_in(preroll);
         Self {
-            position,
+            position: -speed * dt * preroll as f64,
             speed,
             target: speed,
             max_acceleration: model.max_acceleration,
             dt,
-            input,
         }
     }
 
-    /// Moves one time step (the speed approaches the target, the position advances with the
-    /// mean speed of the step) and reads the contact's inputs there.
-    fn step(&mut self) -> ContactSample {
+    /// Moves one time step: the speed approaches the target, the position advances with the
+    /// mean speed of the step. Returns the distance rolled [m].
+    fn step(&mut self) -> f64 {
         let dv = (self.target - self.speed).clamp(
             -self.max_acceleration * self.dt,
             self.max_acceleration * self.dt,
@@ -337,14 +393,57 @@ impl Rolling {
         self.speed += dv;
         let ds = 0.5 * (v0 + self.speed) * self.dt;
         self.position += ds;
-        self.input.advance(ds, self.position)
+        ds
     }
+}
 
-    /// The end of the pre-roll is t = 0: position and rolled angle exactly 0.
-    fn start_clock(&mut self) {
-        self.position = 0.0;
-        self.input.set_rolled_angle(0.0);
+/// One excitation per wheelset: as given, or the single one given for all.
+fn per_axle(model: &Model, excitations: &[Excitation]) -> Result<Vec<Excitation>, EngineError> {
+    let n = model.axles.len();
+    match excitations.len() {
+        1 => Ok(vec![excitations[0].clone(); n]),
+        k if k == n => Ok(excitations.to_vec()),
+        k => Err(EngineError::Wheelsets(format!(
+            "{k} excitations for {n} wheelsets: give one for all or one per wheelset"
+        ))),
     }
+}
+
+/// Wheelset `k` (0-based) of the model, or an error naming the range.
+fn axle_mut(model: &mut Model, k: usize) -> Result<&mut Axle, EngineError> {
+    let n = model.axles.len();
+    model.axles.get_mut(k).ok_or_else(|| {
+        EngineError::Wheelsets(format!(
+            "wheelset {} does not exist: allowed 1..={n}",
+            k + 1
+        ))
+    })
+}
+
+/// Each wheelset's contact inputs, the leading one at `position` (the others behind it), the
+/// excitation fading in over `preroll` samples; every rolled arc is 0 at t = 0.
+fn contact_inputs(
+    model: &Model,
+    excitations: &[Excitation],
+    position: f64,
+    preroll: usize,
+) -> Vec<ContactInput> {
+    model
+        .axles
+        .iter()
+        .zip(excitations)
+        .map(|(axle, e)| {
+            let mut input = ContactInput::new(
+                e,
+                axle.wheel_radius,
+                axle.filter,
+                model.time_step(),
+                position / axle.wheel_radius,
+            );
+            input.fade_in(preroll);
+            input
+        })
+        .collect()
 }
 
 /// Which solver integrates the interaction.
@@ -368,23 +467,24 @@ impl Solver {
     pub fn new(
         kind: SolverKind,
         model: Model,
-        excitation: Excitation,
+        excitations: &[Excitation],
         speed: f64,
         travel: f64,
         grid: Option<std::sync::Arc<crate::track::RailGreenGrid>>,
     ) -> Result<Self, EngineError> {
         Ok(match kind {
             SolverKind::GreensMatrix => Solver::GreensMatrix(Box::new(match grid {
-                Some(g) => GreensMatrixSolver::with_grid(model, g, excitation, speed)?,
-                None => GreensMatrixSolver::new(model, excitation, speed)?,
+                Some(g) => GreensMatrixSolver::with_grid(model, g, excitations, speed)?,
+                None => GreensMatrixSolver::new(model, excitations, speed)?,
             })),
             SolverKind::FiniteElement(settings) => Solver::FiniteElement(Box::new(
-                FiniteElementSolver::new(model, excitation, speed, travel, settings)?,
+                FiniteElementSolver::new(model, excitations, speed, travel, settings)?,
             )),
         })
     }
 
-    pub fn advance(&mut self, n: usize) -> Result<Chunk, EngineError> {
+    /// Advances `n` samples: one chunk per wheelset, leading first.
+    pub fn advance(&mut self, n: usize) -> Result<Vec<Chunk>, EngineError> {
         match self {
             Solver::GreensMatrix(s) => s.advance(n),
             Solver::FiniteElement(s) => s.advance(n),
@@ -398,14 +498,16 @@ impl Solver {
         }
     }
 
+    /// A new wheel for wheelset `k` (0-based).
     pub fn set_wheel(
         &mut self,
+        k: usize,
         wheel: &WheelDefects,
         radius: Option<f64>,
     ) -> Result<(), EngineError> {
         match self {
-            Solver::GreensMatrix(s) => s.set_wheel(wheel, radius),
-            Solver::FiniteElement(s) => s.set_wheel(wheel, radius),
+            Solver::GreensMatrix(s) => s.set_wheel(k, wheel, radius),
+            Solver::FiniteElement(s) => s.set_wheel(k, wheel, radius),
         }
     }
 
@@ -417,17 +519,19 @@ impl Solver {
     }
 }
 
-/// Runs a constant-speed case for `duration` seconds and returns every sample.
+/// Runs a constant-speed case for `duration` seconds and returns every sample, one chunk per
+/// wheelset (leading first). `excitations`: one per wheelset, or one for all.
 pub fn run_constant_speed(
     kind: SolverKind,
     model: &Model,
-    excitation: &Excitation,
+    excitations: &[Excitation],
     speed: f64,
     duration: f64,
     grid: Option<std::sync::Arc<crate::track::RailGreenGrid>>,
-) -> Result<Chunk, EngineError> {
+) -> Result<Vec<Chunk>, EngineError> {
     let samples = (duration * model.numerics.sample_rate).round() as usize;
-    let travel = speed * (duration + model.preroll) + model.track.spacing;
-    let mut solver = Solver::new(kind, model.clone(), excitation.clone(), speed, travel, grid)?;
+    let travel =
+        speed * (duration + model.preroll) + model.lag(model.axles.len() - 1) + model.track.spacing;
+    let mut solver = Solver::new(kind, model.clone(), excitations, speed, travel, grid)?;
     solver.advance(samples)
 }

@@ -466,7 +466,21 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
             grid.memory_bytes() as f64 / 1e6
         );
     }
-    let solver = GreensMatrixSolver::with_grid(model.clone(), grid, excitation, config.run.speed)?;
+    if model.axles.len() != 1 {
+        return Err(NodeError::Config(crate::config::ConfigError::Invalid {
+            key: "vehicle.wheelsets".into(),
+            reason: format!(
+                "{}: the node runs one wheelset (several: `wheelrail simulate --wheelsets N`)",
+                model.axles.len()
+            ),
+        }));
+    }
+    let solver = GreensMatrixSolver::with_grid(
+        model.clone(),
+        grid,
+        std::slice::from_ref(&excitation),
+        config.run.speed,
+    )?;
 
     let context = if node_cfg.localhost_only || localhost_from_env() {
         let participant = rustdds::DomainParticipantBuilder::new(options.domain_id)
@@ -590,7 +604,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
         refused: 0,
     };
     let samples = (node_cfg.chunk * fs).round() as usize;
-    let static_load = solver.model().static_load;
+    let static_load = solver.model().leading().static_load;
     let (command_tx, command_rx) = std::sync::mpsc::channel();
     let (solved_tx, solved_rx) = tokio::sync::mpsc::channel(1);
     let solver_thread = spawn_solver(solver, current, samples, command_rx, solved_tx)?;
@@ -658,12 +672,12 @@ fn spawn_solver(
                         Command::Defect(d) => {
                             wheel.harmonics = d.harmonics;
                             radius = d.wheel_radius;
-                            solver.set_wheel(&wheel, radius)
+                            solver.set_wheel(0, &wheel, radius)
                         }
                         Command::Wheel(w) => {
                             wheel.flats = w.flats;
                             wheel.measured = w.measured;
-                            solver.set_wheel(&wheel, radius)
+                            solver.set_wheel(0, &wheel, radius)
                         }
                         Command::Rail(rail) => solver.set_rail(&rail).map(|()| {
                             excitation.rail = *rail;
@@ -675,7 +689,8 @@ fn spawn_solver(
                     }
                 }
                 let t = Instant::now();
-                let result = solver.advance(samples).map(|chunk| {
+                let result = solver.advance(samples).map(|mut chunks| {
+                    let chunk = chunks.swap_remove(0);
                     let events = crate::analysis::defect_events(&chunk, &excitation, 1, before);
                     let n = chunk.len();
                     before = (n > 0).then(|| (chunk.wheel_defect[n - 1], chunk.rail_defect[n - 1]));

@@ -49,6 +49,9 @@ pub struct GreenSettings {
     /// Spacing of the Green's matrices blended during a speed ramp [m/s] (0: an exact matrix
     /// at every speed quantum).
     pub ramp_speed_step: f64,
+    /// Largest distance between two wheels the grid must serve [m] (0 for one wheelset):
+    /// the cross Green's functions reach this far plus the travel within the memory.
+    pub reach: f64,
 }
 
 impl GreenSettings {
@@ -61,6 +64,7 @@ impl GreenSettings {
             points_per_bay: n.points_per_bay,
             max_speed: n.max_speed,
             ramp_speed_step: n.ramp_speed_step,
+            reach: 0.0,
         }
     }
 
@@ -148,8 +152,10 @@ impl RailGreenGrid {
         let taps = settings.taps();
         let d = track.spacing;
         let h = d / p as f64;
-        // Bays a source can lie behind the receiver within the memory, plus the stencil.
-        let bays = ((settings.max_speed * taps as f64 * dt) / d).floor() as usize + 2;
+        // Bays between receiver and source: the wheels' distance plus the travel within the
+        // memory, plus the stencil.
+        let bays =
+            ((settings.reach + settings.max_speed * taps as f64 * dt) / d).floor() as usize + 2;
         let fft_len = {
             let n = (settings.sample_rate / settings.frequency_step).round() as usize;
             n + n % 2
@@ -358,8 +364,66 @@ impl RailGreenGrid {
         self.data.len() * std::mem::size_of::<f32>()
     }
 
-    /// The Green's matrix of the track for a constant speed (eq 20).
-    pub fn greens_matrix(&self, speed: f64) -> Result<GreensMatrix, GreenError> {
+    /// W_j for a receiver on grid point `a` of cell 0 and a source at `xi` [m] (any cell),
+    /// interpolated linearly in the source position within its bay. A source ahead of the
+    /// receiver is served by reciprocity, g(x, xi) = g(xi, x): the grid's receiver slot takes
+    /// the source, interpolated within its bay just the same. Zero beyond the grid's reach.
+    fn weight_at(&self, a: usize, xi: f64, j: usize) -> f64 {
+        let p = self.points;
+        let d = self.track.spacing;
+        let h = d / p as f64;
+        let get = |m: usize, r: usize, s: usize| {
+            if m < self.bays {
+                self.weight(m, r, s, j)
+            } else {
+                0.0
+            }
+        };
+        // Cell and phase of xi, rounding noise snapped onto the grid (j = 0 is exactly on it).
+        let cell = (xi / d).floor();
+        let phase = (xi - cell * d) / h;
+        let nearest = phase.round();
+        let phase = if (phase - nearest).abs() < 1e-9 {
+            nearest
+        } else {
+            phase
+        };
+        let (cell, b, f) = if phase >= p as f64 {
+            (cell + 1.0, 0, 0.0)
+        } else {
+            (cell, phase.floor() as usize, phase - phase.floor())
+        };
+        if cell < 0.0 || (cell == 0.0 && b <= a && (b < a || f == 0.0)) {
+            // Source behind (or at) the receiver: m bays back.
+            let m = (-cell) as usize;
+            let mut w = (1.0 - f) * get(m, a, b);
+            if f > 0.0 {
+                w += if b + 1 < p {
+                    f * get(m, a, b + 1)
+                } else {
+                    f * m.checked_sub(1).map_or(0.0, |m1| get(m1, a, 0))
+                };
+            }
+            w
+        } else {
+            // Source ahead: the receiver slot takes it (m bays ahead of the real receiver).
+            let m = cell as usize;
+            let mut w = (1.0 - f) * get(m, b, a);
+            if f > 0.0 {
+                w += if b + 1 < p {
+                    f * get(m, b + 1, a)
+                } else {
+                    f * get(m + 1, 0, a)
+                };
+            }
+            w
+        }
+    }
+
+    /// The Green's matrix of the track for a constant speed (eq 20): the rail under a wheel
+    /// from the force of a wheel `offset` metres behind it (0: the wheel itself; negative:
+    /// a wheel ahead).
+    pub fn greens_matrix(&self, speed: f64, offset: f64) -> Result<GreensMatrix, GreenError> {
         let max = self.settings.max_speed;
         if !(0.0..=max).contains(&speed) || !speed.is_finite() {
             return Err(GreenError::SpeedOutOfRange { speed, max });
@@ -373,37 +437,14 @@ impl RailGreenGrid {
         for a in 0..p {
             let x = a as f64 * h;
             for j in 0..taps {
-                let xi = x - speed * j as f64 * dt;
-                let cell = (xi / d).floor();
-                let m = (-cell) as usize;
-                let phase = (xi - cell * d) / h;
-                // Snap rounding noise onto the grid (j = 0 is exactly on it).
-                let nearest = phase.round();
-                let phase = if (phase - nearest).abs() < 1e-9 {
-                    nearest
-                } else {
-                    phase
-                };
-                // A source snapped onto the next support belongs to the next cell.
-                let (m, b, f) = if phase >= p as f64 {
-                    (m - 1, 0, 0.0)
-                } else {
-                    (m, phase.floor() as usize, phase - phase.floor())
-                };
-                let mut w = (1.0 - f) * self.weight(m, a, b, j);
-                if f > 0.0 {
-                    w += if b + 1 < p {
-                        f * self.weight(m, a, b + 1, j)
-                    } else {
-                        f * self.weight(m - 1, a, 0, j)
-                    };
-                }
+                let xi = x - offset - speed * j as f64 * dt;
                 // Stored reversed: kernel[taps - 1 - j] multiplies Q_{n-j}.
-                kernels[a * taps + taps - 1 - j] = w;
+                kernels[a * taps + taps - 1 - j] = self.weight_at(a, xi, j);
             }
         }
         Ok(GreensMatrix {
             speed,
+            offset,
             spacing: d,
             points: p,
             taps,
@@ -426,6 +467,8 @@ impl RailGreenGrid {
 #[derive(Debug, Clone)]
 pub struct GreensMatrix {
     pub speed: f64,
+    /// Distance of the source wheel behind the receiver wheel [m].
+    pub offset: f64,
     spacing: f64,
     points: usize,
     taps: usize,

@@ -142,11 +142,14 @@ impl ModeFilter {
 }
 
 /// Exact recursive stepping of the wheelset under the wheel force F = Q0 - Q (eq 19):
-/// equivalent to the convolution with h(t) of eq 18 but O(modes) per step.
+/// equivalent to the convolution with h(t) of eq 18 but O(modes) per step. An optional force
+/// on the axle boxes (a primary suspension's) drives mode i with its axle-box ratio r_i and
+/// is held constant over a step.
 #[derive(Debug, Clone)]
 pub struct WheelsetStepper {
     filters: Vec<ModeFilter>,
     force: f64,
+    axle_box_force: f64,
     compliance: f64,
 }
 
@@ -167,8 +170,14 @@ impl WheelsetStepper {
         Self {
             filters,
             force: 0.0,
+            axle_box_force: 0.0,
             compliance,
         }
+    }
+
+    /// The force on each axle box [N] (downwards) from now on, until changed.
+    pub fn set_axle_box_force(&mut self, force: f64) {
+        self.axle_box_force = force;
     }
 
     /// Wheel displacement at the next step per unit force at the next step [m/N]
@@ -177,19 +186,25 @@ impl WheelsetStepper {
         self.compliance
     }
 
-    /// Wheel displacement the next step would have if the force there were zero [m].
+    /// Wheel displacement the next step would have if the wheel force there were zero [m].
     pub fn free_displacement(&self) -> f64 {
+        let a = self.axle_box_force;
         self.filters
             .iter()
-            .map(|f| (f.phi * f.state + f.g0 * self.force)[0])
+            .map(|f| {
+                let r = f.axle_box_ratio * a;
+                (f.phi * f.state + f.g0 * (self.force + r) + f.g1 * r)[0]
+            })
             .sum()
     }
 
-    /// Advances one step, the force going linearly from the current value to `next_force`.
+    /// Advances one step, the wheel force going linearly from the current value to
+    /// `next_force`.
     pub fn advance(&mut self, next_force: f64) {
-        let force = self.force;
+        let (force, a) = (self.force, self.axle_box_force);
         for f in &mut self.filters {
-            f.state = f.phi * f.state + f.g0 * force + f.g1 * next_force;
+            let r = f.axle_box_ratio * a;
+            f.state = f.phi * f.state + f.g0 * (force + r) + f.g1 * (next_force + r);
         }
         self.force = next_force;
     }
@@ -219,7 +234,10 @@ impl WheelsetStepper {
     pub fn axle_box_acceleration(&self) -> f64 {
         self.filters
             .iter()
-            .map(|f| f.axle_box_ratio * f.acceleration(self.force))
+            .map(|f| {
+                f.axle_box_ratio
+                    * f.acceleration(self.force + f.axle_box_ratio * self.axle_box_force)
+            })
             .sum()
     }
 }
