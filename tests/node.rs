@@ -562,3 +562,63 @@ fn full_disk_stops_the_recording_not_the_node() {
     // 3 MB hold about 3.5 s of the 8 s.
     assert!((20..160).contains(&chunks), "{chunks} chunks recorded");
 }
+
+/// Two wheelsets: the node publishes and records each wheelset's accelerometer and contact
+/// force on its own topics (axle_box_<k>/imu, contact_force_<k>) and tags the signals with
+/// the wheelset; `defect_<k>` inputs exist for each; everything reads in both readers.
+#[test]
+fn two_wheelsets_have_topics_of_their_own() {
+    let _serial = one_at_a_time();
+    let dir = scratch("bogie");
+    let config = test_config(&dir, 0.25);
+    in_netns(&format!(
+        "{BIN} --config {cfg} node --wheelsets 2 --duration 2 --rate-factor 0 --localhost-only --quiet \
+           --bag-dir {d} --bag-name bogie",
+        cfg = config.display(),
+        d = dir.display()
+    ));
+    let bag = read_bag(&dir.join("bogie"));
+    check_readers(&bag);
+    let counts = &bag["metadata"]["counts"];
+    for k in [1, 2] {
+        assert_eq!(
+            u(&counts[format!("/wheel_rail/axle_box_{k}/imu")]),
+            2000,
+            "wheelset {k}"
+        );
+        assert_eq!(
+            u(&counts[format!("/wheel_rail/contact_force_{k}")]),
+            2000,
+            "wheelset {k}"
+        );
+    }
+    assert!(counts.get("/wheel_rail/axle_box/imu").is_none());
+    assert_eq!(u(&counts["/wheel_rail/signals"]), 2 * 2 * 40);
+    for k in [1u64, 2] {
+        let mut next = 1;
+        for s in bag["rosbags"]["signals"].as_array().unwrap() {
+            if u(&s["wheelset"]) == k {
+                assert_eq!(
+                    u(&s["first_sample_index"]),
+                    next,
+                    "gap in wheelset {k}'s signals"
+                );
+                next += u(&s["n"]);
+            }
+        }
+        assert_eq!(next, 40_001, "wheelset {k}: 2 s at 20 kHz");
+    }
+    let topics: Vec<&str> = bag["metadata"]["counts"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(|k| k.as_str())
+        .collect();
+    for t in [
+        "/wheel_rail/defect_1",
+        "/wheel_rail/defect_2",
+        "/wheel_rail/wheel_defect_2",
+    ] {
+        assert!(topics.contains(&t), "{t} missing from {topics:?}");
+    }
+}

@@ -2,9 +2,9 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 2998587191
+    nanoseconds: 2998148679
   starting_time:
-    nanoseconds_since_epoch: 1797324801950791885
+    nanoseconds_since_epoch: 1797328091660511711
   message_count: 6240
   topics_with_message_count:
     - topic_metadata:
@@ -190,9 +190,9 @@ rosbag2_bagfile_information:
   files:
     - path: sample_62mps_0.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797324801950791885
+        nanoseconds_since_epoch: 1797328091660511711
       duration:
-        nanoseconds: 2998587191
+        nanoseconds: 2998148679
       message_count: 6240
   custom_data: ~
   ros_distro: jazzy

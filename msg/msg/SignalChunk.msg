@@ -6,11 +6,12 @@
 
 std_msgs/Header header     # stamp = time of the first sample; frame_id = the node's rail frame
 uint64 chunk_index         # solver chunk this message belongs to (0, 1, 2, ...)
+uint32 wheelset            # 1 = the leading wheelset (vehicle.wheelsets > 1: one message stream per wheelset)
 uint64 first_sample_index  # index of the first sample since the start of the simulation
 float64 sample_rate        # [Hz]
 float64 speed              # [m/s] wheelset speed at the first sample
 float64 acceleration       # [m/s^2] speed change per second over these samples
-float64 position           # [m] wheel position along the track at the first sample (a sleeper at 0)
+float64 position           # [m] this wheelset's position along the track at the first sample (a sleeper at 0)
 
 float64[] contact_force          # [N] wheel/rail contact force Q
 float64[] wheel_displacement     # [m] wheel centre z

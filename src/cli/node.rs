@@ -19,6 +19,13 @@ pub struct NodeArgs {
     /// Starting speed [m/s] (later: the speed_cmd topic) [run.speed].
     #[arg(long, value_name = "M_PER_S")]
     pub speed: Option<f64>,
+    /// Wheelsets on the rail, the first leading [vehicle.wheelsets]; with several, the
+    /// per-wheelset topics are axle_box_<k>/imu and contact_force_<k>.
+    #[arg(long, value_name = "N")]
+    pub wheelsets: Option<usize>,
+    /// Distance between successive wheelsets [m] [vehicle.spacing].
+    #[arg(long, value_name = "M")]
+    pub spacing: Option<f64>,
     /// Namespace of the node and its topics [node.namespace].
     #[arg(long, value_name = "NS")]
     pub namespace: Option<String>,
@@ -74,6 +81,10 @@ Topics (under the namespace, default /wheel_rail):
                                                         (stamp, kind, id, position, wheel angle, revolution)
   out  /rosout        rcl_interfaces/msg/Log            refused inputs are logged here too
 
+Several wheelsets (--wheelsets N): axle_box_<k>/imu and contact_force_<k> (k = 1 leading .. N),
+signals carry `wheelset`, defect_<k> / wheel_defect_<k> address wheelset k (defect and
+wheel_defect reach all); status follows the leading wheelset.
+
 QoS: reliable, volatile, keep-last node.qos_depth on every publisher; inputs accept volatile and
 transient-local (latched) reliable publishers. Invalid inputs (NaN, inf, negative, beyond
 [node.limits], empty or mismatched arrays) are refused with a warning; the last valid value stays.
@@ -89,6 +100,12 @@ pub fn configure(config: &Config, args: &NodeArgs) -> Result<Config> {
     let mut c = config.clone();
     if let Some(v) = args.speed {
         c.run.speed = v;
+    }
+    if let Some(v) = args.wheelsets {
+        c.vehicle.wheelsets = v;
+    }
+    if let Some(v) = args.spacing {
+        c.vehicle.spacing = v;
     }
     let n = &mut c.node;
     if let Some(v) = args.rate_factor {

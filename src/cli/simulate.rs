@@ -415,18 +415,7 @@ pub struct HarmonicJson {
 impl Case {
     /// Each wheelset's excitation: the wheel defects on `defect_on` (or all), the same rail.
     pub fn excitations(&self) -> Vec<Excitation> {
-        (0..self.model.axles.len())
-            .map(|k| {
-                if self.defect_on.is_none_or(|d| d == k) {
-                    self.excitation.clone()
-                } else {
-                    Excitation {
-                        wheel: Default::default(),
-                        rail: self.excitation.rail.clone(),
-                    }
-                }
-            })
-            .collect()
+        wheelrail::engine::excitations_for(self.model.axles.len(), &self.excitation, self.defect_on)
     }
 }
 

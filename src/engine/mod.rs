@@ -409,6 +409,27 @@ fn per_axle(model: &Model, excitations: &[Excitation]) -> Result<Vec<Excitation>
     }
 }
 
+/// Each of `wheelsets` wheelsets' excitation: the wheel defects of `excitation` on wheelset
+/// `defect_on` (0-based) only, or on all (None); the rail is the same for all.
+pub fn excitations_for(
+    wheelsets: usize,
+    excitation: &Excitation,
+    defect_on: Option<usize>,
+) -> Vec<Excitation> {
+    (0..wheelsets)
+        .map(|k| {
+            if defect_on.is_none_or(|d| d == k) {
+                excitation.clone()
+            } else {
+                Excitation {
+                    wheel: WheelDefects::default(),
+                    rail: excitation.rail.clone(),
+                }
+            }
+        })
+        .collect()
+}
+
 /// Wheelset `k` (0-based) of the model, or an error naming the range.
 fn axle_mut(model: &mut Model, k: usize) -> Result<&mut Axle, EngineError> {
     let n = model.axles.len();

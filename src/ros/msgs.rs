@@ -213,6 +213,7 @@ pub struct PolygonalDefect {
 pub struct SignalChunk {
     pub header: Header,
     pub chunk_index: u64,
+    pub wheelset: u32,
     pub first_sample_index: u64,
     pub sample_rate: f64,
     pub speed: f64,

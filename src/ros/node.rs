@@ -11,9 +11,14 @@
 //! | `wheel_defect`  | wheel_rail_msgs/msg/WheelDefect   | in        | any             |
 //! | `rail_irregularity` | wheel_rail_msgs/msg/RailIrregularity | in | any            |
 //! | `defect_events` | wheel_rail_msgs/msg/DefectEvent   | out       | per event       |
-//! | `signals`       | wheel_rail_msgs/msg/SignalChunk   | out       | 2 per chunk     |
+//! | `signals`       | wheel_rail_msgs/msg/SignalChunk   | out       | 2 per chunk and wheelset |
 //! | `axle_box/imu`  | sensor_msgs/msg/Imu               | out       | node.imu.rate   |
 //! | `contact_force` | geometry_msgs/msg/WrenchStamped   | out       | node.imu.rate   |
+//!
+//! With several wheelsets (`vehicle.wheelsets`): `axle_box_<k>/imu` and `contact_force_<k>`
+//! for k = 1 (leading) .. N, `signals` carry the wheelset in `wheelset`, and `defect_<k>` /
+//! `wheel_defect_<k>` address wheelset k (`defect` and `wheel_defect` reach all of them);
+//! `status` follows the leading wheelset.
 //! | `speed`         | std_msgs/msg/Float64 [m/s]        | out       | 1 per chunk     |
 //! | `status`        | wheel_rail_msgs/msg/SimulationStatus | out    | 1 per chunk     |
 //!
@@ -259,14 +264,16 @@ struct Sim<'a> {
     config: &'a Config,
     bag: Option<BagWriter>,
     signals: Output<super::msgs::SignalChunk>,
-    imu: Output<super::msgs::Imu>,
-    contact_force: Output<super::msgs::WrenchStamped>,
+    /// Per wheelset, leading first.
+    imu: Vec<Output<super::msgs::Imu>>,
+    contact_force: Vec<Output<super::msgs::WrenchStamped>>,
     speed: Output<Float64>,
     status: Output<SimulationStatus>,
     rosout_recorded: Option<TopicId>,
     speed_cmd: Input<Float64>,
-    defect: Input<PolygonalDefect>,
-    wheel_defect: Input<WheelDefect>,
+    /// With the wheelset each reaches (None: all).
+    defect: Vec<(Option<usize>, Input<PolygonalDefect>)>,
+    wheel_defect: Vec<(Option<usize>, Input<WheelDefect>)>,
     rail_irregularity: Input<RailMsg>,
     defect_events: Output<DefectEvent>,
     node: Node,
@@ -295,6 +302,23 @@ fn record(
             writer.directory().display()
         );
         *bag = None;
+    }
+}
+
+/// Records a received input with its source timestamp as the publish time.
+fn record_input<M: serde::Serialize>(
+    bag: &mut Option<BagWriter>,
+    topic: Option<TopicId>,
+    msg: &M,
+    info: &MessageInfo,
+) {
+    if topic.is_some() {
+        let t = now_ns();
+        let published = info
+            .source_timestamp()
+            .map(|s| s.to_nanos().max(0) as u64)
+            .unwrap_or(t);
+        record(bag, topic, t, published, &to_cdr(msg));
     }
 }
 
@@ -350,42 +374,63 @@ impl Sim<'_> {
     fn apply_inputs(&mut self, solver: &std::sync::mpsc::Sender<Command>) {
         let limits = self.config.node.limits.clone();
         let radius = self.config.wheel.radius;
-        let mut last: [Option<Command>; 4] = Default::default();
+        // The last valid command of each kind (and target wheelset) wins.
+        let mut last: Vec<Option<Command>> = Vec::new();
+        let mut keep = |slot: usize, c: Command| {
+            if last.len() <= slot {
+                last.resize_with(slot + 1, || None);
+            }
+            last[slot] = Some(c);
+        };
         for sample in self.speed_cmd.take_all() {
             let outcome = match sample {
                 Ok((msg, info)) => {
                     self.record_input(self.speed_cmd.recorded, &msg, &info);
                     check_speed(msg.data, &limits)
                         .map_err(|e| e.to_string())
-                        .map(|v| last[0] = Some(Command::Speed(v)))
+                        .map(|v| keep(0, Command::Speed(v)))
                 }
                 Err(e) => Err(format!("speed_cmd: cannot decode a message: {e}")),
             };
             self.count(outcome, "speed_cmd");
         }
-        for sample in self.defect.take_all() {
-            let outcome = match sample {
-                Ok((msg, info)) => {
-                    self.record_input(self.defect.recorded, &msg, &info);
-                    check_defect(&msg, &limits)
-                        .map_err(|e| e.to_string())
-                        .map(|d| last[1] = Some(Command::Defect(d)))
-                }
-                Err(e) => Err(format!("defect: cannot decode a message: {e}")),
-            };
-            self.count(outcome, "defect");
+        let mut outcomes = Vec::new();
+        for (target, input) in &mut self.defect {
+            let slot = 2 + 2 * target.map_or(0, |k| k + 1);
+            for sample in input.take_all() {
+                outcomes.push((
+                    "defect",
+                    match sample {
+                        Ok((msg, info)) => {
+                            record_input(&mut self.bag, input.recorded, &msg, &info);
+                            check_defect(&msg, &limits)
+                                .map_err(|e| e.to_string())
+                                .map(|d| keep(slot, Command::Defect(*target, d)))
+                        }
+                        Err(e) => Err(format!("defect: cannot decode a message: {e}")),
+                    },
+                ));
+            }
         }
-        for sample in self.wheel_defect.take_all() {
-            let outcome = match sample {
-                Ok((msg, info)) => {
-                    self.record_input(self.wheel_defect.recorded, &msg, &info);
-                    check_wheel_defect(&msg, radius)
-                        .map_err(|e| e.to_string())
-                        .map(|w| last[2] = Some(Command::Wheel(w)))
-                }
-                Err(e) => Err(format!("wheel_defect: cannot decode a message: {e}")),
-            };
-            self.count(outcome, "wheel_defect");
+        for (target, input) in &mut self.wheel_defect {
+            let slot = 3 + 2 * target.map_or(0, |k| k + 1);
+            for sample in input.take_all() {
+                outcomes.push((
+                    "wheel_defect",
+                    match sample {
+                        Ok((msg, info)) => {
+                            record_input(&mut self.bag, input.recorded, &msg, &info);
+                            check_wheel_defect(&msg, radius)
+                                .map_err(|e| e.to_string())
+                                .map(|w| keep(slot, Command::Wheel(*target, w)))
+                        }
+                        Err(e) => Err(format!("wheel_defect: cannot decode a message: {e}")),
+                    },
+                ));
+            }
+        }
+        for (topic, outcome) in outcomes {
+            self.count(outcome, topic);
         }
         for sample in self.rail_irregularity.take_all() {
             let outcome = match sample {
@@ -393,7 +438,7 @@ impl Sim<'_> {
                     self.record_input(self.rail_irregularity.recorded, &msg, &info);
                     check_rail(&msg)
                         .map_err(|e| e.to_string())
-                        .map(|r| last[3] = Some(Command::Rail(Box::new(r))))
+                        .map(|r| keep(1, Command::Rail(Box::new(r))))
                 }
                 Err(e) => Err(format!("rail_irregularity: cannot decode a message: {e}")),
             };
@@ -410,14 +455,7 @@ impl Sim<'_> {
         msg: &M,
         info: &MessageInfo,
     ) {
-        if topic.is_some() {
-            let t = now_ns();
-            let published = info
-                .source_timestamp()
-                .map(|s| s.to_nanos().max(0) as u64)
-                .unwrap_or(t);
-            record(&mut self.bag, topic, t, published, &to_cdr(msg));
-        }
+        record_input(&mut self.bag, topic, msg, info);
     }
 
     fn count(&mut self, outcome: Result<(), String>, topic: &str) {
@@ -456,7 +494,12 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
         options.profile.as_deref(),
         options.rail_profile.as_deref(),
     )?;
-    let current = excitation.clone();
+    let n_axles = model.axles.len();
+    let current = crate::engine::excitations_for(
+        n_axles,
+        &excitation,
+        config.vehicle.defect_on.checked_sub(1),
+    );
     let started = Instant::now();
     let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics)?);
     if options.status_line {
@@ -466,21 +509,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
             grid.memory_bytes() as f64 / 1e6
         );
     }
-    if model.axles.len() != 1 {
-        return Err(NodeError::Config(crate::config::ConfigError::Invalid {
-            key: "vehicle.wheelsets".into(),
-            reason: format!(
-                "{}: the node runs one wheelset (several: `wheelrail simulate --wheelsets N`)",
-                model.axles.len()
-            ),
-        }));
-    }
-    let solver = GreensMatrixSolver::with_grid(
-        model.clone(),
-        grid,
-        std::slice::from_ref(&excitation),
-        config.run.speed,
-    )?;
+    let solver = GreensMatrixSolver::with_grid(model.clone(), grid, &current, config.run.speed)?;
 
     let context = if node_cfg.localhost_only || localhost_from_env() {
         let participant = rustdds::DomainParticipantBuilder::new(options.domain_id)
@@ -560,17 +589,48 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
     let signals_rate =
         chunk_rate * (node_cfg.chunk * fs / node_cfg.signal_max_samples as f64).ceil();
     let signals = output!(super::msgs::SignalChunk, "signals", signals_rate);
-    let imu = output!(super::msgs::Imu, "axle_box/imu", node_cfg.imu.rate);
-    let contact_force = output!(
-        super::msgs::WrenchStamped,
-        "contact_force",
-        node_cfg.imu.rate
-    );
+    // One wheelset: axle_box/imu and contact_force; several: axle_box_<k>/imu and
+    // contact_force_<k>, k = 1 (leading) .. N.
+    let suffix = |k: usize| {
+        if n_axles == 1 {
+            String::new()
+        } else {
+            format!("_{}", k + 1)
+        }
+    };
+    let mut imu = Vec::with_capacity(n_axles);
+    let mut contact_force = Vec::with_capacity(n_axles);
+    for k in 0..n_axles {
+        imu.push(output!(
+            super::msgs::Imu,
+            &format!("axle_box{}/imu", suffix(k)),
+            node_cfg.imu.rate
+        ));
+        contact_force.push(output!(
+            super::msgs::WrenchStamped,
+            &format!("contact_force{}", suffix(k)),
+            node_cfg.imu.rate
+        ));
+    }
     let speed = output!(Float64, "speed", chunk_rate);
     let status = output!(SimulationStatus, "status", chunk_rate);
     let speed_cmd = input!(Float64, "speed_cmd");
-    let defect = input!(PolygonalDefect, "defect");
-    let wheel_defect = input!(WheelDefect, "wheel_defect");
+    // `defect` and `wheel_defect` reach every wheelset; with several, `defect_<k>` and
+    // `wheel_defect_<k>` reach wheelset k only.
+    let mut defect = vec![(None, input!(PolygonalDefect, "defect"))];
+    let mut wheel_defect = vec![(None, input!(WheelDefect, "wheel_defect"))];
+    if n_axles > 1 {
+        for k in 0..n_axles {
+            defect.push((
+                Some(k),
+                input!(PolygonalDefect, &format!("defect{}", suffix(k))),
+            ));
+            wheel_defect.push((
+                Some(k),
+                input!(WheelDefect, &format!("wheel_defect{}", suffix(k))),
+            ));
+        }
+    }
     let rail_irregularity = input!(RailMsg, "rail_irregularity");
     let defect_events = output!(DefectEvent, "defect_events", chunk_rate);
     let rosout_recorded = record_topic(
@@ -604,11 +664,11 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
         refused: 0,
     };
     let samples = (node_cfg.chunk * fs).round() as usize;
-    let static_load = solver.model().leading().static_load;
+    let static_loads: Vec<f64> = solver.model().axles.iter().map(|a| a.static_load).collect();
     let (command_tx, command_rx) = std::sync::mpsc::channel();
     let (solved_tx, solved_rx) = tokio::sync::mpsc::channel(1);
     let solver_thread = spawn_solver(solver, current, samples, command_rx, solved_tx)?;
-    let report = chunk_loop(&mut sim, command_tx, solved_rx, static_load, options).await;
+    let report = chunk_loop(&mut sim, command_tx, solved_rx, &static_loads, options).await;
     // The loop dropped the receiving end: the thread stops at its next chunk.
     let _ = solver_thread.join();
 
@@ -629,16 +689,17 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
 /// A validated command for the solver thread.
 enum Command {
     Speed(f64),
-    /// New harmonics (and radius).
-    Defect(Defect),
-    /// New flats and measured wheel profile (its harmonics unused).
-    Wheel(WheelDefects),
+    /// New harmonics (and radius) for one wheelset (0-based) or all (None).
+    Defect(Option<usize>, Defect),
+    /// New flats and measured wheel profile (its harmonics unused), likewise.
+    Wheel(Option<usize>, WheelDefects),
     Rail(Box<RailIrregularity>),
 }
 
 /// A chunk from the solver thread.
 struct Solved {
-    chunk: Chunk,
+    /// One per wheelset, leading first.
+    chunks: Vec<Chunk>,
     solve_time: f64,
     target_speed: f64,
     /// Defects that entered the contact during the chunk.
@@ -652,7 +713,7 @@ struct Solved {
 /// cores solving and publishing overlap). Commands apply at the next chunk the thread starts.
 fn spawn_solver(
     mut solver: GreensMatrixSolver,
-    mut excitation: Excitation,
+    mut excitations: Vec<Excitation>,
     samples: usize,
     commands: std::sync::mpsc::Receiver<Command>,
     out: tokio::sync::mpsc::Sender<Result<Solved, EngineError>>,
@@ -660,42 +721,62 @@ fn spawn_solver(
     std::thread::Builder::new()
         .name("wheelrail-solver".into())
         .spawn(move || {
-            let mut before = None;
+            let n = excitations.len();
+            let mut before = vec![None; n];
             loop {
                 let mut rejected = Vec::new();
                 while let Ok(command) = commands.try_recv() {
                     // Harmonics, flats and profile, and the rail each replace their own part.
-                    let mut wheel = excitation.wheel.clone();
-                    let mut radius = None;
+                    let targets = |t: Option<usize>| t.map_or(0..n, |k| k..k + 1);
+                    let mut apply = |k: usize, change: &dyn Fn(&mut WheelDefects), radius| {
+                        let mut wheel = excitations[k].wheel.clone();
+                        change(&mut wheel);
+                        solver
+                            .set_wheel(k, &wheel, radius)
+                            .map(|()| excitations[k].wheel = wheel)
+                    };
                     let result = match command {
                         Command::Speed(v) => solver.set_target_speed(v),
-                        Command::Defect(d) => {
-                            wheel.harmonics = d.harmonics;
-                            radius = d.wheel_radius;
-                            solver.set_wheel(0, &wheel, radius)
-                        }
-                        Command::Wheel(w) => {
-                            wheel.flats = w.flats;
-                            wheel.measured = w.measured;
-                            solver.set_wheel(0, &wheel, radius)
-                        }
+                        Command::Defect(t, d) => targets(t).try_for_each(|k| {
+                            apply(k, &|w| w.harmonics = d.harmonics.clone(), d.wheel_radius)
+                        }),
+                        Command::Wheel(t, w) => targets(t).try_for_each(|k| {
+                            apply(
+                                k,
+                                &|x| {
+                                    x.flats = w.flats.clone();
+                                    x.measured = w.measured.clone();
+                                },
+                                None,
+                            )
+                        }),
                         Command::Rail(rail) => solver.set_rail(&rail).map(|()| {
-                            excitation.rail = *rail;
+                            excitations
+                                .iter_mut()
+                                .for_each(|e| e.rail = (*rail).clone());
                         }),
                     };
-                    match result {
-                        Ok(()) => excitation.wheel = wheel,
-                        Err(e) => rejected.push(e.to_string()),
+                    if let Err(e) = result {
+                        rejected.push(e.to_string());
                     }
                 }
                 let t = Instant::now();
-                let result = solver.advance(samples).map(|mut chunks| {
-                    let chunk = chunks.swap_remove(0);
-                    let events = crate::analysis::defect_events(&chunk, &excitation, 1, before);
-                    let n = chunk.len();
-                    before = (n > 0).then(|| (chunk.wheel_defect[n - 1], chunk.rail_defect[n - 1]));
+                let result = solver.advance(samples).map(|chunks| {
+                    let mut events = Vec::new();
+                    for (k, chunk) in chunks.iter().enumerate() {
+                        events.extend(crate::analysis::defect_events(
+                            chunk,
+                            &excitations[k],
+                            k + 1,
+                            before[k],
+                        ));
+                        let m = chunk.len();
+                        before[k] =
+                            (m > 0).then(|| (chunk.wheel_defect[m - 1], chunk.rail_defect[m - 1]));
+                    }
+                    events.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
                     Solved {
-                        chunk,
+                        chunks,
                         solve_time: t.elapsed().as_secs_f64(),
                         target_speed: solver.target_speed(),
                         events,
@@ -729,7 +810,8 @@ fn stop_on_signals() -> Result<Arc<AtomicBool>, NodeError> {
 /// A message waiting for its publication time.
 enum Pending {
     Signals(super::msgs::SignalChunk),
-    Imu(super::msgs::Imu, super::msgs::WrenchStamped),
+    /// Of wheelset k (0-based).
+    Imu(usize, super::msgs::Imu, super::msgs::WrenchStamped),
     Speed(Float64),
     Status(SimulationStatus),
     Event(DefectEvent),
@@ -740,9 +822,9 @@ impl Sim<'_> {
         let (p, e) = (&mut self.published, &mut self.publish_errors);
         match message {
             Pending::Signals(m) => Self::emit(&mut self.bag, &self.signals, m, p, e),
-            Pending::Imu(imu, wrench) => {
-                Self::emit(&mut self.bag, &self.imu, imu, p, e);
-                Self::emit(&mut self.bag, &self.contact_force, wrench, p, e)
+            Pending::Imu(k, imu, wrench) => {
+                Self::emit(&mut self.bag, &self.imu[k], imu, p, e);
+                Self::emit(&mut self.bag, &self.contact_force[k], wrench, p, e)
             }
             Pending::Speed(m) => Self::emit(&mut self.bag, &self.speed, m, p, e),
             Pending::Status(m) => Self::emit(&mut self.bag, &self.status, m, p, e),
@@ -761,7 +843,7 @@ async fn chunk_loop(
     sim: &mut Sim<'_>,
     commands: std::sync::mpsc::Sender<Command>,
     mut solved: tokio::sync::mpsc::Receiver<Result<Solved, EngineError>>,
-    static_load: f64,
+    static_loads: &[f64],
     options: &RunOptions,
 ) -> Result<RunReport, NodeError> {
     let cfg = &sim.config.node;
@@ -790,7 +872,11 @@ async fn chunk_loop(
     let due = |index: u64| {
         start_wall + Duration::from_secs_f64(index as f64 / fs / cfg.rate_factor.max(1e-9))
     };
-    let mut outputs = OutputBuilder::new(cfg, fs, static_load, start_ns);
+    let mut outputs: Vec<OutputBuilder> = static_loads
+        .iter()
+        .enumerate()
+        .map(|(k, &q0)| OutputBuilder::new(cfg, k as u32 + 1, fs, q0, start_ns))
+        .collect();
     let mut stats = RollingStats::new(window_chunks);
     let mut status_line = StatusLine::new(options.status_line);
     let mut report = RunReport {
@@ -817,7 +903,7 @@ async fn chunk_loop(
             break;
         };
         let Solved {
-            chunk,
+            chunks,
             solve_time: solve,
             target_speed,
             events,
@@ -830,24 +916,33 @@ async fn chunk_loop(
             report.overruns += 1;
         }
         let t1 = Instant::now();
+        // The status and the terminal line follow the leading wheelset.
+        let chunk = &chunks[0];
         stats.push(&chunk.force, &chunk.in_contact);
-        let messages = outputs.build(&chunk, &events);
-        for (ready, event) in messages.events {
-            queue.push((ready, Pending::Event(event)));
+        for (w, (c, builder)) in chunks.iter().zip(&mut outputs).enumerate() {
+            let own: Vec<_> = events
+                .iter()
+                .filter(|e| e.wheelset == w + 1)
+                .cloned()
+                .collect();
+            let messages = builder.build(c, &own);
+            for (ready, event) in messages.events {
+                queue.push((ready, Pending::Event(event)));
+            }
+            for m in messages.signals {
+                let ready = m.first_sample_index + m.contact_force.len() as u64 - 1;
+                queue.push((ready, Pending::Signals(m)));
+            }
+            for ((imu, wrench), ready) in messages
+                .imu
+                .into_iter()
+                .zip(messages.contact_force)
+                .zip(messages.decimated_ready)
+            {
+                queue.push((ready, Pending::Imu(w, imu, wrench)));
+            }
         }
         let last_index = chunk.first_index + chunk.len() as u64 - 1;
-        for m in messages.signals {
-            let ready = m.first_sample_index + m.contact_force.len() as u64 - 1;
-            queue.push((ready, Pending::Signals(m)));
-        }
-        for ((imu, wrench), ready) in messages
-            .imu
-            .into_iter()
-            .zip(messages.contact_force)
-            .zip(messages.decimated_ready)
-        {
-            queue.push((ready, Pending::Imu(imu, wrench)));
-        }
         let end_time = chunk.time(chunk.len() - 1);
         let speed_now = *chunk.speed.last().expect("non-empty chunk");
         queue.push((last_index, Pending::Speed(Float64 { data: speed_now })));
@@ -855,7 +950,7 @@ async fn chunk_loop(
         let wall = start_wall.elapsed().as_secs_f64();
         let status = SimulationStatus {
             header: super::msgs::Header {
-                stamp: outputs.stamp(chunk.time(0)),
+                stamp: outputs[0].stamp(chunk.time(0)),
                 frame_id: cfg.frame_id.clone(),
             },
             chunk_index: k,

@@ -31,6 +31,8 @@ pub struct OutputBuilder {
     /// Index of the first sample ever fed to the decimators.
     first_input: Option<u64>,
     chunk_index: u64,
+    /// 1 = the leading wheelset.
+    wheelset: u32,
     /// Revolution count of the last sample of the previous chunk.
     last_revolution: Option<i64>,
     acceleration_scratch: Vec<f64>,
@@ -52,8 +54,15 @@ pub struct ChunkMessages {
 }
 
 impl OutputBuilder {
-    /// `static_force` is the contact force of the static state (the filters start there).
-    pub fn new(node: &NodeConfig, sample_rate: f64, static_force: f64, start_ns: i128) -> Self {
+    /// For wheelset `wheelset` (1 = leading); `static_force` is the contact force of the static
+    /// state (the filters start there).
+    pub fn new(
+        node: &NodeConfig,
+        wheelset: u32,
+        sample_rate: f64,
+        static_force: f64,
+        start_ns: i128,
+    ) -> Self {
         let factor = (sample_rate / node.imu.rate).round() as usize;
         let s = &node.imu.sensor;
         let spec = s.enabled.then_some(SensorSpec {
@@ -85,6 +94,7 @@ impl OutputBuilder {
             decimated: 0,
             first_input: None,
             chunk_index: 0,
+            wheelset,
             last_revolution: None,
             acceleration_scratch: Vec::new(),
             imu_values: Vec::new(),
@@ -164,6 +174,7 @@ impl OutputBuilder {
                     frame_id: self.frame_id.clone(),
                 },
                 chunk_index: self.chunk_index,
+                wheelset: self.wheelset,
                 first_sample_index: chunk.first_index + start as u64,
                 sample_rate: self.sample_rate,
                 speed: chunk.speed[start],
@@ -292,7 +303,7 @@ mod tests {
     #[test]
     fn signals_are_split_under_the_size_limit_without_gaps() {
         let c = Config::paper_default();
-        let mut b = OutputBuilder::new(&c.node, 20_000.0, 70e3, START);
+        let mut b = OutputBuilder::new(&c.node, 1, 20_000.0, 70e3, START);
         let m = b.build(&chunk(1, 1000, 20_000.0), &[]);
         assert_eq!(m.signals.len(), 2);
         assert_eq!(m.signals[0].first_sample_index, 1);
@@ -323,7 +334,7 @@ mod tests {
         let mut c = Config::paper_default();
         c.node.imu.sensor.enabled = true;
         c.node.imu.sensor.resolution = 0.0;
-        let mut b = OutputBuilder::new(&c.node, 20_000.0, 70e3, START);
+        let mut b = OutputBuilder::new(&c.node, 1, 20_000.0, 70e3, START);
         let mut z = Vec::new();
         let mut covariance = 0.0;
         for k in 0..40u64 {
@@ -357,7 +368,7 @@ mod tests {
         // filter's delay is compensated in the stamps).
         let c = Config::paper_default();
         let fs = 20_000.0;
-        let mut b = OutputBuilder::new(&c.node, fs, 70e3, START);
+        let mut b = OutputBuilder::new(&c.node, 1, fs, 70e3, START);
         let mut wrenches = Vec::new();
         for k in 0..20u64 {
             wrenches.extend(b.build(&chunk(1 + k * 1000, 1000, fs), &[]).contact_force);

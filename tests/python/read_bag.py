@@ -37,6 +37,7 @@ def read_rosbags(bag):
                 if topic == "signals":
                     out["signals"].append({
                         "chunk_index": int(m.chunk_index),
+                        "wheelset": int(getattr(m, "wheelset", 1)),
                         "first_sample_index": int(m.first_sample_index),
                         "n": len(m.contact_force),
                         "contact_force": [float(x) for x in m.contact_force],

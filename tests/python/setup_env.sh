@@ -20,7 +20,8 @@ python3 -m venv "$env_dir"
 # The wheels' exported CMake files bake in the build machine's Python include dirs.
 py_inc="$("$env_dir/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
 np_inc="$("$env_dir/bin/python" -c 'import numpy; print(numpy.get_include())')"
-grep -rl /opt/python/cp311-cp311 "$env_dir"/share/*/cmake 2>/dev/null | while read -r f; do
+# (Nothing left to rewrite when an existing venv is set up again: grep then finds no file.)
+{ grep -rl /opt/python/cp311-cp311 "$env_dir"/share/*/cmake 2>/dev/null || true; } | while read -r f; do
   sed -i -e "s#/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include#$np_inc#g" \
          -e "s#/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/core/include#$np_inc#g" \
          -e "s#/opt/python/cp311-cp311/include/python3.11#$py_inc#g" "$f"
