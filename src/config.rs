@@ -442,10 +442,26 @@ pub struct NumericsConfig {
     /// Green's matrices blended during a speed ramp are this far apart [m/s]; 0 = exact.
     #[serde(default = "default_ramp_speed_step")]
     pub ramp_speed_step: f64,
+    /// Largest Green's function grid accepted [bytes] (checked before anything is built).
+    #[serde(default = "default_grid_memory")]
+    pub max_grid_memory: f64,
+}
+
+fn default_grid_memory() -> f64 {
+    2.0e9
 }
 
 fn default_ramp_speed_step() -> f64 {
     0.25
+}
+
+/// A value as an error message shows it: plain, or in exponent form when very small or large.
+pub fn show(value: f64) -> String {
+    if value != 0.0 && value.is_finite() && !(1e-4..1e15).contains(&value.abs()) {
+        format!("{value:e}")
+    } else {
+        format!("{value}")
+    }
 }
 
 /// Checks `min <= value <= max` (and finiteness), naming the key on failure.
@@ -455,7 +471,7 @@ pub fn check_range(key: &str, value: f64, min: f64, max: f64) -> Result<(), Conf
     } else {
         Err(ConfigError::OutOfRange {
             key: key.to_string(),
-            value: format!("{value}"),
+            value: show(value),
             range: format!("[{min}, {max}]"),
         })
     }
@@ -541,7 +557,16 @@ impl NodeConfig {
             self.chunk * fs,
             "numerics.sample_rate * node.chunk",
         )?;
-        check_range("node.rate_factor", self.rate_factor, 0.0, 1000.0)?;
+        // 0 (as fast as possible) or a pace the wall clock can keep count of.
+        if self.rate_factor != 0.0 {
+            check_range("node.rate_factor", self.rate_factor, 1e-3, 1000.0).map_err(|_| {
+                ConfigError::OutOfRange {
+                    key: "node.rate_factor".into(),
+                    value: show(self.rate_factor),
+                    range: "0 (as fast as possible) or [0.001, 1000]".into(),
+                }
+            })?;
+        }
         check_range("node.duration", self.duration, 0.0, 1e7)?;
         check_range("node.status_window", self.status_window, self.chunk, 60.0)?;
         check_range("node.qos_depth", self.qos_depth as f64, 1.0, 1000.0)?;
@@ -564,8 +589,18 @@ impl NodeConfig {
             0.0,
             numerics.max_speed,
         )?;
-        check_range("node.limits.max_order", l.max_order as f64, 1.0, 1000.0)?;
-        check_range("node.limits.max_amplitude", l.max_amplitude, 0.0, 0.05)?;
+        check_range(
+            "node.limits.max_order",
+            l.max_order as f64,
+            1.0,
+            MAX_HARMONIC_ORDER as f64,
+        )?;
+        check_range(
+            "node.limits.max_amplitude",
+            l.max_amplitude,
+            0.0,
+            MAX_HARMONIC_AMPLITUDE,
+        )?;
         check_range(
             "node.limits.max_harmonics",
             l.max_harmonics as f64,
@@ -642,7 +677,7 @@ fn positive(key: &str, value: f64, max: f64) -> Result<(), ConfigError> {
     } else {
         Err(ConfigError::OutOfRange {
             key: key.to_string(),
-            value: format!("{value}"),
+            value: show(value),
             range: format!("(0, {max}]"),
         })
     }
@@ -767,9 +802,11 @@ impl Config {
         positive("track.ballast.mass", b.mass, 1e6)?;
         let g = &self.track.subgrade;
         positive("track.subgrade.k_kelvin", g.k_kelvin, 1e12)?;
-        check_range("track.subgrade.k_maxwell", g.k_maxwell, 0.0, 1e12)?;
+        // The Maxwell branch is a spring in series with a dashpot: without the spring its
+        // node has no stiffness at all (a singular support); a zero dashpot removes the branch.
+        positive("track.subgrade.k_maxwell", g.k_maxwell, 1e12)?;
         check_range("track.subgrade.c_kelvin", g.c_kelvin, 0.0, 1e10)?;
-        positive("track.subgrade.c_maxwell", g.c_maxwell, 1e10)?;
+        check_range("track.subgrade.c_maxwell", g.c_maxwell, 0.0, 1e10)?;
 
         check_range(
             "contact.hertz_constant",
@@ -849,6 +886,34 @@ impl Config {
             512.0,
         )?;
         check_range("numerics.max_speed", n.max_speed, 1.0, 150.0)?;
+        check_range("numerics.max_grid_memory", n.max_grid_memory, 1e6, 1e12)?;
+        let reach = self.vehicle.spacing * (self.vehicle.wheelsets.max(1) - 1) as f64;
+        let bytes = crate::track::green::grid_memory_estimate(
+            n.points_per_bay,
+            self.track.sleeper.spacing,
+            n.sample_rate,
+            n.memory,
+            n.max_speed,
+            reach,
+        );
+        if bytes > n.max_grid_memory {
+            return Err(ConfigError::Invalid {
+                key: "numerics".into(),
+                reason: format!(
+                    "the Green's function grid would need {:.2} GB (points_per_bay = {}, memory = {} s at \
+                     sample_rate = {} Hz, max_speed = {} m/s, {} wheelsets {} m apart), over \
+                     numerics.max_grid_memory = {:.2} GB; lower those or raise the budget",
+                    bytes / 1e9,
+                    n.points_per_bay,
+                    n.memory,
+                    n.sample_rate,
+                    n.max_speed,
+                    self.vehicle.wheelsets,
+                    self.vehicle.spacing,
+                    n.max_grid_memory / 1e9
+                ),
+            });
+        }
         check_range("numerics.ramp_speed_step", n.ramp_speed_step, 0.0, 5.0)?;
 
         self.vehicle.validate(self.wheel.radius)?;
@@ -912,14 +977,29 @@ fn merge(base: &mut toml::Value, user: toml::Value) {
 }
 
 /// Validates one harmonic of the out-of-roundness (order >= 1, amplitude >= 0, finite phase).
+/// Highest harmonic order and largest harmonic amplitude [m] of the wheel's out-of-roundness
+/// (the config's harmonics and the node's `defect` limits alike).
+pub const MAX_HARMONIC_ORDER: u32 = 100;
+pub const MAX_HARMONIC_AMPLITUDE: f64 = 5e-3;
+
 pub fn check_harmonic(
     key: &str,
     order: u32,
     amplitude: f64,
     phase: f64,
 ) -> Result<(), ConfigError> {
-    check_range(&format!("{key}.order"), order as f64, 1.0, 100.0)?;
-    check_range(&format!("{key}.amplitude"), amplitude, 0.0, 5e-3)?;
+    check_range(
+        &format!("{key}.order"),
+        order as f64,
+        1.0,
+        MAX_HARMONIC_ORDER as f64,
+    )?;
+    check_range(
+        &format!("{key}.amplitude"),
+        amplitude,
+        0.0,
+        MAX_HARMONIC_AMPLITUDE,
+    )?;
     check_range(&format!("{key}.phase"), phase, -1e3, 1e3)?;
     Ok(())
 }

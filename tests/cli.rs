@@ -100,7 +100,7 @@ fn bad_input_names_the_key_value_and_range() {
     std::fs::write(&bad, text).unwrap();
     let (ok, _, err) = wheelrail(&["modes", "--config", bad.to_str().unwrap()]);
     assert!(
-        !ok && err.contains("track.ballast.k_vertical") && err.contains("100000000000000000000"),
+        !ok && err.contains("track.ballast.k_vertical = 1e20"),
         "{err}"
     );
     let unknown = dir.join("unknown.toml");
@@ -157,11 +157,48 @@ fn node_checks_its_settings_before_starting() {
         !ok && err.contains("node.imu.rate") && err.contains("6.66"),
         "{err}"
     );
-    let (ok, _, err) = wheelrail(&["node", "--rate-factor=-1", "--no-record"]);
-    assert!(
-        !ok && err.contains("node.rate_factor") && err.contains("[0, 1000]"),
-        "{err}"
-    );
+    // The range the pacing can keep count of: 0 or [0.001, 1000] (1e-300 used to panic).
+    for bad in ["-1", "1e-300"] {
+        let (ok, _, err) = wheelrail(&["node", &format!("--rate-factor={bad}"), "--no-record"]);
+        assert!(
+            !ok && err.contains("node.rate_factor")
+                && err.contains("0 (as fast as possible) or [0.001, 1000]"),
+            "{err}"
+        );
+    }
+    // Known crashes and runaway set-ups of a config: refused by name before anything runs.
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("bad_numerics");
+    std::fs::create_dir_all(&dir).unwrap();
+    for (from, to, want) in [
+        (
+            "k_maxwell = 100.0e6",
+            "k_maxwell = 0.0",
+            "track.subgrade.k_maxwell = 0",
+        ),
+        (
+            "points_per_bay = 48",
+            "points_per_bay = 512",
+            "would need 10.49 GB",
+        ),
+        (
+            "max_order = 40",
+            "max_order = 1000",
+            "node.limits.max_order = 1000",
+        ),
+        (
+            "max_amplitude = 2.0e-3",
+            "max_amplitude = 0.05",
+            "node.limits.max_amplitude = 0.05",
+        ),
+    ] {
+        let text = wheelrail::config::DEFAULT_TOML.replacen(from, to, 1);
+        assert_ne!(text, wheelrail::config::DEFAULT_TOML, "{from}");
+        let path = dir.join("bad.toml");
+        std::fs::write(&path, text).unwrap();
+        let (ok, _, err) = wheelrail(&["simulate", "--config", path.to_str().unwrap()]);
+        assert!(!ok && err.contains(want), "{from}: {err}");
+        assert!(!err.contains("panicked"), "{from}: {err}");
+    }
     let (ok, _, err) = wheelrail(&["node", "--profile", "/nonexistent/wheel.csv", "--no-record"]);
     assert!(!ok && err.contains("/nonexistent/wheel.csv"), "{err}");
     let out = Command::new(env!("CARGO_BIN_EXE_wheelrail"))

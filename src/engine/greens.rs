@@ -321,6 +321,20 @@ impl GreensMatrixSolver {
                         .sum::<f64>();
                 let s = &self.vehicle.steppers[i];
                 let offset = self.wheel_offsets[i];
+                let acceleration = s.axle_box_acceleration();
+                for (value, what) in [
+                    (q, "the contact force"),
+                    (rail, "the rail displacement"),
+                    (acceleration, "the axle-box acceleration"),
+                ] {
+                    if !value.is_finite() {
+                        return Err(EngineError::NonFinite {
+                            time: (self.index + 1) as f64 * dt,
+                            wheelset: i + 1,
+                            what,
+                        });
+                    }
+                }
                 chunk.push(Sample {
                     position: x0 - self.model.lag(i),
                     speed: self.kinematics.speed,
@@ -331,7 +345,7 @@ impl GreensMatrixSolver {
                     axle_box: [
                         offset + s.axle_box_displacement(),
                         s.axle_box_velocity(),
-                        s.axle_box_acceleration(),
+                        acceleration,
                     ],
                     rolled_angle: self.inputs[i].rolled_angle(),
                     input: inputs[i],

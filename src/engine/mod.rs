@@ -217,6 +217,15 @@ pub enum EngineError {
     Excitation(#[from] ExcitationError),
     #[error("{0}")]
     Wheelsets(String),
+    #[error(
+        "the simulation diverged at t = {time:.6} s on wheelset {wheelset}: {what} is not finite \
+         (stopped before it reached an output)"
+    )]
+    NonFinite {
+        time: f64,
+        wheelset: usize,
+        what: &'static str,
+    },
 }
 
 /// Refuses a rolling radius outside the range the config accepts for `wheel.radius`.

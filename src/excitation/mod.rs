@@ -54,7 +54,7 @@ pub(crate) fn check_finite_range(
     } else {
         Err(ExcitationError::OutOfRange {
             key: key.to_string(),
-            value: value.to_string(),
+            value: crate::config::show(value),
             range: format!("[{min}, {max}] {unit}"),
         })
     }

@@ -791,6 +791,11 @@ fn spawn_solver(
         })
 }
 
+/// A wall-clock span, saturating at a century (the config keeps real runs far below it).
+fn wall_seconds(seconds: f64) -> Duration {
+    Duration::try_from_secs_f64(seconds).unwrap_or(Duration::from_secs(100 * 365 * 86_400))
+}
+
 /// Stops the loop on SIGINT or SIGTERM.
 fn stop_on_signals() -> Result<Arc<AtomicBool>, NodeError> {
     let stop = Arc::new(AtomicBool::new(false));
@@ -869,9 +874,7 @@ async fn chunk_loop(
     let start_wall = Instant::now();
     let start_ns = now_ns() as i128;
     // Wall-clock time at which the simulation reaches sample `index`.
-    let due = |index: u64| {
-        start_wall + Duration::from_secs_f64(index as f64 / fs / cfg.rate_factor.max(1e-9))
-    };
+    let due = |index: u64| start_wall + wall_seconds(index as f64 / fs / cfg.rate_factor.max(1e-9));
     let mut outputs: Vec<OutputBuilder> = static_loads
         .iter()
         .enumerate()
@@ -912,7 +915,7 @@ async fn chunk_loop(
         for reason in rejected {
             sim.warn(&format!("the engine refused a command: {reason}"));
         }
-        if paced && Instant::now() > start_wall + Duration::from_secs_f64((k + 1) as f64 * budget) {
+        if paced && Instant::now() > start_wall + wall_seconds((k + 1) as f64 * budget) {
             report.overruns += 1;
         }
         let t1 = Instant::now();

@@ -78,6 +78,26 @@ impl GreenSettings {
     }
 }
 
+/// Bays of the grid: the wheels' distance `reach` plus the travel within the memory, plus
+/// the interpolation stencil.
+fn grid_bays(spacing: f64, taps: usize, dt: f64, max_speed: f64, reach: f64) -> usize {
+    ((reach + max_speed * taps as f64 * dt) / spacing).floor() as usize + 2
+}
+
+/// Memory of the grid [bytes] for these settings, before building it.
+pub fn grid_memory_estimate(
+    points_per_bay: usize,
+    bay: f64,
+    sample_rate: f64,
+    memory: f64,
+    max_speed: f64,
+    reach: f64,
+) -> f64 {
+    let taps = (memory * sample_rate).round() as usize;
+    let bays = grid_bays(bay, taps, 1.0 / sample_rate, max_speed, reach);
+    (bays * points_per_bay * points_per_bay * taps * std::mem::size_of::<f32>()) as f64
+}
+
 /// Errors building the Green's functions.
 #[derive(Debug, thiserror::Error)]
 pub enum GreenError {
