@@ -18,6 +18,7 @@ pub mod config;
 pub mod contact;
 pub mod engine;
 pub mod excitation;
+pub mod kernel;
 pub mod plot;
 pub mod record;
 pub mod ros;

@@ -255,10 +255,10 @@ fn cross_green_functions_are_reciprocal() {
         let x = a as f64 * h;
         let x_other = (x + 2.5).rem_euclid(d);
         for j in [1usize, 30, 200, 900] {
-            let mut history = vec![0.0; taps - 1];
+            let mut history = vec![0.0f32; taps - 1];
             history[taps - 1 - j] = 1.0;
-            let (g1, _) = ahead.response(x, &history);
-            let (g2, _) = behind.response(x_other, &history);
+            let (g1, _) = ahead.response(x, &history, 0.0);
+            let (g2, _) = behind.response(x_other, &history, 0.0);
             assert!(
                 (g1 - g2).abs() <= 1e-6 * g1.abs().max(1e-12),
                 "phase {a}, tap {j}: {g1} vs {g2}"

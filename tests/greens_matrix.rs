@@ -81,7 +81,8 @@ fn moving_load_deflection_matches_direct_integration() {
     let grid = RailGreenGrid::build(&track, settings).unwrap();
     for (speed, tol) in [(62.0, 3e-3), (20.0, 6e-3)] {
         let gm = grid.greens_matrix(speed, 0.0).unwrap();
-        let history = vec![1.0; gm.taps() - 1];
+        // A constant unit force: the static load 1 N, no deviations.
+        let history = vec![0.0f32; gm.taps() - 1];
         let fe = fe_moving_load(&track, speed, settings.time_step());
         let mut spread = (
             f64::INFINITY,
@@ -90,7 +91,7 @@ fn moving_load_deflection_matches_direct_integration() {
             f64::NEG_INFINITY,
         );
         for &(x, w_fe) in &fe {
-            let (past, now) = gm.response(x, &history);
+            let (past, now) = gm.response(x, &history, 1.0);
             let w_gm = past + now;
             assert!(
                 (w_gm - w_fe).abs() < tol * w_fe,

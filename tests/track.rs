@@ -215,16 +215,17 @@ fn greens_matrix_is_periodic_in_the_bay() {
     settings.points_per_bay = 24;
     let g = RailGreenGrid::build(&track(), settings).unwrap();
     let gm = g.greens_matrix(62.0, 0.0).unwrap();
-    let history: Vec<f64> = (0..gm.taps() - 1)
-        .map(|k| 7e4 + 1e4 * (k as f64 * 0.02).sin())
+    // A force of 70 kN +- 10 kN: the deviations from the static load go in separately.
+    let history: Vec<f32> = (0..gm.taps() - 1)
+        .map(|k| (1e4 * (k as f64 * 0.02).sin()) as f32)
         .collect();
     for x in [0.0, 0.13, 0.31, 0.597] {
-        let a = gm.response(x, &history);
-        let b = gm.response(x + 0.6, &history);
-        let c = gm.response(x + 6.0, &history);
+        let a = gm.response(x, &history, 7e4);
+        let b = gm.response(x + 0.6, &history, 7e4);
+        let c = gm.response(x + 6.0, &history, 7e4);
         assert!((a.0 - b.0).abs() < 1e-12 * a.0.abs() && (a.1 - c.1).abs() < 1e-12 * a.1.abs());
     }
-    let support = gm.response(0.0, &history).0;
-    let mid = gm.response(0.3, &history).0;
+    let support = gm.response(0.0, &history, 7e4).0;
+    let mid = gm.response(0.3, &history, 7e4).0;
     assert!((mid - support) / support > 0.01, "{mid} vs {support}");
 }

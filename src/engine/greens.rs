@@ -54,8 +54,9 @@ pub struct GreensMatrixSolver {
     vehicle: Vehicle,
     /// Static offset of each wheel centre [m]: z = offset + wheelset motion.
     wheel_offsets: Vec<f64>,
-    /// Each wheel's last taps-1 forces, twice, so that a contiguous window is always there.
-    histories: Vec<Vec<f64>>,
+    /// Each wheel's last taps-1 forces as deviations from its static load (f32 for the SIMD
+    /// kernel), twice, so that a contiguous window is always there.
+    histories: Vec<Vec<f32>>,
     head: usize,
     deflections: Vec<f64>,
     index: u64,
@@ -86,11 +87,7 @@ impl GreensMatrixSolver {
         let build_seconds = started.elapsed().as_secs_f64();
         let n = model.axles.len();
         let taps = matrices[0].taps();
-        let histories: Vec<Vec<f64>> = model
-            .axles
-            .iter()
-            .map(|a| vec![a.static_load; 2 * (taps - 1)])
-            .collect();
+        let histories: Vec<Vec<f32>> = vec![vec![0.0; 2 * (taps - 1)]; n];
         let mut cache = HashMap::new();
         cache.insert(speed_key(speed), matrices.clone());
         let preroll = model.preroll_samples(speed);
@@ -102,8 +99,10 @@ impl GreensMatrixSolver {
         for (i, axle) in model.axles.iter().enumerate() {
             let x = kinematics.position - model.lag(i);
             let rail = |j: usize| {
-                let (past, now) = matrices[j + n - 1 - i].response(x, &histories[j][..taps - 1]);
-                (past, now * model.axles[j].static_load)
+                let q0 = model.axles[j].static_load;
+                let (past, now) =
+                    matrices[j + n - 1 - i].response(x, &histories[j][..taps - 1], q0);
+                (past, now * q0)
             };
             let cross: f64 = (0..n)
                 .filter(|&j| j != i)
@@ -252,13 +251,14 @@ impl GreensMatrixSolver {
     }
 
     /// The rail under wheel i from the history of wheel j: (past forces, current weight).
-    fn response(&self, i: usize, j: usize, x: f64, window: &[f64]) -> (f64, f64) {
+    fn response(&self, i: usize, j: usize, x: f64, window: &[f32]) -> (f64, f64) {
         let m = j + self.model.axles.len() - 1 - i;
+        let q0 = self.model.axles[j].static_load;
         match &self.blend {
-            None => self.matrices[m].response(x, window),
+            None => self.matrices[m].response(x, window, q0),
             Some((low, high, weight)) => {
-                let (pl, cl) = low[m].response(x, window);
-                let (ph, ch) = high[m].response(x, window);
+                let (pl, cl) = low[m].response(x, window, q0);
+                let (ph, ch) = high[m].response(x, window, q0);
                 (pl + weight * (ph - pl), cl + weight * (ch - cl))
             }
         }
@@ -313,8 +313,9 @@ impl GreensMatrixSolver {
             for (i, chunk) in chunks.iter_mut().enumerate() {
                 let q = forces[i];
                 let h = &mut self.histories[i];
-                h[self.head] = q;
-                h[self.head + taps1] = q;
+                let deviation = (q - self.model.axles[i].static_load) as f32;
+                h[self.head] = deviation;
+                h[self.head + taps1] = deviation;
                 let rail = rail_past[i]
                     + (0..axles)
                         .map(|j| current[i * axles + j] * forces[j])

@@ -28,7 +28,6 @@ use super::Track;
 use nalgebra::Matrix4;
 use num_complex::Complex64;
 use rayon::prelude::*;
-use rustfft::FftPlanner;
 use std::f64::consts::PI;
 
 /// Numerical settings of the rail Green's functions.
@@ -131,21 +130,37 @@ pub struct RailGreenGrid {
     pub integral_support: f64,
 }
 
-/// Hat-weighted time function of the asymptote exp(-eps (t - t0)) H(t - t0) / Z at time t,
+/// Hat-weighted time function of the asymptote exp(-eps (t - t0)) H(t - t0) / Z,
 /// periodised with the FFT period (the shifts by one period either way; further ones are
 /// below exp(-eps T)).
-fn asymptote_weight(t: f64, t0: f64, dt: f64, z: f64, period: f64) -> f64 {
-    use crate::timoshenko::GAUSS5;
-    let eps = ASYMPTOTE_DECAY;
-    let single = |t: f64| {
+struct Asymptote {
+    dt: f64,
+    z: f64,
+    period: f64,
+    /// int (1 - |s|/dt) exp(eps s) ds over [-dt, dt] / Z = dt 2 (cosh(eps dt) - 1)/(eps dt)^2 / Z.
+    plateau: f64,
+}
+
+impl Asymptote {
+    fn new(dt: f64, z: f64, period: f64) -> Self {
+        let x = ASYMPTOTE_DECAY * dt;
+        Self {
+            dt,
+            z,
+            period,
+            plateau: dt * 2.0 * (x.cosh() - 1.0) / (x * x) / z,
+        }
+    }
+
+    fn single(&self, t: f64, t0: f64) -> f64 {
+        use crate::timoshenko::GAUSS5;
+        let (eps, dt) = (ASYMPTOTE_DECAY, self.dt);
         let u = t - t0;
         if u <= -dt {
             return 0.0;
         }
         if u >= dt {
-            // int (1 - |s|/dt) exp(eps s) ds over [-dt, dt] = dt 2 (cosh(eps dt) - 1)/(eps dt)^2
-            let x = eps * dt;
-            return (-eps * u).exp() * dt * 2.0 * (x.cosh() - 1.0) / (x * x) / z;
+            return (-eps * u).exp() * self.plateau;
         }
         // int_{-dt}^{min(dt, u)} (1 - |s|/dt) exp(-eps (u - s)) ds, split at the kink s = 0.
         let mut acc = 0.0;
@@ -158,9 +173,13 @@ fn asymptote_weight(t: f64, t0: f64, dt: f64, z: f64, period: f64) -> f64 {
                 acc += 0.5 * (hi - lo) * wg * (1.0 - s.abs() / dt) * (-eps * (u - s)).exp();
             }
         }
-        acc / z
-    };
-    single(t - period) + single(t) + single(t + period)
+        acc / self.z
+    }
+
+    /// The weight at time t for a front arriving at t0.
+    fn weight(&self, t: f64, t0: f64) -> f64 {
+        self.single(t - self.period, t0) + self.single(t, t0) + self.single(t + self.period, t0)
+    }
 }
 
 impl RailGreenGrid {
@@ -219,7 +238,27 @@ impl RailGreenGrid {
         let z_s = rail.shear_impedance();
         let c_s = rail.shear_wave_speed();
         let period = 1.0 / df;
-        let fft = FftPlanner::<f64>::new().plan_fft_inverse(fft_len);
+        let fft = realfft::RealFftPlanner::<f64>::new().plan_fft_inverse(fft_len);
+        let asymptote = Asymptote::new(dt, z_s, period);
+        // Per bin, independent of the pair: the hat function's spectrum dt sinc^2(w dt / 2),
+        // and the asymptote's spectrum (without its delay) within the band.
+        let hat: Vec<f64> = (0..bins)
+            .map(|k| {
+                let half = 0.5 * 2.0 * PI * k as f64 * df * dt;
+                let sinc = if half == 0.0 { 1.0 } else { half.sin() / half };
+                dt * sinc * sinc
+            })
+            .collect();
+        let front: Vec<Complex64> = (0..bins)
+            .map(|k| {
+                if per_bin[k].is_some() {
+                    let omega = 2.0 * PI * k as f64 * df;
+                    hat[k] / (Complex64::new(ASYMPTOTE_DECAY, omega) * z_s)
+                } else {
+                    Complex64::new(0.0, 0.0)
+                }
+            })
+            .collect();
         let block = bays * p * taps;
         struct SourceResult {
             weights: Vec<f32>,
@@ -253,8 +292,9 @@ impl RailGreenGrid {
                 }
             }
             let mut weights = vec![0.0f32; block];
-            let mut buffer = vec![Complex64::new(0.0, 0.0); fft_len];
-            let mut scratch = vec![Complex64::new(0.0, 0.0); fft.get_inplace_scratch_len()];
+            let mut buffer = fft.make_input_vec();
+            let mut output = fft.make_output_vec();
+            let mut scratch = fft.make_scratch_vec();
             let mut negative_max: f64 = 0.0;
             let mut peak_max: f64 = 0.0;
             let mut integral_at_self = 0.0;
@@ -271,26 +311,25 @@ impl RailGreenGrid {
                     // for the receptance above it, and its exact time function is added
                     // back. This takes the band-limit ringing of the jump out of g.
                     let spectrum = &spectra[(m * p + a) * bins..(m * p + a + 1) * bins];
+                    // The front's delay exp(-i w t0), advanced bin by bin (renormalised now
+                    // and then to stay on the unit circle).
+                    let step = Complex64::new(0.0, -2.0 * PI * df * t0).exp();
+                    let mut phase = Complex64::new(1.0, 0.0);
                     for (k, x) in spectrum.iter().enumerate() {
-                        let omega = 2.0 * PI * k as f64 * df;
-                        let half = 0.5 * omega * dt;
-                        let sinc = if half == 0.0 { 1.0 } else { half.sin() / half };
-                        let mut v = *x * (dt * sinc * sinc);
-                        if per_bin[k].is_some() {
-                            let phase = Complex64::new(0.0, -omega * t0).exp();
-                            v -= phase * (dt * sinc * sinc)
-                                / (Complex64::new(ASYMPTOTE_DECAY, omega) * z_s);
+                        buffer[k] = *x * hat[k] - phase * front[k];
+                        phase *= step;
+                        if k % 64 == 63 {
+                            phase /= phase.norm();
                         }
-                        buffer[k] = v;
                     }
-                    buffer[bins - 1] = Complex64::new(buffer[bins - 1].re, 0.0);
-                    for k in 1..bins - 1 {
-                        buffer[fft_len - k] = buffer[k].conj();
-                    }
-                    fft.process_with_scratch(&mut buffer, &mut scratch);
+                    // A real signal: no imaginary part at 0 Hz and at the Nyquist bin.
+                    buffer[0].im = 0.0;
+                    buffer[bins - 1].im = 0.0;
+                    fft.process_with_scratch(&mut buffer, &mut output, &mut scratch)
+                        .expect("buffers sized by the plan");
                     let value = |j: usize| {
                         let t = j as f64 * dt;
-                        buffer[j].re * df + asymptote_weight(t, t0, dt, z_s, period)
+                        output[j] * df + asymptote.weight(t, t0)
                     };
                     let base = (m * p + a) * taps;
                     for j in 0..taps {
@@ -462,14 +501,9 @@ impl RailGreenGrid {
                 kernels[a * taps + taps - 1 - j] = self.weight_at(a, xi, j);
             }
         }
-        Ok(GreensMatrix {
-            speed,
-            offset,
-            spacing: d,
-            points: p,
-            taps,
-            kernels,
-        })
+        Ok(GreensMatrix::from_kernels(
+            speed, offset, d, p, taps, &kernels,
+        ))
     }
 }
 
@@ -492,29 +526,62 @@ pub struct GreensMatrix {
     spacing: f64,
     points: usize,
     taps: usize,
-    kernels: Vec<f64>,
+    /// Per receiver phase, the past taps (oldest first), f32 for the SIMD kernel.
+    past: Vec<f32>,
+    /// Per receiver phase, the sum of its past taps [m/N] (the response to the static load).
+    past_sum: Vec<f64>,
+    /// Per receiver phase, the current-step weight [m/N].
+    current: Vec<f64>,
 }
 
 impl GreensMatrix {
+    /// From the full kernels (`taps` per receiver phase, oldest first, the current step last).
+    fn from_kernels(
+        speed: f64,
+        offset: f64,
+        spacing: f64,
+        points: usize,
+        taps: usize,
+        kernels: &[f64],
+    ) -> Self {
+        let n = taps - 1;
+        let rows = || kernels.chunks_exact(taps);
+        Self {
+            speed,
+            offset,
+            spacing,
+            points,
+            taps,
+            past: rows()
+                .flat_map(|r| r[..n].iter().map(|&w| w as f32))
+                .collect(),
+            past_sum: rows().map(|r| r[..n].iter().sum()).collect(),
+            current: rows().map(|r| r[n]).collect(),
+        }
+    }
+
     pub fn taps(&self) -> usize {
         self.taps
     }
 
     /// Rail displacement at the wheel at `position` (eq 20) split as
-    /// (response to the past forces, weight of the current force).
-    /// `history` holds the last `taps - 1` forces, oldest first.
-    pub fn response(&self, position: f64, history: &[f64]) -> (f64, f64) {
+    /// (response to the past forces, weight of the current force). The past forces are
+    /// `static_load + deviations[k]`, `deviations` holding the last `taps - 1`, oldest first.
+    pub fn response(&self, position: f64, deviations: &[f32], static_load: f64) -> (f64, f64) {
         let phase = position.rem_euclid(self.spacing) / self.spacing * self.points as f64;
         let a = (phase.floor() as usize).min(self.points - 1);
         let f = phase - a as f64;
         let next = (a + 1) % self.points;
-        let lower = &self.kernels[a * self.taps..(a + 1) * self.taps];
-        let upper = &self.kernels[next * self.taps..(next + 1) * self.taps];
         let n = self.taps - 1;
-        let sl = dot(&lower[..n], &history[..n]);
-        let su = dot(&upper[..n], &history[..n]);
-        let past = (1.0 - f) * sl + f * su;
-        let current = (1.0 - f) * lower[n] + f * upper[n];
+        let (sl, su) = crate::kernel::dot2(
+            &self.past[a * n..(a + 1) * n],
+            &self.past[next * n..(next + 1) * n],
+            &deviations[..n],
+        );
+        let lower = self.past_sum[a] * static_load + sl;
+        let upper = self.past_sum[next] * static_load + su;
+        let past = (1.0 - f) * lower + f * upper;
+        let current = (1.0 - f) * self.current[a] + f * self.current[next];
         (past, current)
     }
 }

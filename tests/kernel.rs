@@ -1,0 +1,53 @@
+//! The SIMD dot products against the plain reference kernel, on random inputs, on every path
+//! this CPU has (each called directly; `WHEELRAIL_SIMD` forces one for whole runs), within the
+//! bound the kernel states.
+
+use rand::{rngs::StdRng, RngExt, SeedableRng};
+use wheelrail::kernel::{available, dot2_on, dot2_reference, error_bound, SimdPath};
+
+#[test]
+fn every_path_matches_the_reference_within_its_bound() {
+    let paths = available();
+    eprintln!("SIMD paths on this CPU: {paths:?}");
+    assert_eq!(paths[0], SimdPath::Scalar);
+    let mut rng = StdRng::seed_from_u64(42);
+    for n in [0usize, 1, 7, 15, 16, 17, 31, 33, 100, 999, 1000, 1999, 4096] {
+        for _ in 0..20 {
+            // Kernel-like values (1e-12 .. 1e-9 m/N, both signs) and force deviations (kN).
+            let a: Vec<f32> = (0..n)
+                .map(|_| (rng.random::<f64>() - 0.3) as f32 * 1e-9)
+                .collect();
+            let b: Vec<f32> = (0..n)
+                .map(|_| (rng.random::<f64>() - 0.7) as f32 * 1e-10)
+                .collect();
+            let h: Vec<f32> = (0..n)
+                .map(|_| ((rng.random::<f64>() - 0.5) * 3e4) as f32)
+                .collect();
+            let (ra, rb) = dot2_reference(&a, &b, &h);
+            for &p in &paths {
+                let (fa, fb) = dot2_on(p, &a, &b, &h);
+                let (ba, bb) = (error_bound(p, &a, &h), error_bound(p, &b, &h));
+                assert!(
+                    (fa - ra).abs() <= ba,
+                    "{p:?}, n {n}: {fa} vs {ra} (bound {ba})"
+                );
+                assert!(
+                    (fb - rb).abs() <= bb,
+                    "{p:?}, n {n}: {fb} vs {rb} (bound {bb})"
+                );
+            }
+        }
+    }
+}
+
+/// The bound is not vacuous: it is a few f32 ulps of the magnitude, and the scalar path is
+/// not the reference itself (it sums in f32 lanes).
+#[test]
+fn the_bound_is_tight() {
+    let n = 1000;
+    let a = vec![0.1f32; n];
+    let h = vec![1.0f32 / 3.0; n];
+    let bound = error_bound(SimdPath::Scalar, &a, &h);
+    let magnitude = n as f64 * 0.1f32 as f64 * (1.0f32 / 3.0) as f64;
+    assert!(bound < 1e-5 * magnitude, "{bound} of {magnitude}");
+}
