@@ -91,19 +91,23 @@ pub fn common_wavelength(spacing: f64, wheel_radius: f64, wheel: &WheelDefects) 
     lambda * spacing.max(1.0)
 }
 
-/// Single-sided amplitude of `signal` (mean removed) at frequency f [same unit as signal].
-fn line_amplitude(signal: &[f64], mean: f64, f: f64, sample_rate: f64) -> f64 {
-    let step = Complex64::new(0.0, -2.0 * PI * f / sample_rate).exp();
-    let mut phasor = Complex64::new(1.0, 0.0);
-    let mut acc = Complex64::new(0.0, 0.0);
-    for (n, &x) in signal.iter().enumerate() {
-        acc += phasor * (x - mean);
-        phasor *= step;
-        if n % 1024 == 1023 {
-            phasor /= phasor.norm(); // keep the recurrence on the unit circle
-        }
-    }
-    2.0 * acc.norm() / signal.len() as f64
+/// Single-sided amplitudes of `signal` (mean removed) at the frequencies `f` [same unit as
+/// the signal], read off one real FFT of the whole signal: each at its nearest bin, which is
+/// the frequency itself when the window holds whole periods of it (the lines of a periodic
+/// run), and the leaky nearest bin otherwise.
+fn line_amplitudes(signal: &[f64], mean: f64, f: &[f64], sample_rate: f64) -> Vec<f64> {
+    let n = signal.len();
+    let fft = realfft::RealFftPlanner::<f64>::new().plan_fft_forward(n);
+    let mut input: Vec<f64> = signal.iter().map(|x| x - mean).collect();
+    let mut spectrum = fft.make_output_vec();
+    fft.process(&mut input, &mut spectrum)
+        .expect("buffers sized by the plan");
+    f.iter()
+        .map(|&freq| {
+            let bin = ((freq * n as f64 / sample_rate).round() as usize).min(spectrum.len() - 1);
+            2.0 * spectrum[bin].norm() / n as f64
+        })
+        .collect()
 }
 
 fn rms_about_mean(x: &[f64]) -> (f64, f64) {
@@ -151,22 +155,21 @@ pub fn summarize(
     let (acc_mean, acc_rms) = rms_about_mean(acc);
     let modulation = speed / common_wavelength_m;
     let count = (line_max_hz / modulation).floor() as usize;
-    let lines: Vec<Line> = (1..=count)
-        .map(|k| {
-            let f = k as f64 * modulation;
-            Line {
-                frequency_hz: f,
-                amplitude_n: line_amplitude(q, mean, f, fs),
-            }
+    let frequencies: Vec<f64> = (1..=count).map(|k| k as f64 * modulation).collect();
+    let lines: Vec<Line> = frequencies
+        .iter()
+        .zip(line_amplitudes(q, mean, &frequencies, fs))
+        .map(|(&frequency_hz, amplitude_n)| Line {
+            frequency_hz,
+            amplitude_n,
         })
         .collect();
-    let acc_lines = (1..=count)
-        .map(|k| {
-            let f = k as f64 * modulation;
-            AxleBoxLine {
-                frequency_hz: f,
-                amplitude_m_per_s2: line_amplitude(acc, acc_mean, f, fs),
-            }
+    let acc_lines = frequencies
+        .iter()
+        .zip(line_amplitudes(acc, acc_mean, &frequencies, fs))
+        .map(|(&frequency_hz, amplitude_m_per_s2)| AxleBoxLine {
+            frequency_hz,
+            amplitude_m_per_s2,
         })
         .collect();
     let lost = chunk.in_contact[start..].iter().filter(|c| !**c).count();

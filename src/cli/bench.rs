@@ -116,7 +116,11 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
         return node_benchmarks(config, args);
     }
     let model = Model::from_config(config);
-    println!("wheelrail bench (default case; one core unless said otherwise)");
+    println!(
+        "wheelrail bench (default case; one core unless said otherwise; SIMD path {} of {:?}, WHEELRAIL_SIMD forces one)",
+        wheelrail::kernel::selected().name(),
+        wheelrail::kernel::available().iter().map(|p| p.name()).collect::<Vec<_>>()
+    );
 
     let t = Instant::now();
     let ws = Wheelset::from_config(&config.wheelset);
@@ -173,7 +177,7 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
     let plain = per_step(excitation.clone())?;
     let rtf = |s: f64| 1.0 / (s * model.numerics.sample_rate);
     println!(
-        "  Green's-matrix solver: {:6.3} us/step = {:7.1} x real time at {} Hz (target >= 200 x)",
+        "  Green's-matrix solver: {:6.3} us/step = {:7.1} x real time at {} Hz (target >= 500 x)",
         plain * 1e6,
         rtf(plain),
         model.numerics.sample_rate
