@@ -58,6 +58,25 @@ pub struct VehicleConfig {
     pub defect_on: usize,
     #[serde(default)]
     pub bogie: BogieConfig,
+    /// Wheelsets that differ from `[wheelset]`.
+    #[serde(default)]
+    pub overrides: Vec<AxleOverride>,
+}
+
+/// `[[vehicle.overrides]]`: wheelset `wheelset` (1-based) with its own static load or model.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct AxleOverride {
+    pub wheelset: usize,
+    /// Static wheel load Q_0 [N].
+    #[serde(default)]
+    pub static_load: Option<f64>,
+    /// Modal damping ratio of its bending modes [-].
+    #[serde(default)]
+    pub modal_damping: Option<f64>,
+    /// A rigid wheelset (half mass only).
+    #[serde(default)]
+    pub rigid: bool,
 }
 
 fn default_wheelsets() -> usize {
@@ -75,6 +94,7 @@ impl Default for VehicleConfig {
             spacing: 2.5,
             defect_on: 0,
             bogie: BogieConfig::default(),
+            overrides: Vec::new(),
         }
     }
 }
@@ -145,6 +165,21 @@ impl VehicleConfig {
             0.0,
             self.wheelsets as f64,
         )?;
+        for (i, o) in self.overrides.iter().enumerate() {
+            let key = |k: &str| format!("vehicle.overrides[{i}].{k}");
+            check_range(
+                &key("wheelset"),
+                o.wheelset as f64,
+                1.0,
+                self.wheelsets as f64,
+            )?;
+            if let Some(q) = o.static_load {
+                positive(&key("static_load"), q, 1e7)?;
+            }
+            if let Some(z) = o.modal_damping {
+                check_range(&key("modal_damping"), z, 0.0, 0.99)?;
+            }
+        }
         let b = &self.bogie;
         if b.enabled {
             if self.wheelsets < 2 {

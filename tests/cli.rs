@@ -415,3 +415,52 @@ fn wheelsets_in_json_and_their_bad_input() {
         assert!(stderr.contains(want), "{args:?}: {stderr}");
     }
 }
+
+/// `[[vehicle.overrides]]` gives a wheelset its own static load and model; a wheelset that does
+/// not exist is refused by name.
+#[test]
+fn a_wheelset_can_differ_from_the_others() {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("overrides");
+    std::fs::create_dir_all(&dir).unwrap();
+    let base = wheelrail::config::DEFAULT_TOML.replacen("wheelsets = 1 ", "wheelsets = 2 ", 1);
+    let path = dir.join("pair.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "{base}\n[[vehicle.overrides]]\nwheelset = 2\nstatic_load = 60.0e3\nrigid = true\n"
+        ),
+    )
+    .unwrap();
+    let v = json(&[
+        "--config",
+        path.to_str().unwrap(),
+        "simulate",
+        "--json",
+        "--duration",
+        "0.6",
+    ]);
+    let ws = v["wheelsets"].as_array().unwrap();
+    let mean = |k: usize| ws[k]["mean_force_n"].as_f64().unwrap();
+    assert!(
+        (mean(0) - 70e3).abs() < 50.0 && (mean(1) - 60e3).abs() < 50.0,
+        "{} {}",
+        mean(0),
+        mean(1)
+    );
+    std::fs::write(
+        &path,
+        format!("{base}\n[[vehicle.overrides]]\nwheelset = 3\nrigid = true\n"),
+    )
+    .unwrap();
+    let (ok, _, err) = wheelrail(&[
+        "--config",
+        path.to_str().unwrap(),
+        "simulate",
+        "--duration",
+        "0.6",
+    ]);
+    assert!(
+        !ok && err.contains("vehicle.overrides[0].wheelset = 3"),
+        "{err}"
+    );
+}

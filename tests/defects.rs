@@ -2,30 +2,18 @@
 //! independent FE oracle, convergence, what published results and the spectra's definitions
 //! say, and the start without an artificial impact.
 
+mod common;
+use common::run_one;
 use std::sync::Arc;
 use wheelrail::config::Config;
 use wheelrail::engine::finite_element::FiniteElementSettings;
-use wheelrail::engine::{run_constant_speed, Chunk, Model, SolverKind};
+use wheelrail::engine::{Chunk, Model, SolverKind};
 use wheelrail::excitation::roughness::{realise, third_octave_levels, ISO3095_LIMIT};
 use wheelrail::excitation::{
     sagitta, Excitation, Flat, FlatShape, RailDefect, RailDefectKind, RoughnessSpec, Spectrum,
     WheelDefects,
 };
 use wheelrail::track::RailGreenGrid;
-
-/// One wheelset's run at constant speed.
-fn run_one(
-    kind: SolverKind,
-    model: &Model,
-    e: &Excitation,
-    speed: f64,
-    duration: f64,
-    grid: Option<Arc<RailGreenGrid>>,
-) -> wheelrail::engine::Chunk {
-    run_constant_speed(kind, model, std::slice::from_ref(e), speed, duration, grid)
-        .unwrap()
-        .remove(0)
-}
 
 fn flat(length: f64, depth: f64, shape: FlatShape) -> Excitation {
     Excitation {

@@ -1,28 +1,16 @@
 //! The contact solvers: kinematics of the spectrum, Green's matrix against the independent FE
 //! oracle, convergence, the linear limit, contact loss, speed changes.
 
+mod common;
+use common::run_one;
 use std::f64::consts::PI;
 use std::sync::Arc;
 use wheelrail::analysis::{common_wavelength, summarize, Summary};
 use wheelrail::config::Config;
 use wheelrail::engine::finite_element::FiniteElementSettings;
-use wheelrail::engine::{run_constant_speed, GreensMatrixSolver, Model, SolverKind};
+use wheelrail::engine::{GreensMatrixSolver, Model, SolverKind};
 use wheelrail::excitation::{Excitation, Harmonic};
 use wheelrail::track::{PeriodicTrack, RailGreenGrid};
-
-/// One wheelset's run at constant speed.
-fn run_one(
-    kind: SolverKind,
-    model: &Model,
-    e: &Excitation,
-    speed: f64,
-    duration: f64,
-    grid: Option<Arc<RailGreenGrid>>,
-) -> wheelrail::engine::Chunk {
-    run_constant_speed(kind, model, std::slice::from_ref(e), speed, duration, grid)
-        .unwrap()
-        .remove(0)
-}
 
 fn polygon(amplitude: f64) -> Excitation {
     Excitation::new(vec![Harmonic {

@@ -55,11 +55,13 @@ pub fn load_rail_profile(config: &Config, flag: Option<&Path>) -> Result<Option<
 
 /// Writes JSON to stdout, pretty-printed.
 pub fn print_json<T: serde::Serialize>(value: &T) -> Result<()> {
-    println!(
-        "{}",
-        serde_json::to_string_pretty(value).context("serialising JSON")?
-    );
-    Ok(())
+    use std::io::Write;
+    let text = serde_json::to_string_pretty(value).context("serialising JSON")?;
+    match writeln!(std::io::stdout().lock(), "{text}") {
+        // A reader that stopped reading (`| head`) is not an error of ours.
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => other.context("writing JSON to stdout"),
+    }
 }
 
 /// Parses `a,b,c` into numbers, naming the flag on error.

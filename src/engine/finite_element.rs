@@ -380,20 +380,12 @@ impl FiniteElementSolver {
         wheel: &WheelDefects,
         radius: Option<f64>,
     ) -> Result<(), EngineError> {
-        let axle = super::axle_mut(&mut self.model, k)?;
-        let radius = radius.unwrap_or(axle.wheel_radius);
-        super::check_wheel_radius(radius)?;
-        wheel.validate(radius, "flats")?;
-        axle.wheel_radius = radius;
-        self.inputs[k].set_wheel(wheel, radius);
-        Ok(())
+        super::change_wheel(&mut self.model, &mut self.inputs, k, wheel, radius)
     }
 
     /// A new rail irregularity (cross-faded).
     pub fn set_rail(&mut self, rail: &RailIrregularity) -> Result<(), EngineError> {
-        rail.validate("rail.defects")?;
-        self.inputs.iter_mut().for_each(|i| i.set_rail(rail));
-        Ok(())
+        super::change_rail(&mut self.inputs, rail)
     }
 
     /// The rail's free response (no current forces) in `rhs` and its response to a unit force

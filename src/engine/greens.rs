@@ -157,28 +157,19 @@ impl GreensMatrixSolver {
     }
 
     /// A new wheel for wheelset `k` (0-based) and, if given, a new nominal rolling radius [m]
-    /// (cross-faded over [`crate::excitation::CHANGE_FADE_TIME`]; the rolled angle stays
-    /// continuous; the Hertz constant and the contact filter are not changed).
+    /// (cross-faded; see [`super::change_wheel`]).
     pub fn set_wheel(
         &mut self,
         k: usize,
         wheel: &WheelDefects,
         radius: Option<f64>,
     ) -> Result<(), EngineError> {
-        let axle = super::axle_mut(&mut self.model, k)?;
-        let radius = radius.unwrap_or(axle.wheel_radius);
-        super::check_wheel_radius(radius)?;
-        wheel.validate(radius, "flats")?;
-        axle.wheel_radius = radius;
-        self.inputs[k].set_wheel(wheel, radius);
-        Ok(())
+        super::change_wheel(&mut self.model, &mut self.inputs, k, wheel, radius)
     }
 
     /// A new rail irregularity (cross-faded).
     pub fn set_rail(&mut self, rail: &RailIrregularity) -> Result<(), EngineError> {
-        rail.validate("rail.defects")?;
-        self.inputs.iter_mut().for_each(|i| i.set_rail(rail));
-        Ok(())
+        super::change_rail(&mut self.inputs, rail)
     }
 
     /// Current speed [m/s].

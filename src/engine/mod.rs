@@ -73,8 +73,23 @@ impl Model {
         let spacing = c.vehicle.spacing;
         let mut numerics = GreenSettings::from_config(&c.numerics);
         numerics.reach = spacing * (n.max(1) - 1) as f64;
+        let mut axles = vec![axle; n];
+        for o in &c.vehicle.overrides {
+            let a = &mut axles[o.wheelset - 1];
+            if let Some(q) = o.static_load {
+                a.static_load = q;
+                a.filter = contact_filter_for(c, c.contact.filter, q);
+            }
+            if let Some(z) = o.modal_damping {
+                a.wheelset.damping = z;
+            }
+            if o.rigid {
+                a.wheelset = ModalWheelset::rigid(a.wheelset.half_mass);
+                a.structure = None;
+            }
+        }
         Self {
-            axles: vec![axle; n],
+            axles,
             spacing,
             bogie: c.vehicle.bogie.enabled.then_some(BogieFrame {
                 mass: c.vehicle.bogie.mass,
@@ -150,12 +165,17 @@ pub struct BogieFrame {
 
 /// The contact filter of a config: `kind` at the patch of the static load.
 pub fn contact_filter(c: &Config, kind: FilterKind) -> ContactFilter {
+    contact_filter_for(c, kind, c.wheelset.static_load)
+}
+
+/// The contact filter `kind` at the patch of the load `load` [N].
+fn contact_filter_for(c: &Config, kind: FilterKind, load: f64) -> ContactFilter {
     match kind {
         FilterKind::None => ContactFilter::None,
         FilterKind::Hertz => ContactFilter::Hertz {
             half_length: patch_half_length(
                 c.contact.hertz_constant,
-                c.wheelset.static_load,
+                load,
                 c.wheel.radius,
                 c.contact.rail_crown_radius,
             ),
@@ -448,6 +468,33 @@ fn axle_mut(model: &mut Model, k: usize) -> Result<&mut Axle, EngineError> {
             k + 1
         ))
     })
+}
+
+/// A new wheel for wheelset `k` (0-based) and, if given, a new nominal rolling radius [m]:
+/// checked, and cross-faded into its contact input over
+/// [`crate::excitation::CHANGE_FADE_TIME`] (the rolled angle stays continuous; the Hertz
+/// constant and the contact filter are not changed). Both solvers share it.
+fn change_wheel(
+    model: &mut Model,
+    inputs: &mut [ContactInput],
+    k: usize,
+    wheel: &WheelDefects,
+    radius: Option<f64>,
+) -> Result<(), EngineError> {
+    let axle = axle_mut(model, k)?;
+    let radius = radius.unwrap_or(axle.wheel_radius);
+    check_wheel_radius(radius)?;
+    wheel.validate(radius, "flats")?;
+    axle.wheel_radius = radius;
+    inputs[k].set_wheel(wheel, radius);
+    Ok(())
+}
+
+/// A new rail irregularity, checked and cross-faded into every contact input.
+fn change_rail(inputs: &mut [ContactInput], rail: &RailIrregularity) -> Result<(), EngineError> {
+    rail.validate("rail.defects")?;
+    inputs.iter_mut().for_each(|i| i.set_rail(rail));
+    Ok(())
 }
 
 /// Each wheelset's contact inputs, the leading one at `position` (the others behind it), the
