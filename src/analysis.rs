@@ -271,13 +271,9 @@ impl Summary {
     }
 }
 
-/// Single-sided amplitude spectrum of the last `n` samples (rectangular window: use a window
-/// of whole periods), frequencies up to `max_hz`.
-pub fn amplitude_spectrum(signal: &[f64], sample_rate: f64, max_hz: f64) -> Vec<(f64, f64)> {
+/// The complex FFT of `signal` with its mean removed (unnormalised).
+fn demeaned_spectrum(signal: &[f64]) -> Vec<Complex64> {
     let n = signal.len();
-    if n == 0 {
-        return Vec::new();
-    }
     let mean = signal.iter().sum::<f64>() / n as f64;
     let mut buf: Vec<Complex64> = signal
         .iter()
@@ -286,6 +282,17 @@ pub fn amplitude_spectrum(signal: &[f64], sample_rate: f64, max_hz: f64) -> Vec<
     rustfft::FftPlanner::new()
         .plan_fft_forward(n)
         .process(&mut buf);
+    buf
+}
+
+/// Single-sided amplitude spectrum of the last `n` samples (rectangular window: use a window
+/// of whole periods), frequencies up to `max_hz`.
+pub fn amplitude_spectrum(signal: &[f64], sample_rate: f64, max_hz: f64) -> Vec<(f64, f64)> {
+    let n = signal.len();
+    if n == 0 {
+        return Vec::new();
+    }
+    let buf = demeaned_spectrum(signal);
     let df = sample_rate / n as f64;
     (1..n / 2)
         .take_while(|&k| k as f64 * df <= max_hz)
@@ -343,13 +350,7 @@ pub fn envelope_spectrum(
     if n < 4 {
         return Vec::new();
     }
-    let mean = signal.iter().sum::<f64>() / n as f64;
-    let mut buf: Vec<Complex64> = signal
-        .iter()
-        .map(|&x| Complex64::new(x - mean, 0.0))
-        .collect();
-    let mut planner = rustfft::FftPlanner::new();
-    planner.plan_fft_forward(n).process(&mut buf);
+    let mut buf = demeaned_spectrum(signal);
     let df = sample_rate / n as f64;
     // Analytic signal of the band: positive frequencies in the band doubled, the rest zero.
     for (k, c) in buf.iter_mut().enumerate() {
@@ -360,7 +361,9 @@ pub fn envelope_spectrum(
             Complex64::new(0.0, 0.0)
         };
     }
-    planner.plan_fft_inverse(n).process(&mut buf);
+    rustfft::FftPlanner::new()
+        .plan_fft_inverse(n)
+        .process(&mut buf);
     let envelope: Vec<f64> = buf.iter().map(|c| c.norm() / n as f64).collect();
     amplitude_spectrum(&envelope, sample_rate, max_hz)
 }

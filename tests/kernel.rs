@@ -40,8 +40,8 @@ fn every_path_matches_the_reference_within_its_bound() {
     }
 }
 
-/// The bound is not vacuous: it is a few f32 ulps of the magnitude, and the scalar path is
-/// not the reference itself (it sums in f32 lanes).
+/// The bound is not vacuous: for 1000 taps it is below 1e-5 of the magnitude (a few hundred
+/// f32 ulps), so a path that lost a term or a lane would fail the test above.
 #[test]
 fn the_bound_is_tight() {
     let n = 1000;

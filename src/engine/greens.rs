@@ -59,6 +59,8 @@ pub struct GreensMatrixSolver {
     histories: Vec<Vec<f32>>,
     head: usize,
     deflections: Vec<f64>,
+    /// What each wheel's contact solve last saw within a step (see `solve_contacts`).
+    seen: Vec<f64>,
     index: u64,
     /// Time spent building Green's matrices [s].
     pub build_seconds: f64,
@@ -126,6 +128,7 @@ impl GreensMatrixSolver {
             wheel_offsets,
             histories,
             head: 0,
+            seen: vec![f64::NAN; n],
             deflections,
             index: 0,
             build_seconds,
@@ -371,7 +374,7 @@ impl GreensMatrixSolver {
         }
         // What each wheel's solve last saw: a wheel whose input did not change keeps its
         // solution (uncoupled wheels come out exactly as they would alone).
-        let mut seen = vec![f64::NAN; n];
+        self.seen.fill(f64::NAN);
         for sweep in 0..MAX_SWEEPS {
             let mut change: f64 = 0.0;
             for i in 0..n {
@@ -380,10 +383,10 @@ impl GreensMatrixSolver {
                     .map(|j| current[i * n + j] * forces[j])
                     .sum();
                 let input = free[i] - coupled;
-                if input == seen[i] {
+                if input == self.seen[i] {
                     continue;
                 }
-                seen[i] = input;
+                self.seen[i] = input;
                 let guess = self.deflections[i].max(0.0);
                 let (q, d) = solve(i, input, guess, &self.vehicle.steppers);
                 change = change.max((q - forces[i]).abs());
