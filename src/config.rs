@@ -526,9 +526,16 @@ pub struct NodeConfig {
     pub status_window: f64,
     pub qos_depth: u32,
     pub signal_max_samples: u32,
+    /// Rate of `/clock` in simulated time [Hz]; 0 = no `/clock`.
+    #[serde(default = "default_clock_rate")]
+    pub clock_rate: f64,
     pub limits: NodeLimits,
     pub imu: ImuConfig,
     pub record: RecordConfig,
+}
+
+fn default_clock_rate() -> f64 {
+    100.0
 }
 
 /// What the node's inputs may ask for (`[node.limits]`).
@@ -603,6 +610,18 @@ impl NodeConfig {
             })?;
         }
         check_range("node.duration", self.duration, 0.0, 1e7)?;
+        if self.clock_rate != 0.0 {
+            check_range("node.clock_rate", self.clock_rate, 1.0, fs).map_err(|_| {
+                ConfigError::OutOfRange {
+                    key: "node.clock_rate".into(),
+                    value: show(self.clock_rate),
+                    range: format!(
+                        "0 (no /clock) or [1, numerics.sample_rate = {}] Hz",
+                        show(fs)
+                    ),
+                }
+            })?;
+        }
         check_range("node.status_window", self.status_window, self.chunk, 60.0)?;
         check_range("node.qos_depth", self.qos_depth as f64, 1.0, 1000.0)?;
         check_range(

@@ -47,10 +47,23 @@ enum Command {
 }
 
 fn main() {
-    let cli = Cli::parse();
+    // `--ros-args ... [--]` sections are the ROS 2 node's (rcl's syntax), whatever their place.
+    let (args, ros_args) = match wheelrail::ros::args::split(std::env::args_os()) {
+        Ok(split) => split,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::exit(2);
+        }
+    };
+    let cli = Cli::parse_from(args);
+    let is_node = matches!(cli.command, None | Some(Command::Node(_)));
+    if !ros_args.is_empty() && !is_node {
+        eprintln!("error: --ros-args is for `wheelrail node` only");
+        std::process::exit(2);
+    }
     let result = cli::load_config(cli.config.as_deref()).and_then(|config| match cli.command {
-        None => cli::node::run(&config, &cli::node::NodeArgs::default()),
-        Some(Command::Node(a)) => cli::node::run(&config, &a),
+        None => cli::node::run(&config, &cli::node::NodeArgs::default(), &ros_args),
+        Some(Command::Node(a)) => cli::node::run(&config, &a, &ros_args),
         Some(Command::Modes(a)) => cli::modes::run(&config, &a),
         Some(Command::Receptance(a)) => cli::receptance::run(&config, &a),
         Some(Command::Simulate(a)) => cli::simulate::run(&config, &a),

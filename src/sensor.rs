@@ -155,7 +155,21 @@ impl Accelerometer {
         initial: f64,
         spec: Option<SensorSpec>,
     ) -> Self {
-        let noise = spec.filter(|s| s.noise_density > 0.0).map(|s| {
+        let mut a = Self {
+            spec: None,
+            noise: None,
+            bandwidth: None,
+            decimator: Decimator::new(factor, pass, initial),
+            scratch: Vec::new(),
+        };
+        a.set_spec(sample_rate, initial, spec);
+        a
+    }
+
+    /// Changes the sensor model in flight (the decimator keeps its state); the bandwidth
+    /// filter starts in steady state at `level`.
+    pub fn set_spec(&mut self, sample_rate: f64, level: f64, spec: Option<SensorSpec>) {
+        self.noise = spec.filter(|s| s.noise_density > 0.0).map(|s| {
             // White noise of one-sided density S over the band [0, fs/2]: sigma = S sqrt(fs/2).
             let sigma = s.noise_density * (0.5 * sample_rate).sqrt();
             (
@@ -163,16 +177,10 @@ impl Accelerometer {
                 Normal::new(0.0, sigma).expect("finite sigma"),
             )
         });
-        let bandwidth = spec
+        self.bandwidth = spec
             .filter(|s| s.bandwidth > 0.0 && s.bandwidth < 0.5 * sample_rate)
-            .map(|s| Biquad::butterworth_lowpass(s.bandwidth / sample_rate, initial));
-        Self {
-            spec,
-            noise,
-            bandwidth,
-            decimator: Decimator::new(factor, pass, initial),
-            scratch: Vec::new(),
-        }
+            .map(|s| Biquad::butterworth_lowpass(s.bandwidth / sample_rate, level));
+        self.spec = spec;
     }
 
     /// Measures a stretch of the true signal; pushes the output samples.

@@ -622,3 +622,128 @@ fn two_wheelsets_have_topics_of_their_own() {
         assert!(topics.contains(&t), "{t} missing from {topics:?}");
     }
 }
+
+/// `--ros-args` remaps and parameters, the parameter services, `/clock` and sim time,
+/// `~/pause`, `~/reset` and `/diagnostics`, all through rclpy.
+#[test]
+fn behaves_like_a_ros2_node_for_rclpy() {
+    let _serial = one_at_a_time();
+    let dir = scratch("conventions");
+    let config = test_config(&dir, 1.0);
+    // The example of the README (it turns the sensor model on).
+    let params = Path::new(ROOT).join("config/node_params.yaml");
+    let out = dir.join("conventions.json");
+    in_netns(&format!(
+        "{BIN} --config {cfg} node --duration 300 --localhost-only --quiet --no-record \
+           --ros-args -r __ns:=/train1 -r __node:=sim1 -r status:=health -p speed:=55.0 \
+           --params-file {params} -- &\nnode=$!\n\
+         python {ROOT}/tests/python/conventions.py --out {out}\n\
+         kill -INT $node; wait $node",
+        cfg = config.display(),
+        params = params.display(),
+        out = out.display()
+    ));
+    let r: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let text = serde_json::to_string_pretty(&r).unwrap();
+    let b = |k: &str| r[k].as_bool().unwrap_or_else(|| panic!("{k} in {text}"));
+    // Remapped name, namespace and topic.
+    assert!(b("in_graph"), "{text}");
+    assert!(
+        u(&r["health_publishers"]) >= 1 && u(&r["status_publishers"]) == 0,
+        "{text}"
+    );
+    // Parameters: launch values, description and range, refusals with reasons.
+    assert!(b("services"), "{text}");
+    let names: Vec<&str> = r["names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    for n in [
+        "speed",
+        "rate_factor",
+        "imu.sensor.enabled",
+        "use_sim_time",
+        "sample_rate",
+    ] {
+        assert!(names.contains(&n), "{n} not listed: {names:?}");
+    }
+    assert_eq!(f(&r["get"]["speed"]), 55.0, "-p speed:=55.0");
+    assert!(
+        r["get"]["sensor"].as_bool().unwrap(),
+        "from the params file"
+    );
+    assert_eq!(f(&r["get"]["sample_rate"]), 20_000.0);
+    assert_eq!(u(&r["get"]["nope_type"]), 0, "undeclared: NOT_SET");
+    let d = &r["describe_speed"];
+    assert_eq!(u(&d["type"]), 3, "double");
+    assert!(d["description"].as_str().unwrap().contains("m/s"), "{d}");
+    assert!(!d["read_only"].as_bool().unwrap());
+    // [0, node.limits.max_speed] of config/default.toml.
+    assert_eq!(d["range"][0][1].as_f64(), Some(100.0), "{d}");
+    assert!(b("describe_sample_rate_read_only"));
+    assert!(r["set_speed_40"]["successful"].as_bool().unwrap(), "{text}");
+    assert!(
+        b("target_followed"),
+        "status.target_speed never became 40: {text}"
+    );
+    for (key, why) in [
+        ("set_speed_1000", "out of range"),
+        ("set_speed_string", "must be a double"),
+        ("set_sample_rate", "read-only"),
+        ("set_undeclared", "not declared"),
+    ] {
+        assert!(!r[key]["successful"].as_bool().unwrap(), "{key}: {text}");
+        let reason = r[key]["reason"].as_str().unwrap();
+        assert!(reason.contains(why), "{key}: {reason}");
+    }
+    assert_eq!(
+        f(&r["speed_after_refusals"]),
+        40.0,
+        "a refusal changes nothing"
+    );
+    assert_eq!(
+        f(&r["speed_after_topic"]),
+        30.0,
+        "speed_cmd and the parameter agree"
+    );
+    let events = r["events"].as_array().unwrap();
+    assert!(
+        events
+            .iter()
+            .any(|e| e["changed"][0][0] == "speed" && e["changed"][0][1] == 40.0),
+        "/parameter_events: {events:?}"
+    );
+    // Sim time: a use_sim_time peer's now() is the node's stamps (within a chunk of 50 ms
+    // plus the peer's spin period).
+    for lag in r["sim_time_minus_status_stamp"].as_array().unwrap() {
+        assert!(f(lag).abs() < 0.2, "sim-time lag {lag}: {text}");
+    }
+    assert!(b("clock_monotonic"));
+    // Pause: nothing published, /clock stopped, diagnostics say so; resume without a jump.
+    assert!(r["pause"]["success"].as_bool().unwrap() && r["resume"]["success"].as_bool().unwrap());
+    assert_eq!(u(&r["clock_during_pause"]), 0, "{text}");
+    assert_eq!(u(&r["status_during_pause"]), 0, "{text}");
+    assert!(b("diagnostics_paused"), "{text}");
+    // 1.5 s passed paused; /clock goes on from where it stopped (100 Hz clock, 1x).
+    assert!(f(&r["clock_step_over_pause_s"]) < 0.2, "{text}");
+    // Reset: the chunk index and time go on.
+    assert!(r["reset"]["success"].as_bool().unwrap());
+    let chunks = &r["chunks_over_reset"];
+    assert!(u(&chunks[1]) > u(&chunks[0]), "{text}");
+    assert!(f(&r["sim_time_over_reset"][1]) > f(&r["sim_time_over_reset"][0]));
+    // Diagnostics at 1 Hz, as diagnostic_updater names them.
+    let diag = &r["diagnostics"].as_array().unwrap()[0]["status"][0];
+    assert_eq!(diag["name"], "sim1: simulation", "{diag}");
+    assert!(diag["hardware_id"]
+        .as_str()
+        .unwrap()
+        .starts_with("wheelrail"));
+    assert!(u(&diag["level"]) <= 1, "{diag}");
+    assert!(diag["keys"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|k| k == "simulated time [s]"));
+}

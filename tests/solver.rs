@@ -312,3 +312,56 @@ fn blended_ramp_matches_exact_matrices() {
         jump(exact_end)
     );
 }
+
+/// `reset` (the node's `~/reset`): back to the steady state of the current speed without a
+/// start transient (the excitation fades in again over a hidden pre-roll), time, sample
+/// index, position and wheel angle continuing. Against a solver that was never reset, after
+/// a disturbance (three times the polygon, reset in the middle of the cross-fade back): the
+/// forces agree within 3 % of the dynamic range in the first 50 ms (measured 2.4 %: the tail
+/// of the 0.5 s raised-cosine fade-in, which a fresh start has too) and within 0.5 % 150 ms
+/// later (measured 0.15 %); without the pre-roll the difference would be of the order of the
+/// range itself.
+#[test]
+fn reset_returns_to_the_steady_state_and_time_goes_on() {
+    let model = Model::from_config(&Config::paper_default());
+    let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics).unwrap());
+    let solver = || {
+        GreensMatrixSolver::with_grid(model.clone(), grid.clone(), &[polygon(100e-6)], 62.0)
+            .unwrap()
+    };
+    let (mut reset, mut kept) = (solver(), solver());
+    // Disturbed: three times the polygon for 0.6 s, then back, and reset in the cross-fade.
+    reset.set_wheel(0, &polygon(300e-6).wheel, None).unwrap();
+    let before = reset.advance(12_000).unwrap().remove(0);
+    reset.set_wheel(0, &polygon(100e-6).wheel, None).unwrap();
+    kept.advance(12_000).unwrap();
+    reset.reset().unwrap();
+    let after = reset.advance(4_000).unwrap().remove(0);
+    let reference = kept.advance(4_000).unwrap().remove(0);
+    let last = before.len() - 1;
+    assert_eq!(after.first_index, before.first_index + before.len() as u64);
+    let dt = 1.0 / 20_000.0;
+    close(
+        after.position[0] - before.position[last],
+        62.0 * dt,
+        1e-9,
+        "position step",
+    );
+    let range = reference.force.iter().copied().fold(f64::MIN, f64::max)
+        - reference.force.iter().copied().fold(f64::MAX, f64::min);
+    let worst = |from: usize, to: usize| {
+        after.force[from..to]
+            .iter()
+            .zip(&reference.force[from..to])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+    };
+    let (first, last) = (worst(0, 1000), worst(3000, 4000));
+    eprintln!("reset vs never reset: worst {first:.1} N in the first 50 ms, {last:.1} N 150 ms later, of a range {range:.0} N");
+    assert!(first < 0.03 * range, "worst {first} N of a range {range} N");
+    assert!(last < 0.005 * range, "worst {last} N of a range {range} N");
+    assert_eq!(
+        after.wheel_angle[0].to_bits(),
+        reference.wheel_angle[0].to_bits()
+    );
+}

@@ -53,6 +53,7 @@ fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
                 status_line: false,
                 profile: None,
                 rail_profile: None,
+                ros_args: Default::default(),
             },
         )?;
         let bag_bytes: u64 = std::fs::read_dir(scratch.join(name))?

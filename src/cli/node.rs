@@ -5,7 +5,9 @@ use anyhow::{Context, Result};
 use clap::Args;
 use std::path::PathBuf;
 use wheelrail::config::Config;
+use wheelrail::ros::args::RosArgs;
 use wheelrail::ros::node::{domain_id_from_env, run as run_node, RunOptions};
+use wheelrail::ros::parameters::NodeParameters;
 
 #[derive(Args, Debug, Default, Clone)]
 #[command(after_long_help = TOPICS_HELP)]
@@ -57,6 +59,9 @@ pub struct NodeArgs {
     /// Apply the accelerometer's sensor model [node.imu.sensor.enabled].
     #[arg(long)]
     pub sensor_model: bool,
+    /// Do not publish /clock [node.clock_rate = 0].
+    #[arg(long)]
+    pub no_clock: bool,
     /// No live status line on the terminal.
     #[arg(long)]
     pub quiet: bool,
@@ -80,6 +85,14 @@ Topics (under the namespace, default /wheel_rail):
   out  defect_events  wheel_rail_msgs/msg/DefectEvent   ground truth: a flat or rail defect entered the contact
                                                         (stamp, kind, id, position, wheel angle, revolution)
   out  /rosout        rcl_interfaces/msg/Log            refused inputs are logged here too
+  out  /clock         rosgraph_msgs/msg/Clock           simulated time, the base of every stamp (node.clock_rate)
+  out  /diagnostics   diagnostic_msgs/msg/DiagnosticArray  OK / WARN / ERROR with the reason, 1 Hz
+Services: ~/pause (std_srvs/srv/SetBool), ~/reset (std_srvs/srv/Trigger), the parameter services.
+Parameters (ros2 param describe lists ranges): speed, rate_factor, imu.sensor.*, use_sim_time
+live; sample_rate, chunk, duration, wheelsets, spacing, imu.rate, record.enabled read-only.
+
+ROS 2 arguments after the flags, as rcl takes them: --ros-args -r __ns:=/ns -r __node:=name
+  -r from:=to -p name:=value --params-file FILE.yaml --log-level LEVEL [--]
 
 Several wheelsets (--wheelsets N): axle_box_<k>/imu and contact_force_<k> (k = 1 leading .. N),
 signals carry `wheelset`, defect_<k> / wheel_defect_<k> address wheelset k (defect and
@@ -141,13 +154,35 @@ pub fn configure(config: &Config, args: &NodeArgs) -> Result<Config> {
         n.imu.rate = v;
     }
     n.imu.sensor.enabled |= args.sensor_model;
+    if args.no_clock {
+        n.clock_rate = 0.0;
+    }
     c.validate()
         .context("invalid node settings (flags override [node])")?;
     Ok(c)
 }
 
-pub fn run(config: &Config, args: &NodeArgs) -> Result<()> {
-    let config = configure(config, args)?;
+/// Applies `--ros-args` (namespace, node name, parameter overrides) on top of the flags.
+pub fn configure_ros(config: &Config, ros: &RosArgs) -> Result<Config> {
+    let mut c = config.clone();
+    if let Some(ns) = &ros.namespace {
+        c.node.namespace = ns.clone();
+    }
+    if let Some(name) = &ros.node_name {
+        c.node.name = name.clone();
+    }
+    let fqn = format!("{}/{}", c.node.namespace.trim_end_matches('/'), c.node.name);
+    let overrides = ros.parameters(&fqn)?;
+    let (c, warnings) = NodeParameters::apply_overrides(&c, &overrides)
+        .map_err(|e| anyhow::anyhow!("--ros-args: {e}"))?;
+    for w in warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(c)
+}
+
+pub fn run(config: &Config, args: &NodeArgs, ros: &RosArgs) -> Result<()> {
+    let config = configure_ros(&configure(config, args)?, ros)?;
     let record = &config.node.record;
     let bag = record.enabled.then(|| {
         let name = if record.name.is_empty() {
@@ -163,6 +198,7 @@ pub fn run(config: &Config, args: &NodeArgs) -> Result<()> {
         status_line: !args.quiet,
         profile: super::load_profile(&config, args.profile.as_deref())?,
         rail_profile: super::load_rail_profile(&config, None)?,
+        ros_args: ros.clone(),
     };
     if !args.quiet {
         eprintln!(

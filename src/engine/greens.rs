@@ -94,27 +94,6 @@ impl GreensMatrixSolver {
         cache.insert(speed_key(speed), matrices.clone());
         let preroll = model.preroll_samples(speed);
         let kinematics = Kinematics::new(&model, speed, preroll);
-        // Static equilibrium on a smooth rail and round wheels (the excitation fades in over
-        // the pre-roll): each wheel centre sits its static deflection below the loaded rail.
-        let mut wheel_offsets = Vec::with_capacity(n);
-        let mut deflections = Vec::with_capacity(n);
-        for (i, axle) in model.axles.iter().enumerate() {
-            let x = kinematics.position - model.lag(i);
-            let rail = |j: usize| {
-                let q0 = model.axles[j].static_load;
-                let (past, now) =
-                    matrices[j + n - 1 - i].response(x, &histories[j][..taps - 1], q0);
-                (past, now * q0)
-            };
-            let cross: f64 = (0..n)
-                .filter(|&j| j != i)
-                .map(|j| rail(j).0 + rail(j).1)
-                .sum();
-            let (past, now) = rail(i);
-            let static_deflection = model.contact.deflection(axle.static_load);
-            wheel_offsets.push(static_deflection + past + now + cross);
-            deflections.push(static_deflection);
-        }
         let inputs = super::contact_inputs(&model, &excitations, kinematics.position, preroll);
         let mut solver = Self {
             vehicle: Vehicle::new(&model),
@@ -125,14 +104,15 @@ impl GreensMatrixSolver {
             cache,
             matrices,
             blend: None,
-            wheel_offsets,
+            wheel_offsets: vec![0.0; n],
             histories,
             head: 0,
             seen: vec![f64::NAN; n],
-            deflections,
+            deflections: vec![0.0; n],
             index: 0,
             build_seconds,
         };
+        solver.static_equilibrium();
         solver.advance(preroll)?;
         solver.kinematics.position = 0.0;
         solver
@@ -141,6 +121,71 @@ impl GreensMatrixSolver {
             .for_each(|i| i.set_rolled_angle(0.0));
         solver.index = 0;
         Ok(solver)
+    }
+
+    /// Static equilibrium at the current speed on a smooth rail and round wheels: no force
+    /// history beyond the static loads, wheelsets at rest, each wheel centre its static
+    /// deflection below the loaded rail.
+    fn static_equilibrium(&mut self) {
+        let model = &self.model;
+        let n = model.axles.len();
+        let matrices = &self.matrices;
+        let taps = matrices[0].taps();
+        self.histories.iter_mut().for_each(|h| h.fill(0.0));
+        self.head = 0;
+        self.vehicle = Vehicle::new(model);
+        self.seen.fill(f64::NAN);
+        self.blend = None;
+        for (i, axle) in model.axles.iter().enumerate() {
+            let x = self.kinematics.position - model.lag(i);
+            let rail = |j: usize| {
+                let q0 = model.axles[j].static_load;
+                let (past, now) =
+                    matrices[j + n - 1 - i].response(x, &self.histories[j][..taps - 1], q0);
+                (past, now * q0)
+            };
+            let cross: f64 = (0..n)
+                .filter(|&j| j != i)
+                .map(|j| rail(j).0 + rail(j).1)
+                .sum();
+            let (past, now) = rail(i);
+            let static_deflection = model.contact.deflection(axle.static_load);
+            self.wheel_offsets[i] = static_deflection + past + now + cross;
+            self.deflections[i] = static_deflection;
+        }
+    }
+
+    /// Back to static equilibrium at the current speed (`~/reset`): the wheelsets' motion and
+    /// the force histories are cleared and the excitation fades in again over a pre-roll that
+    /// is solved but not returned, as at the start of a run. Position, rolled angles, speed,
+    /// target and sample index continue from where they were.
+    pub fn reset(&mut self) -> Result<(), EngineError> {
+        let (position, index, target) =
+            (self.kinematics.position, self.index, self.kinematics.target);
+        let angles: Vec<f64> = self.inputs.iter().map(|i| i.rolled_angle()).collect();
+        let speed = self.kinematics.speed;
+        let preroll = self.model.preroll_samples(speed);
+        self.kinematics = Kinematics::new(&self.model, speed, preroll);
+        self.kinematics.position += position;
+        self.matrices = self.cached_set(speed_key(speed))?;
+        self.static_equilibrium();
+        let back = position - self.kinematics.position;
+        for (input, (&theta, axle)) in self
+            .inputs
+            .iter_mut()
+            .zip(angles.iter().zip(&self.model.axles))
+        {
+            input.set_rolled_angle(theta - back / axle.wheel_radius);
+            input.fade_in(preroll);
+        }
+        self.advance(preroll)?;
+        self.kinematics.position = position;
+        self.kinematics.target = target;
+        for (input, theta) in self.inputs.iter_mut().zip(angles) {
+            input.set_rolled_angle(theta);
+        }
+        self.index = index;
+        Ok(())
     }
 
     /// The speed-independent grid (shareable with other solvers).

@@ -35,6 +35,14 @@ pub fn definition(name: &str) -> Option<&'static str> {
         }
         "sensor_msgs/Imu" => include_str!("interfaces/sensor_msgs/Imu.msg"),
         "rcl_interfaces/Log" => include_str!("interfaces/rcl_interfaces/Log.msg"),
+        "rosgraph_msgs/Clock" => include_str!("interfaces/rosgraph_msgs/Clock.msg"),
+        "diagnostic_msgs/DiagnosticArray" => {
+            include_str!("interfaces/diagnostic_msgs/DiagnosticArray.msg")
+        }
+        "diagnostic_msgs/DiagnosticStatus" => {
+            include_str!("interfaces/diagnostic_msgs/DiagnosticStatus.msg")
+        }
+        "diagnostic_msgs/KeyValue" => include_str!("interfaces/diagnostic_msgs/KeyValue.msg"),
         "wheel_rail_msgs/PolygonalDefect" => include_str!("../../msg/msg/PolygonalDefect.msg"),
         "wheel_rail_msgs/SignalChunk" => include_str!("../../msg/msg/SignalChunk.msg"),
         "wheel_rail_msgs/SimulationStatus" => include_str!("../../msg/msg/SimulationStatus.msg"),
@@ -305,6 +313,66 @@ pub struct Log {
     pub line: u32,
 }
 
+/// rosgraph_msgs/Clock (what `/clock` carries).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Clock {
+    pub clock: Time,
+}
+
+/// diagnostic_msgs/KeyValue.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct KeyValue {
+    pub key: String,
+    pub value: String,
+}
+
+/// diagnostic_msgs/DiagnosticStatus; `level` is one of the constants below.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosticStatus {
+    pub level: u8,
+    pub name: String,
+    pub message: String,
+    pub hardware_id: String,
+    pub values: Vec<KeyValue>,
+}
+
+impl DiagnosticStatus {
+    pub const OK: u8 = 0;
+    pub const WARN: u8 = 1;
+    pub const ERROR: u8 = 2;
+    pub const STALE: u8 = 3;
+}
+
+/// diagnostic_msgs/DiagnosticArray (what `/diagnostics` carries).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosticArray {
+    pub header: Header,
+    pub status: Vec<DiagnosticStatus>,
+}
+
+/// std_srvs/SetBool request (`~/pause`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SetBoolRequest {
+    pub data: bool,
+}
+
+/// std_srvs/SetBool and std_srvs/Trigger response.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SuccessResponse {
+    pub success: bool,
+    pub message: String,
+}
+
+/// std_srvs/Trigger request (`~/reset`): an empty message, which the IDL gives one byte.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TriggerRequest {
+    pub structure_needs_at_least_one_member: u8,
+}
+
+impl ros2_client::Message for SetBoolRequest {}
+impl ros2_client::Message for SuccessResponse {}
+impl ros2_client::Message for TriggerRequest {}
+
 macro_rules! interface {
     ($($ty:ty => $name:literal),* $(,)?) => {
         $(impl Interface for $ty { const NAME: &'static str = $name; })*
@@ -323,6 +391,8 @@ interface! {
     RailIrregularity => "wheel_rail_msgs/RailIrregularity",
     DefectEvent => "wheel_rail_msgs/DefectEvent",
     Log => "rcl_interfaces/Log",
+    Clock => "rosgraph_msgs/Clock",
+    DiagnosticArray => "diagnostic_msgs/DiagnosticArray",
 }
 
 /// CDR payload as it goes on the wire and into MCAP: the 4-byte encapsulation header
@@ -405,6 +475,12 @@ mod tests {
         check::<RailIrregularity>();
         check::<DefectEvent>();
         check::<Log>();
+        check::<Clock>();
+        check::<DiagnosticArray>();
+        check_matches(
+            "diagnostic_msgs/DiagnosticStatus",
+            &serde_json::to_string(&DiagnosticStatus::default()).unwrap(),
+        );
     }
 
     #[test]

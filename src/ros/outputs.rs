@@ -9,9 +9,20 @@ use super::msgs::{
     DefectEvent, Header, Imu, Quaternion, SignalChunk, Time, Vector3, Wrench, WrenchStamped,
 };
 use crate::analysis::DefectEvent as Event;
-use crate::config::NodeConfig;
+use crate::config::{NodeConfig, SensorConfig};
 use crate::engine::Chunk;
 use crate::sensor::{Accelerometer, Decimator, SensorSpec};
+
+/// The sensor model of `[node.imu.sensor]` (None: an ideal accelerometer).
+fn sensor_spec(s: &SensorConfig) -> Option<SensorSpec> {
+    s.enabled.then_some(SensorSpec {
+        noise_density: s.noise_density,
+        bandwidth: s.bandwidth,
+        range: s.range,
+        resolution: s.resolution,
+        seed: s.seed,
+    })
+}
 
 /// Builds the messages of each chunk, keeping the filter states between chunks.
 pub struct OutputBuilder {
@@ -64,20 +75,12 @@ impl OutputBuilder {
         start_ns: i128,
     ) -> Self {
         let factor = (sample_rate / node.imu.rate).round() as usize;
-        let s = &node.imu.sensor;
-        let spec = s.enabled.then_some(SensorSpec {
-            noise_density: s.noise_density,
-            bandwidth: s.bandwidth,
-            range: s.range,
-            resolution: s.resolution,
-            seed: s.seed,
-        });
         let accelerometer = Accelerometer::new(
             sample_rate,
             factor,
             node.imu.passband,
             node.imu.gravity,
-            spec,
+            sensor_spec(&node.imu.sensor),
         );
         let sigma = accelerometer.output_noise_sigma(sample_rate);
         Self {
@@ -100,6 +103,14 @@ impl OutputBuilder {
             imu_values: Vec::new(),
             force_values: Vec::new(),
         }
+    }
+
+    /// Switches the accelerometer's sensor model in flight (`imu.sensor.*` parameters).
+    pub fn set_sensor(&mut self, sensor: &SensorConfig) {
+        self.accelerometer
+            .set_spec(self.sample_rate, self.gravity, sensor_spec(sensor));
+        let sigma = self.accelerometer.output_noise_sigma(self.sample_rate);
+        self.noise_variance = sigma * sigma;
     }
 
     /// Stamp of a simulated time [s].

@@ -1,0 +1,117 @@
+//! The node's topics: DDS topics and QoS, published outputs, command inputs without
+//! duplicates, and what goes into the bag.
+
+use super::status_line::clear_line;
+use super::system::now_ns;
+use super::{ros_err, NodeError};
+use crate::record::{BagWriter, TopicId};
+use crate::ros::msgs::{to_cdr, Interface};
+use ros2_client::qos::{Durability, History, QosProfile as Qos, WhenFull};
+use ros2_client::{Gid, MessageInfo, MessageTypeName, Name, Node, Publisher, Subscription};
+use std::collections::HashMap;
+
+pub(super) fn qos(depth: u32, transient_local: bool) -> Qos {
+    Qos::publisher_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .durability(if transient_local {
+            Durability::TransientLocal
+        } else {
+            Durability::Volatile
+        })
+        .history(History::KeepLast {
+            depth: depth as usize,
+        })
+}
+
+/// The DDS topic of a ROS topic name (absolute) for message type `M`.
+pub(super) fn create_topic<M: Interface>(
+    node: &Node,
+    name: &str,
+    depth: u32,
+) -> Result<rustdds::Topic, NodeError> {
+    node.create_topic(
+        &Name::parse(name).map_err(ros_err)?,
+        MessageTypeName::new(M::package(), M::type_name()),
+        &qos(depth, false),
+    )
+    .map_err(ros_err)
+}
+
+/// A published topic, optionally recorded.
+pub(super) struct Output<M: Interface> {
+    pub publisher: Publisher<M>,
+    pub recorded: Option<TopicId>,
+}
+
+/// A command topic: two readers and the last sequence number seen per writer.
+pub(super) struct Input<M> {
+    pub readers: [Subscription<M>; 2],
+    pub recorded: Option<TopicId>,
+    pub last_seen: HashMap<Gid, i64>,
+}
+
+impl<M: 'static + serde::de::DeserializeOwned> Input<M> {
+    /// Takes every new sample of both readers, without duplicates; Err for an undecodable one.
+    pub fn take_all(&mut self) -> Vec<Result<(M, MessageInfo), String>> {
+        let mut out = Vec::new();
+        for reader in &self.readers {
+            loop {
+                match reader.take() {
+                    Ok(Some((m, info))) => {
+                        let seen = self.last_seen.entry(info.publisher_gid()).or_insert(0);
+                        if info.sequence_number() > *seen {
+                            *seen = info.sequence_number();
+                            out.push(Ok((m, info)));
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        // The rest waits for the next chunk (no spinning on a reader that fails).
+                        out.push(Err(e.to_string()));
+                        break;
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Writes to the bag; on a write error (disk full, ...) says so once and stops recording: the
+/// bag is finished up to its last commit and the simulation and publishing go on.
+pub(super) fn record(
+    bag: &mut Option<BagWriter>,
+    topic: Option<TopicId>,
+    log_time: u64,
+    publish_time: u64,
+    payload: &[u8],
+) {
+    let (Some(writer), Some(topic)) = (bag.as_mut(), topic) else {
+        return;
+    };
+    if let Err(e) = writer.write(topic, log_time, publish_time, payload) {
+        eprintln!(
+            "{}error: recording to {} failed ({e}); recording stops, the simulation goes on",
+            clear_line(),
+            writer.directory().display()
+        );
+        *bag = None;
+    }
+}
+
+/// Records a received input with its source timestamp as the publish time.
+pub(super) fn record_input<M: serde::Serialize>(
+    bag: &mut Option<BagWriter>,
+    topic: Option<TopicId>,
+    msg: &M,
+    info: &MessageInfo,
+) {
+    if topic.is_some() {
+        let t = now_ns();
+        let published = info
+            .source_timestamp()
+            .map(|s| s.to_nanos().max(0) as u64)
+            .unwrap_or(t);
+        record(bag, topic, t, published, &to_cdr(msg));
+    }
+}
