@@ -10,11 +10,8 @@ pub const DEFAULT_TOML: &str = include_str!("../config/default.toml");
 /// Errors from reading or validating a configuration.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("cannot read config file {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    #[error("cannot read config file {path}: {error}")]
+    Io { path: String, error: std::io::Error },
     #[error("config: {0}")]
     Parse(String),
     #[error("config: {key} = {value} is out of range: allowed {range}")]
@@ -587,6 +584,9 @@ pub struct RecordConfig {
     pub split_duration: f64,
     pub compression_level: u32,
     pub compression_threads: u32,
+    /// fsync at every commit.
+    #[serde(default)]
+    pub fsync: bool,
 }
 
 impl NodeConfig {
@@ -767,9 +767,9 @@ impl Config {
 
     /// Reads, parses and validates a TOML file.
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Io {
             path: path.display().to_string(),
-            source,
+            error,
         })?;
         Self::from_toml_str(&text)
     }

@@ -34,6 +34,8 @@ struct Inner {
     pending: Vec<u8>,
     /// A commit failed: the file holds the last good commit and takes no more.
     failed: bool,
+    /// Each commit waits until the data is on the device (`fsync`).
+    sync: bool,
 }
 
 /// The shared file: one handle is the MCAP writer's output, another commits.
@@ -41,13 +43,16 @@ struct Inner {
 pub struct CommittedFile(Arc<Mutex<Inner>>);
 
 impl CommittedFile {
-    pub fn create(path: &Path) -> io::Result<Self> {
+    /// With `sync`, every commit is on the device when it returns (fsync), not only in the
+    /// page cache: what a power cut cannot take away, at the cost of a disk flush per commit.
+    pub fn create(path: &Path, sync: bool) -> io::Result<Self> {
         let file = File::create(path)?;
         Ok(Self(Arc::new(Mutex::new(Inner {
             file,
             committed: 0,
             pending: Vec::new(),
             failed: false,
+            sync,
         }))))
     }
 
@@ -76,6 +81,9 @@ impl CommittedFile {
             .seek(SeekFrom::Start(at))
             .and_then(|_| file.write_all(&block))
             .and_then(|()| file.flush());
+        let sync = inner.sync;
+        let file = &mut inner.file;
+        let written = written.and_then(|()| if sync { file.sync_data() } else { Ok(()) });
         if let Err(e) = written {
             // Disk full or similar: cut the partial block off and write the end of the last
             // commit back where it was (those bytes are allocated already, so this needs no new

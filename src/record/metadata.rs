@@ -1,7 +1,7 @@
 //! `metadata.yaml` of a rosbag2 bag (version 9) and the QoS profile YAML that rosbag2 stores
 //! per topic (string enums; "infinite" durations as rosbag2 writes them).
 
-use std::fmt::Write;
+use serde::Serialize;
 
 /// The QoS a topic was offered with (what `offered_qos_profiles` records).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -51,32 +51,116 @@ pub struct BagMetadata {
 }
 
 /// rosbag2's spelling of an infinite duration.
-const INFINITE: &str = "{sec: 9223372036, nsec: 854775807}";
+const INFINITE: RosDuration = RosDuration {
+    sec: 9_223_372_036,
+    nsec: 854_775_807,
+};
 
-/// The YAML list of one offered QoS profile, each line prefixed by `indent`.
-pub fn qos_yaml(q: &QosProfile, indent: &str) -> String {
-    let reliability = if q.reliable {
-        "reliable"
-    } else {
-        "best_effort"
-    };
-    let durability = if q.transient_local {
-        "transient_local"
-    } else {
-        "volatile"
-    };
-    format!(
-        "{indent}- history: keep_last\n\
-         {indent}  depth: {}\n\
-         {indent}  reliability: {reliability}\n\
-         {indent}  durability: {durability}\n\
-         {indent}  deadline: {INFINITE}\n\
-         {indent}  lifespan: {INFINITE}\n\
-         {indent}  liveliness: automatic\n\
-         {indent}  liveliness_lease_duration: {INFINITE}\n\
-         {indent}  avoid_ros_namespace_conventions: false\n",
-        q.depth
-    )
+#[derive(Serialize)]
+struct RosDuration {
+    sec: i64,
+    nsec: i64,
+}
+
+/// One offered QoS profile as rosbag2 stores it (string enums).
+#[derive(Serialize)]
+struct QosYaml {
+    history: &'static str,
+    depth: u32,
+    reliability: &'static str,
+    durability: &'static str,
+    deadline: RosDuration,
+    lifespan: RosDuration,
+    liveliness: &'static str,
+    liveliness_lease_duration: RosDuration,
+    avoid_ros_namespace_conventions: bool,
+}
+
+impl From<&QosProfile> for QosYaml {
+    fn from(q: &QosProfile) -> Self {
+        QosYaml {
+            history: "keep_last",
+            depth: q.depth,
+            reliability: if q.reliable {
+                "reliable"
+            } else {
+                "best_effort"
+            },
+            durability: if q.transient_local {
+                "transient_local"
+            } else {
+                "volatile"
+            },
+            deadline: INFINITE,
+            lifespan: INFINITE,
+            liveliness: "automatic",
+            liveliness_lease_duration: INFINITE,
+            avoid_ros_namespace_conventions: false,
+        }
+    }
+}
+
+fn to_yaml<T: Serialize>(value: &T) -> String {
+    serde_yaml_ng::to_string(value).expect("plain structs always serialize to YAML")
+}
+
+/// The YAML list of one offered QoS profile (what a channel's `offered_qos_profiles` holds).
+pub fn qos_yaml(q: &QosProfile) -> String {
+    to_yaml(&[QosYaml::from(q)])
+}
+
+#[derive(Serialize)]
+struct Nanoseconds {
+    nanoseconds: u64,
+}
+
+#[derive(Serialize)]
+struct SinceEpoch {
+    nanoseconds_since_epoch: u64,
+}
+
+#[derive(Serialize)]
+struct TopicMetadata<'a> {
+    name: &'a str,
+    r#type: &'a str,
+    serialization_format: &'static str,
+    offered_qos_profiles: Vec<QosYaml>,
+    type_description_hash: &'static str,
+}
+
+#[derive(Serialize)]
+struct TopicWithCount<'a> {
+    topic_metadata: TopicMetadata<'a>,
+    message_count: u64,
+}
+
+#[derive(Serialize)]
+struct FileYaml<'a> {
+    path: &'a str,
+    starting_time: SinceEpoch,
+    duration: Nanoseconds,
+    message_count: u64,
+}
+
+#[derive(Serialize)]
+struct Information<'a> {
+    version: u32,
+    storage_identifier: &'static str,
+    duration: Nanoseconds,
+    starting_time: SinceEpoch,
+    message_count: u64,
+    topics_with_message_count: Vec<TopicWithCount<'a>>,
+    compression_format: &'static str,
+    compression_mode: &'static str,
+    relative_file_paths: Vec<&'a str>,
+    files: Vec<FileYaml<'a>>,
+    custom_data: Option<()>,
+    ros_distro: &'a str,
+}
+
+#[derive(Serialize)]
+struct MetadataFile<'a> {
+    rosbag2_bagfile_information: Information<'a>,
 }
 
 impl BagMetadata {
@@ -91,51 +175,100 @@ impl BagMetadata {
         (start, end)
     }
 
-    /// The `metadata.yaml` text (rosbag2 bag format version 9).
+    /// The `metadata.yaml` text (rosbag2 bag format version 9), written by a YAML serializer
+    /// so that any topic or bag name stays valid YAML (`run #1: test` is quoted).
     pub fn to_yaml(&self) -> String {
         let (start, end) = self.bounds();
-        let mut y = String::new();
-        let w = &mut y;
-        let _ = writeln!(w, "rosbag2_bagfile_information:");
-        let _ = writeln!(w, "  version: 9");
-        let _ = writeln!(w, "  storage_identifier: mcap");
-        let _ = writeln!(w, "  duration:\n    nanoseconds: {}", end - start);
-        let _ = writeln!(w, "  starting_time:\n    nanoseconds_since_epoch: {start}");
-        let _ = writeln!(w, "  message_count: {}", self.message_count());
-        let _ = writeln!(w, "  topics_with_message_count:");
-        for (t, count) in &self.topics {
-            let _ = writeln!(w, "    - topic_metadata:");
-            let _ = writeln!(w, "        name: {}", t.name);
-            let _ = writeln!(w, "        type: {}", t.type_name);
-            let _ = writeln!(w, "        serialization_format: cdr");
-            let _ = writeln!(w, "        offered_qos_profiles:");
-            w.push_str(&qos_yaml(&t.qos, "          "));
-            let _ = writeln!(w, "        type_description_hash: \"\"");
-            let _ = writeln!(w, "      message_count: {count}");
-        }
-        let _ = writeln!(w, "  compression_format: \"\"");
-        let _ = writeln!(w, "  compression_mode: \"\"");
-        let _ = writeln!(w, "  relative_file_paths:");
-        for f in &self.files {
-            let _ = writeln!(w, "    - {}", f.path);
-        }
-        let _ = writeln!(w, "  files:");
-        for f in &self.files {
-            let _ = writeln!(w, "    - path: {}", f.path);
-            let _ = writeln!(
-                w,
-                "      starting_time:\n        nanoseconds_since_epoch: {}",
-                f.start
-            );
-            let _ = writeln!(
-                w,
-                "      duration:\n        nanoseconds: {}",
-                f.end.saturating_sub(f.start)
-            );
-            let _ = writeln!(w, "      message_count: {}", f.message_count);
-        }
-        let _ = writeln!(w, "  custom_data: ~");
-        let _ = writeln!(w, "  ros_distro: {}", self.ros_distro);
-        y
+        to_yaml(&MetadataFile {
+            rosbag2_bagfile_information: Information {
+                version: 9,
+                storage_identifier: "mcap",
+                duration: Nanoseconds {
+                    nanoseconds: end - start,
+                },
+                starting_time: SinceEpoch {
+                    nanoseconds_since_epoch: start,
+                },
+                message_count: self.message_count(),
+                topics_with_message_count: self
+                    .topics
+                    .iter()
+                    .map(|(t, count)| TopicWithCount {
+                        topic_metadata: TopicMetadata {
+                            name: &t.name,
+                            r#type: &t.type_name,
+                            serialization_format: "cdr",
+                            offered_qos_profiles: vec![QosYaml::from(&t.qos)],
+                            type_description_hash: "",
+                        },
+                        message_count: *count,
+                    })
+                    .collect(),
+                compression_format: "",
+                compression_mode: "",
+                relative_file_paths: self.files.iter().map(|f| f.path.as_str()).collect(),
+                files: self
+                    .files
+                    .iter()
+                    .map(|f| FileYaml {
+                        path: &f.path,
+                        starting_time: SinceEpoch {
+                            nanoseconds_since_epoch: f.start,
+                        },
+                        duration: Nanoseconds {
+                            nanoseconds: f.end.saturating_sub(f.start),
+                        },
+                        message_count: f.message_count,
+                    })
+                    .collect(),
+                custom_data: None,
+                ros_distro: &self.ros_distro,
+            },
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn awkward_names_stay_valid_yaml() {
+        let name = "run #1: test";
+        let meta = BagMetadata {
+            topics: vec![(
+                TopicInfo {
+                    name: "/a: b #c".into(),
+                    type_name: "std_msgs/msg/Float64".into(),
+                    qos: QosProfile::reliable_volatile(10),
+                },
+                3,
+            )],
+            files: vec![FileInfo {
+                path: format!("{name}_0.mcap"),
+                start: 5,
+                end: 9,
+                message_count: 3,
+            }],
+            ros_distro: "jazzy".into(),
+        };
+        let back: serde_yaml_ng::Value = serde_yaml_ng::from_str(&meta.to_yaml()).unwrap();
+        let info = &back["rosbag2_bagfile_information"];
+        assert_eq!(
+            info["relative_file_paths"][0].as_str(),
+            Some("run #1: test_0.mcap")
+        );
+        assert_eq!(
+            info["files"][0]["path"].as_str(),
+            Some("run #1: test_0.mcap")
+        );
+        let topic = &info["topics_with_message_count"][0];
+        assert_eq!(topic["topic_metadata"]["name"].as_str(), Some("/a: b #c"));
+        assert_eq!(topic["message_count"].as_u64(), Some(3));
+        assert_eq!(info["duration"]["nanoseconds"].as_u64(), Some(4));
+        let qos = &topic["topic_metadata"]["offered_qos_profiles"][0];
+        assert_eq!(qos["reliability"].as_str(), Some("reliable"));
+        assert_eq!(qos["deadline"]["sec"].as_i64(), Some(9_223_372_036));
+        assert!(info["custom_data"].is_null());
     }
 }

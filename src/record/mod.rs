@@ -19,11 +19,8 @@ use std::path::{Path, PathBuf};
 /// Errors of the recorder.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
-    #[error("bag directory {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    #[error("bag directory {path}: {error}")]
+    Io { path: String, error: std::io::Error },
     #[error("bag directory {0} already exists and is not empty: choose another name")]
     Exists(String),
     #[error("MCAP: {0}")]
@@ -47,6 +44,8 @@ pub struct BagOptions {
     pub split_duration: f64,
     /// ROS distribution named in the metadata.
     pub ros_distro: String,
+    /// fsync the file and `metadata.yaml` at every commit (durable against a power cut).
+    pub fsync: bool,
 }
 
 /// Index of a topic of the bag.
@@ -87,9 +86,9 @@ pub struct BagWriter {
 impl BagWriter {
     /// Creates the bag directory (it must not exist, or be empty).
     pub fn create(directory: &Path, options: BagOptions) -> Result<Self, RecordError> {
-        let io = |source| RecordError::Io {
+        let io = |error| RecordError::Io {
             path: directory.display().to_string(),
-            source,
+            error,
         };
         if directory.exists() && std::fs::read_dir(directory).map_err(io)?.next().is_some() {
             return Err(RecordError::Exists(directory.display().to_string()));
@@ -183,9 +182,9 @@ impl BagWriter {
     /// written so far as committed.
     fn commit_handed_over(&mut self) -> Result<(), RecordError> {
         if let Some(file) = &mut self.current {
-            file.file.commit(false).map_err(|source| RecordError::Io {
+            file.file.commit(false).map_err(|error| RecordError::Io {
                 path: self.directory.display().to_string(),
-                source,
+                error,
             })?;
             file.info.message_count += file.pending_messages;
             file.info.end = file.info.end.max(file.pending_end);
@@ -241,10 +240,11 @@ impl BagWriter {
     fn open_file(&mut self, log_time: u64) -> Result<(), RecordError> {
         let file_name = format!("{}_{}.mcap", self.name, self.files.len());
         let path = self.directory.join(&file_name);
-        let file = CommittedFile::create(&path).map_err(|source| RecordError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
+        let file =
+            CommittedFile::create(&path, self.options.fsync).map_err(|error| RecordError::Io {
+                path: path.display().to_string(),
+                error,
+            })?;
         let mut writer = mcap::WriteOptions::new()
             .profile("ros2")
             .library(concat!("wheelrail ", env!("CARGO_PKG_VERSION")))
@@ -261,7 +261,7 @@ impl BagWriter {
             let mut meta = BTreeMap::new();
             meta.insert(
                 "offered_qos_profiles".to_string(),
-                metadata::qos_yaml(&t.info.qos, ""),
+                metadata::qos_yaml(&t.info.qos),
             );
             channels.push(writer.add_channel(schema, &t.info.name, "cdr", &meta)?);
         }
@@ -296,9 +296,9 @@ impl BagWriter {
             metadata: meta,
         })?;
         f.writer.finish()?;
-        let size = f.file.commit(true).map_err(|source| RecordError::Io {
+        let size = f.file.commit(true).map_err(|error| RecordError::Io {
             path: self.directory.display().to_string(),
-            source,
+            error,
         })?;
         self.finished_bytes += size;
         self.files.push(f.info);
@@ -308,12 +308,21 @@ impl BagWriter {
     fn write_metadata(&self) -> Result<(), RecordError> {
         let path = self.directory.join("metadata.yaml");
         let tmp = self.directory.join(".metadata.yaml.tmp");
-        let io = |source| RecordError::Io {
+        let io = |error| RecordError::Io {
             path: path.display().to_string(),
-            source,
+            error,
         };
         // Written aside and renamed: a failed write leaves the previous metadata.yaml.
-        std::fs::write(&tmp, self.metadata().to_yaml())
+        let fsync = self.options.fsync;
+        let write = |text: String| -> std::io::Result<()> {
+            let mut f = std::fs::File::create(&tmp)?;
+            std::io::Write::write_all(&mut f, text.as_bytes())?;
+            if fsync {
+                f.sync_data()?;
+            }
+            Ok(())
+        };
+        write(self.metadata().to_yaml())
             .and_then(|()| std::fs::rename(&tmp, &path))
             .map_err(|e| {
                 let _ = std::fs::remove_file(&tmp);
@@ -345,6 +354,7 @@ mod tests {
             split_size: 0,
             split_duration: 0.0,
             ros_distro: "jazzy".into(),
+            fsync: false,
         }
     }
 
@@ -369,9 +379,17 @@ mod tests {
 
     #[test]
     fn file_is_valid_after_each_commit_and_after_finish() {
-        let dir = std::env::temp_dir().join(format!("wheelrail-bag-{}", std::process::id()));
+        // Also with fsync at each commit, and a name that needs quoting in YAML.
+        for (fsync, name) in [(false, "plain"), (true, "run #1: test")] {
+            valid_after_each_commit(fsync, name);
+        }
+    }
+
+    fn valid_after_each_commit(fsync: bool, name: &str) {
+        let parent = std::env::temp_dir().join(format!("wheelrail-bag-{}", std::process::id()));
+        let dir = parent.join(name);
         let _ = std::fs::remove_dir_all(&dir);
-        let mut bag = BagWriter::create(&dir, options()).unwrap();
+        let mut bag = BagWriter::create(&dir, BagOptions { fsync, ..options() }).unwrap();
         let a = bag.add_topic(
             topic("/a"),
             crate::ros::msgs::schema_text("std_msgs/Float64"),
@@ -395,6 +413,13 @@ mod tests {
         assert!(std::fs::read_to_string(dir.join("metadata.yaml"))
             .unwrap()
             .contains("message_count: 10"));
+        let yaml: serde_yaml_ng::Value =
+            serde_yaml_ng::from_str(&std::fs::read_to_string(dir.join("metadata.yaml")).unwrap())
+                .unwrap();
+        assert_eq!(
+            yaml["rosbag2_bagfile_information"]["files"][0]["path"].as_str(),
+            Some(format!("{name}_0.mcap").as_str())
+        );
         let meta = bag.finish().unwrap();
         let all = read_all(&file);
         assert_eq!(all.len(), 15);
@@ -404,7 +429,7 @@ mod tests {
         let bytes = std::fs::read(&file).unwrap();
         let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
         assert_eq!(summary.stats.unwrap().message_count, 15);
-        std::fs::remove_dir_all(&dir).unwrap();
+        std::fs::remove_dir_all(&parent).unwrap();
     }
 
     #[test]

@@ -20,9 +20,9 @@ pub struct TopicSummary {
 
 /// The `.mcap` files of a bag directory, ordered by their index (`<name>_<i>.mcap`).
 pub fn bag_files(directory: &Path) -> Result<Vec<PathBuf>, RecordError> {
-    let io = |source| RecordError::Io {
+    let io = |error| RecordError::Io {
         path: directory.display().to_string(),
-        source,
+        error,
     };
     let mut files: Vec<(u64, PathBuf)> = std::fs::read_dir(directory)
         .map_err(io)?
@@ -40,7 +40,7 @@ pub fn bag_files(directory: &Path) -> Result<Vec<PathBuf>, RecordError> {
     if files.is_empty() {
         return Err(RecordError::Io {
             path: directory.display().to_string(),
-            source: std::io::Error::new(std::io::ErrorKind::NotFound, "no .mcap file in it"),
+            error: std::io::Error::new(std::io::ErrorKind::NotFound, "no .mcap file in it"),
         });
     }
     Ok(files.into_iter().map(|(_, p)| p).collect())
@@ -54,16 +54,16 @@ pub fn read_bag(
 ) -> Result<BTreeMap<String, TopicSummary>, RecordError> {
     let mut topics: BTreeMap<String, TopicSummary> = BTreeMap::new();
     for path in bag_files(directory)? {
-        let file = std::fs::File::open(&path).map_err(|source| RecordError::Io {
+        let file = std::fs::File::open(&path).map_err(|error| RecordError::Io {
             path: path.display().to_string(),
-            source,
+            error,
         })?;
         // SAFETY: the map lives no longer than the open file, and the recorder never shrinks a
         // file (only after a failed write, which ends its recording). A bag still being
         // written may show a half-written end: that reads as an error, not as data.
-        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|source| RecordError::Io {
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|error| RecordError::Io {
             path: path.display().to_string(),
-            source,
+            error,
         })?;
         for message in mcap::MessageStream::new(&map)? {
             let m = message?;

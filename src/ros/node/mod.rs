@@ -155,6 +155,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
                 split_size: node_cfg.record.split_size,
                 split_duration: node_cfg.record.split_duration,
                 ros_distro: "jazzy".into(),
+                fsync: node_cfg.record.fsync,
             },
         )?),
         None => None,

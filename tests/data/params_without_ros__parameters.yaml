@@ -1,0 +1,2 @@
+wheel_rail_sim:
+  speed: 55.0
