@@ -11,9 +11,15 @@
 //! [`engine`] that puts them together; [`analysis`] reads the results. None of these modules
 //! does I/O; the CLI, the recorder ([`record`]) and the ROS 2 node ([`ros`]) live at the edge.
 //! [`sensor`] is the virtual axle-box accelerometer (anti-alias decimation, sensor model).
+//! [`cli`] is the command-line front end (flags, files, printing, figures; `anyhow` errors),
+//! shared by the `wheelrail` binary and the Python module, so both parse and refuse alike.
+
+// The front end names the library by its crate name, as the binary and the Python module do.
+extern crate self as wheelrail;
 
 pub mod analysis;
 pub mod banded;
+pub mod cli;
 pub mod config;
 pub mod contact;
 pub mod engine;

@@ -1,10 +1,9 @@
 //! `wheelrail`: the command line. Every subcommand runs on the embedded default configuration
 //! (the paper's case) unless `--config FILE` is given.
 
-mod cli;
-
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
+use wheelrail::cli;
 
 #[derive(Parser)]
 #[command(

@@ -526,7 +526,10 @@ fn vendored_interfaces_match_the_installed_ones() {
             checked += 1;
         }
     }
-    assert_eq!(checked, 9);
+    assert_eq!(
+        checked, 13,
+        "every vendored file, each against its upstream"
+    );
 }
 
 /// A disk that fills up while recording: the node says so, stops recording and runs on to its
@@ -635,8 +638,8 @@ fn behaves_like_a_ros2_node_for_rclpy() {
     let out = dir.join("conventions.json");
     in_netns(&format!(
         "{BIN} --config {cfg} node --duration 300 --localhost-only --quiet --no-record \
-           --ros-args -r __ns:=/train1 -r __node:=sim1 -r status:=health -p speed:=55.0 \
-           --params-file {params} -- &\nnode=$!\n\
+           --ros-args -r __ns:=/train1 -r __node:=sim1 -r status:=health \
+           --params-file {params} -p speed:=55.0 -- &\nnode=$!\n\
          python {ROOT}/tests/python/conventions.py --out {out}\n\
          kill -INT $node; wait $node",
         cfg = config.display(),
@@ -669,6 +672,7 @@ fn behaves_like_a_ros2_node_for_rclpy() {
     ] {
         assert!(names.contains(&n), "{n} not listed: {names:?}");
     }
+    // The file says 62, the -p after it 55: the last one given wins, as in rcl.
     assert_eq!(f(&r["get"]["speed"]), 55.0, "-p speed:=55.0");
     assert!(
         r["get"]["sensor"].as_bool().unwrap(),

@@ -1,4 +1,4 @@
-//! Subcommands of the `wheelrail` binary. The physics lives in the library; these modules read
+//! Subcommands of the `wheelrail` binary (also what the Python module parses its keywords with). The physics lives elsewhere in the library; these modules read
 //! files, parse flags, print and plot.
 
 pub mod bag;
