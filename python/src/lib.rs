@@ -12,7 +12,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
 use wheelrail::cli::simulate::{case_json, run_case, Case, CaseArgs};
 use wheelrail::config::Config;
-use wheelrail::engine::{Chunk, SolverKind};
+use wheelrail::engine::{run_constant_speed, Chunk, SolverKind};
 use wheelrail::track::RailGreenGrid;
 
 /// The keywords of `wheelrail.simulate`: the flags of `wheelrail simulate` that describe a case.
@@ -123,7 +123,9 @@ fn channels(c: &Chunk) -> Vec<(&'static str, Vec<u8>)> {
     ]
 }
 
+/// Per wheelset, its named channels.
 type Signals = Vec<Vec<(&'static str, Vec<u8>)>>;
+type PySignals<'py> = Vec<Vec<(&'static str, Bound<'py, PyBytes>)>>;
 
 /// Parses, runs and summarises one case.
 fn run(
@@ -131,6 +133,7 @@ fn run(
     config_path: Option<String>,
     config_json: Option<String>,
     signals: bool,
+    summarize: bool,
 ) -> anyhow::Result<(String, Signals)> {
     let keywords =
         Keywords::try_parse_from(std::iter::once("wheelrail.simulate".to_string()).chain(argv))
@@ -142,29 +145,48 @@ fn run(
             })?;
     let config = config(config_path.as_deref(), config_json.as_deref())?;
     let case = keywords.case.resolve(&config)?;
-    let run = run_case(&case, grid_for(&case)?)?;
-    let summary = serde_json::to_string(&case_json(&case, &run, true))?;
+    let grid = grid_for(&case)?;
+    let (summary, chunks) = if summarize {
+        let run = run_case(&case, grid)?;
+        (
+            serde_json::to_string(&case_json(&case, &run, true))?,
+            run.chunks,
+        )
+    } else {
+        // Signals only (a dataset sample): no analysis window to satisfy.
+        let chunks = run_constant_speed(
+            case.solver,
+            &case.model,
+            &case.excitations(),
+            case.speed,
+            case.duration,
+            grid,
+        )?;
+        ("null".to_string(), chunks)
+    };
     let signals = if signals {
-        run.chunks.iter().map(channels).collect()
+        chunks.iter().map(channels).collect()
     } else {
         Vec::new()
     };
     Ok((summary, signals))
 }
 
-/// Runs a case: `argv` holds the CLI flags (`--speed`, `62`, ...). Returns the summary JSON
-/// and, per wheelset (leading first), its channels as float64 bytes.
+/// Runs a case: `argv` holds the CLI flags (`--speed=62`, ...). Returns the summary JSON
+/// (`null` without `summarize`) and, per wheelset (leading first), its channels as float64
+/// bytes.
 #[pyfunction]
-#[pyo3(signature = (argv, config_path=None, config_json=None, signals=true))]
+#[pyo3(signature = (argv, config_path=None, config_json=None, signals=true, summarize=true))]
 fn simulate<'py>(
     py: Python<'py>,
     argv: Vec<String>,
     config_path: Option<String>,
     config_json: Option<String>,
     signals: bool,
-) -> PyResult<(String, Vec<Vec<(&'static str, Bound<'py, PyBytes>)>>)> {
+    summarize: bool,
+) -> PyResult<(String, PySignals<'py>)> {
     let (summary, chunks) = py
-        .detach(|| run(argv, config_path, config_json, signals))
+        .detach(|| run(argv, config_path, config_json, signals, summarize))
         .map_err(|e| PyValueError::new_err(format!("{e:#}")))?;
     let chunks = chunks
         .into_iter()

@@ -48,7 +48,7 @@ def _argv(kw: Mapping[str, Any]) -> list[str]:
     for name, value in kw.items():
         if name not in _KEYWORDS:
             raise ValueError(
-                f"unknown keyword {name!r}; allowed: {', '.join(keywords())}, config, signals")
+                f"unknown keyword {name!r}; allowed: {', '.join(keywords())}, config, signals, summary")
         switch, repeat = _KEYWORDS[name]
         flag = "--" + name.replace("_", "-")
         if value is None:
@@ -98,15 +98,20 @@ class Result:
                             index=pd.Index(signals["time_s"], name="time_s"))
 
     def __repr__(self):
+        n = len(self.signals.get("time_s", ()))
+        if not self.summary:
+            return f"<wheelrail.Result {n} samples, {len(self.wheelsets)} wheelset(s), no summary>"
         s = self.summary
-        return (f"<wheelrail.Result {s.get('speed_m_per_s')} m/s: max {s.get('max_force_n'):.0f} N, "
-                f"min {s.get('min_force_n'):.0f} N, {len(self.wheelsets)} wheelset(s)>")
+        return (f"<wheelrail.Result {s['speed_m_per_s']} m/s: max {s['max_force_n']:.0f} N, "
+                f"min {s['min_force_n']:.0f} N, {n} samples, {len(self.wheelsets)} wheelset(s)>")
 
 
-def simulate(*, config: Any = None, signals: bool = True, **kw) -> Result:
+def simulate(*, config: Any = None, signals: bool = True, summary: bool = True, **kw) -> Result:
     """One run at constant speed. `config`: a TOML file path or a dict in the layout of
-    config/default.toml (default: the embedded paper case); `signals=False` skips the arrays."""
-    summary, chunks = _native.simulate(_argv(kw), signals=signals, **_config_args(config))
+    config/default.toml (default: the embedded paper case); `signals=False` skips the arrays,
+    `summary=False` the analysis (then `summary` is None and any duration will do)."""
+    summary, chunks = _native.simulate(_argv(kw), signals=signals, summarize=summary,
+                                       **_config_args(config))
     wheelsets = [{name: np.frombuffer(data, dtype="<f8") for name, data in c} for c in chunks]
     return Result(json.loads(summary), wheelsets)
 

@@ -32,7 +32,7 @@ Spec (TOML):
     roughness = {choice = ["none", "iso3095", "german-low"]}
 
     [track]                 # optional: config keys drawn per sample (dotted, SI as in the config)
-    "track.pad.stiffness" = {uniform = [1.0e8, 3.0e8]}
+    "track.pad.k_vertical" = {uniform = [2.0e8, 3.5e8]}
 """
 
 from __future__ import annotations
@@ -88,7 +88,7 @@ def sample_case(spec: Mapping, i: int) -> tuple[dict, dict, Optional[dict]]:
     """The simulate keywords, the labels and the config overrides of sample i."""
     rng = np.random.default_rng([int(spec.get("seed", 0)), i])
     labels: dict[str, Any] = {"sample": i}
-    kw: dict[str, Any] = {"duration": float(spec.get("duration", 1.0)), "settle": 0.0}
+    kw: dict[str, Any] = {"duration": float(spec.get("duration", 1.0))}
     kw["speed"] = labels["speed_m_per_s"] = float(_draw(rng, spec.get("speed", 62.0), "speed"))
     if "wheelsets" in spec:
         kw["wheelsets"] = int(spec["wheelsets"])
@@ -161,7 +161,7 @@ def _part(spec: Mapping, block: int, out: str) -> dict:
     rows: dict[str, list] = {}
     for i in range(first, last):
         kw, labels, overrides = sample_case(spec, i)
-        r = simulate(config=_config_for(overrides), **kw)
+        r = simulate(config=_config_for(overrides), summary=False, **kw)
         wanted = list(r.signals) if channels == ["all"] else channels
         for k, v in labels.items():
             rows.setdefault(k, []).append(v)
@@ -171,8 +171,9 @@ def _part(spec: Mapping, block: int, out: str) -> dict:
             if name not in r.signals:
                 raise ValueError(f"spec: channels: {name!r} is not a channel; allowed: {', '.join(r.signals)}")
             rows.setdefault(name, []).append(r.signals[name])
-        rows.setdefault("max_force_n", []).append(r.summary["max_force_n"])
-        rows.setdefault("min_force_n", []).append(r.summary["min_force_n"])
+        force = r.signals["contact_force_n"]
+        rows.setdefault("max_force_n", []).append(float(force.max()))
+        rows.setdefault("min_force_n", []).append(float(force.min()))
     columns = {}
     for k, v in rows.items():
         if isinstance(v[0], np.ndarray):
