@@ -11,10 +11,14 @@
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
 import time
+
+# The installed package, not the source tree beside this script.
+sys.path = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(os.path.abspath(__file__))]
 
 
 def best(f, n=3):

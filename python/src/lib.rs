@@ -68,8 +68,12 @@ fn config(path: Option<&str>, json: Option<&str>) -> anyhow::Result<Config> {
 
 /// Every channel of a chunk as little-endian float64 bytes, named with its unit.
 fn channels(c: &Chunk) -> Vec<(&'static str, Vec<u8>)> {
-    fn bytes(values: impl Iterator<Item = f64>) -> Vec<u8> {
-        values.flat_map(f64::to_le_bytes).collect()
+    fn bytes(values: impl ExactSizeIterator<Item = f64>) -> Vec<u8> {
+        let mut out = Vec::with_capacity(8 * values.len());
+        for v in values {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        out
     }
     let n = c.len();
     vec![
