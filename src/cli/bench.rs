@@ -26,6 +26,139 @@ pub struct BenchArgs {
     /// Simulated hours of the node's memory run.
     #[arg(long, default_value_t = 1.0, value_name = "HOURS")]
     pub memory_hours: f64,
+    /// The memory run under a random command stream (speed, defects, rail, and a bad value in
+    /// one of three), from a second ROS 2 participant of this process.
+    #[arg(long)]
+    pub soak: bool,
+}
+
+/// What the soak's commander sent.
+#[derive(Default)]
+struct Sent {
+    good: u64,
+    bad: u64,
+}
+
+/// Sends a random command every 20 ms of wall time (about one per simulated second as fast as
+/// possible) until `stop`: speeds, polygons, flats, rail defects; one in three invalid (NaN,
+/// out of range, mismatched arrays).
+fn commander(
+    domain_id: u16,
+    stop: Arc<std::sync::atomic::AtomicBool>,
+) -> Result<std::thread::JoinHandle<Result<Sent>>> {
+    use rand::{RngExt, SeedableRng};
+    use ros2_client::{Context, MessageTypeName, Name, NodeName, NodeOptions};
+    use wheelrail::ros::msgs::{
+        Float64, Interface, PolygonalDefect, RailIrregularity, WheelDefect,
+    };
+    let participant = rustdds::DomainParticipantBuilder::new(domain_id)
+        .with_only_networks([std::net::Ipv4Addr::LOCALHOST])
+        .build()?;
+    let context = Context::from_domain_participant(participant)?;
+    let mut node = context.new_node(
+        NodeName::new("/wheel_rail", "soak_commander")?,
+        NodeOptions::new().enable_rosout(false),
+    )?;
+    let qos = ros2_client::qos::QosProfile::publisher_default()
+        .reliability_reliable(ros2_client::qos::WhenFull::DEFAULT)
+        .history(ros2_client::qos::History::KeepLast { depth: 100 });
+    macro_rules! publisher {
+        ($ty:ty, $name:expr) => {{
+            let topic = node.create_topic(
+                &Name::parse($name)?,
+                MessageTypeName::new(<$ty>::package(), <$ty>::type_name()),
+                &qos,
+            )?;
+            node.create_publisher::<$ty>(&topic, None)?
+        }};
+    }
+    let speed = publisher!(Float64, "/wheel_rail/speed_cmd");
+    let defect = publisher!(PolygonalDefect, "/wheel_rail/defect");
+    let wheel = publisher!(WheelDefect, "/wheel_rail/wheel_defect");
+    let rail = publisher!(RailIrregularity, "/wheel_rail/rail_irregularity");
+    Ok(std::thread::spawn(move || -> Result<Sent> {
+        let _keep = (&context, &node);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let mut sent = Sent::default();
+        // Let discovery match the node's readers first: what is sent before is not counted.
+        std::thread::sleep(std::time::Duration::from_secs(3));
+        while !stop.load(std::sync::atomic::Ordering::SeqCst) {
+            let bad = rng.random_range(0..3) == 0;
+            let ok = match rng.random_range(0..4) {
+                0 => speed
+                    .publish(Float64 {
+                        data: if bad {
+                            f64::NAN
+                        } else {
+                            rng.random_range(30.0..90.0)
+                        },
+                    })
+                    .is_ok(),
+                1 => defect
+                    .publish(PolygonalDefect {
+                        orders: vec![if bad { 0 } else { rng.random_range(1..20) }],
+                        amplitudes: vec![rng.random_range(1e-6..1e-4)],
+                        phases: vec![0.0],
+                        wheel_radius: 0.0,
+                    })
+                    .is_ok(),
+                2 => wheel
+                    .publish(WheelDefect {
+                        flat_lengths: vec![if bad {
+                            -0.05
+                        } else {
+                            rng.random_range(0.01..0.06)
+                        }],
+                        flat_depths: vec![rng.random_range(1e-4..1e-3)],
+                        flat_starts: vec![0.0],
+                        flat_shapes: vec![0],
+                        ..Default::default()
+                    })
+                    .is_ok(),
+                _ => rail
+                    .publish(RailIrregularity {
+                        defect_kinds: vec![if bad { 9 } else { 0 }],
+                        defect_positions: vec![rng.random_range(0.0..1000.0)],
+                        defect_depths: vec![1e-3],
+                        defect_lengths: vec![0.05],
+                        ..Default::default()
+                    })
+                    .is_ok(),
+            };
+            if ok {
+                if bad {
+                    sent.bad += 1;
+                } else {
+                    sent.good += 1;
+                }
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        Ok(sent)
+    }))
+}
+
+/// Gaps in `signals` of a bag: per wheelset, each message must start where the last ended.
+fn signal_gaps(bag: &std::path::Path) -> Result<(u64, u64)> {
+    use wheelrail::ros::msgs::{from_cdr, SignalChunk};
+    let mut next = std::collections::HashMap::new();
+    let (mut messages, mut gaps) = (0u64, 0u64);
+    wheelrail::record::read::read_bag(bag, |topic, _, _, payload| {
+        if !topic.ends_with("/signals") {
+            return true;
+        }
+        let Some(m) = from_cdr::<SignalChunk>(payload) else {
+            return false;
+        };
+        messages += 1;
+        let expected = next.entry(m.wheelset).or_insert(m.first_sample_index);
+        if *expected != m.first_sample_index {
+            gaps += 1;
+        }
+        *expected = m.first_sample_index + m.contact_force.len() as u64;
+        true
+    })?;
+    Ok((messages, gaps))
 }
 
 /// The node benchmarks: each run records to a temporary bag that is deleted afterwards.
@@ -82,7 +215,61 @@ fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
         r.output_time / r.wall_time * 100.0
     );
     let duration = args.memory_hours * 3600.0;
-    let (r, bytes) = run("memory", 0.0, duration)?;
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let soak = args.soak.then(|| commander(0, stop.clone())).transpose()?;
+    let soak_bag = scratch.join("soak");
+    let (r, bytes) = if soak.is_some() {
+        // Kept until the gaps are counted.
+        let mut c = config.clone();
+        c.node.rate_factor = 0.0;
+        c.node.duration = duration;
+        c.node.localhost_only = true;
+        c.validate()?;
+        let report = run_node(
+            &c,
+            &RunOptions {
+                domain_id: 0,
+                bag: Some(soak_bag.clone()),
+                status_line: false,
+                profile: None,
+                rail_profile: None,
+                ros_args: Default::default(),
+            },
+        )?;
+        let bytes = std::fs::read_dir(&soak_bag)?
+            .filter_map(|e| e.ok()?.metadata().ok())
+            .map(|m| m.len())
+            .sum();
+        (report, bytes)
+    } else {
+        run("memory", 0.0, duration)?
+    };
+    if let Some(handle) = soak {
+        stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        let sent = handle
+            .join()
+            .map_err(|_| anyhow::anyhow!("the commander panicked"))??;
+        let (messages, gaps) = signal_gaps(&soak_bag)?;
+        std::fs::remove_dir_all(&soak_bag)?;
+        let received = r.accepted_inputs + r.refused_inputs;
+        // The commander stops when the node has: its last few are in flight, not lost.
+        let ok = r.accepted_inputs <= sent.good
+            && r.refused_inputs <= sent.bad
+            && sent.good + sent.bad - received <= 3;
+        println!(
+            "  soak: sent {} valid and {} invalid commands, the node received {} (the rest in flight \
+             at the stop): accepted {} <= valid sent, refused {} <= invalid sent: {}; signals {} \
+             messages, {} gaps",
+            sent.good,
+            sent.bad,
+            received,
+            r.accepted_inputs,
+            r.refused_inputs,
+            if ok { "no invalid value accepted, none lost" } else { "MISMATCH" },
+            messages,
+            gaps
+        );
+    }
     let mb = |b: u64| b as f64 / 1e6;
     let peak = r.memory.iter().map(|m| m.1).max().unwrap_or(0);
     let after_start = r.memory.iter().find(|m| m.0 >= 60.0).map_or(0, |m| m.1);
