@@ -10,9 +10,9 @@ use pyo3::prelude::*;
 use pyo3::types::PyBytes;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
-use wheelrail::cli::simulate::{case_json, run_case, Case, CaseArgs};
+use wheelrail::cli::simulate::{case_json, run_case, run_signals, Case, CaseArgs};
 use wheelrail::config::Config;
-use wheelrail::engine::{run_constant_speed, Chunk, SolverKind};
+use wheelrail::engine::{Chunk, SolverKind};
 use wheelrail::track::RailGreenGrid;
 
 /// The keywords of `wheelrail.simulate`: the flags of `wheelrail simulate` that describe a case.
@@ -158,15 +158,7 @@ fn run(
         )
     } else {
         // Signals only (a dataset sample): no analysis window to satisfy.
-        let chunks = run_constant_speed(
-            case.solver,
-            &case.model,
-            &case.excitations(),
-            case.speed,
-            case.duration,
-            grid,
-        )?;
-        ("null".to_string(), chunks)
+        ("null".to_string(), run_signals(&case, grid)?)
     };
     let signals = if signals {
         chunks.iter().map(channels).collect()

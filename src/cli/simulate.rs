@@ -438,20 +438,28 @@ impl CaseRun {
     }
 }
 
-/// Runs a case.
-pub fn run_case(
+/// The signals of a case, one chunk per wheelset (leading first), without the analysis.
+pub fn run_signals(
     case: &Case,
     grid: Option<std::sync::Arc<wheelrail::track::RailGreenGrid>>,
-) -> Result<CaseRun> {
-    let started = std::time::Instant::now();
-    let chunks = run_constant_speed(
+) -> Result<Vec<Chunk>> {
+    Ok(run_constant_speed(
         case.solver,
         &case.model,
         &case.excitations(),
         case.speed,
         case.duration,
         grid,
-    )?;
+    )?)
+}
+
+/// Runs a case.
+pub fn run_case(
+    case: &Case,
+    grid: Option<std::sync::Arc<wheelrail::track::RailGreenGrid>>,
+) -> Result<CaseRun> {
+    let started = std::time::Instant::now();
+    let chunks = run_signals(case, grid)?;
     let seconds = started.elapsed().as_secs_f64();
     // Every wheel is round or has the given defects: one common wavelength for all.
     let lc = common_wavelength(
