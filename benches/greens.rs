@@ -3,8 +3,9 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::sync::Arc;
+use wheelrail::config::excitation_from_config;
 use wheelrail::config::Config;
-use wheelrail::engine::{excitation_from_config, GreensMatrixSolver, Model};
+use wheelrail::engine::{GreensMatrixSolver, Model};
 use wheelrail::track::RailGreenGrid;
 
 fn benches(c: &mut Criterion) {

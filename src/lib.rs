@@ -26,6 +26,7 @@ pub mod engine;
 pub mod excitation;
 pub mod kernel;
 pub mod plot;
+pub mod range;
 pub mod record;
 pub mod ros;
 pub mod sensor;

@@ -277,7 +277,7 @@ fn roughness_realisation_reproduces_its_spectrum() {
 fn the_run_starts_without_an_artificial_impact() {
     let config = Config::paper_default();
     let m = Model::from_config(&config);
-    let e = wheelrail::engine::excitation_from_config(&config, None, None).unwrap();
+    let e = wheelrail::config::excitation_from_config(&config, None, None).unwrap();
     let grid = Arc::new(RailGreenGrid::build(&m.track, m.numerics).unwrap());
     let c = run_one(
         SolverKind::GreensMatrix,

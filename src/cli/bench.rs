@@ -348,7 +348,7 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
     let gm_s = t.elapsed().as_secs_f64() / reps as f64;
     println!("  Green's matrix for one speed (from the grid):             {:8.2} ms  (target < 500 ms with h(t))", gm_s * 1e3);
 
-    let excitation = wheelrail::engine::excitation_from_config(config, None, None)?;
+    let excitation = wheelrail::config::excitation_from_config(config, None, None)?;
     let per_step = |excitation: wheelrail::excitation::Excitation| -> Result<f64> {
         let mut solver = GreensMatrixSolver::with_grid(
             model.clone(),

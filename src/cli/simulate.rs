@@ -8,9 +8,10 @@ use std::path::PathBuf;
 use wheelrail::analysis::{
     amplitude_spectrum, common_wavelength, defect_events, summarize, DefectEvent, Summary,
 };
+use wheelrail::config::excitation_from_config;
 use wheelrail::config::{check_harmonic, check_range, Config, FilterKind};
 use wheelrail::engine::finite_element::FiniteElementSettings;
-use wheelrail::engine::{excitation_from_config, run_constant_speed, Chunk, Model, SolverKind};
+use wheelrail::engine::{run_constant_speed, Chunk, Model, SolverKind};
 use wheelrail::excitation::{
     Excitation, Flat, FlatShape, Harmonic, RailDefect, RailDefectKind, RoughnessSpec, Spectrum,
 };

@@ -12,11 +12,9 @@ pub mod finite_element;
 pub mod greens;
 pub mod vehicle;
 
-use crate::config::{Config, FilterKind};
-use crate::contact::{patch_half_length, ContactFilter, HertzContact};
+use crate::contact::{ContactFilter, HertzContact};
 use crate::excitation::{
-    ContactInput, ContactSample, Excitation, ExcitationError, Harmonic, MeasuredRail,
-    RailIrregularity, WheelDefects,
+    ContactInput, ContactSample, Excitation, ExcitationError, RailIrregularity, WheelDefects,
 };
 use crate::track::green::GreenSettings;
 use crate::track::Track;
@@ -41,7 +39,7 @@ pub struct Axle {
     pub filter: ContactFilter,
 }
 
-/// Everything the solvers need, as plain data (built from a [`Config`]).
+/// Everything the solvers need, as plain data (built from a config by `Model::from_config`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Model {
     /// The wheelsets, leading first; wheelset k runs `(k - 1) spacing` behind the first.
@@ -60,53 +58,6 @@ pub struct Model {
 }
 
 impl Model {
-    pub fn from_config(c: &Config) -> Self {
-        let ws = Wheelset::from_config(&c.wheelset);
-        let axle = Axle {
-            wheelset: ws.modal(c.wheelset.modal_damping, c.wheelset.mode_band),
-            structure: Some(ws),
-            wheel_radius: c.wheel.radius,
-            static_load: c.wheelset.static_load,
-            filter: contact_filter(c, c.contact.filter),
-        };
-        let n = c.vehicle.wheelsets;
-        let spacing = c.vehicle.spacing;
-        let mut numerics = GreenSettings::from_config(&c.numerics);
-        numerics.reach = spacing * (n.max(1) - 1) as f64;
-        let mut axles = vec![axle; n];
-        for o in &c.vehicle.overrides {
-            let a = &mut axles[o.wheelset - 1];
-            if let Some(q) = o.static_load {
-                a.static_load = q;
-                a.filter = contact_filter_for(c, c.contact.filter, q);
-            }
-            if let Some(z) = o.modal_damping {
-                a.wheelset.damping = z;
-            }
-            if o.rigid {
-                a.wheelset = ModalWheelset::rigid(a.wheelset.half_mass);
-                a.structure = None;
-            }
-        }
-        Self {
-            axles,
-            spacing,
-            bogie: c.vehicle.bogie.enabled.then_some(BogieFrame {
-                mass: c.vehicle.bogie.mass,
-                pitch_inertia: c.vehicle.bogie.pitch_inertia,
-                stiffness: c.vehicle.bogie.primary_stiffness,
-                damping: c.vehicle.bogie.primary_damping,
-            }),
-            track: Track::from_config(&c.track),
-            contact: HertzContact {
-                constant: c.contact.hertz_constant,
-            },
-            numerics,
-            max_acceleration: c.run.max_acceleration,
-            preroll: c.run.preroll,
-        }
-    }
-
     /// The same model with the bending modes switched off (rigid wheelsets, half mass only).
     pub fn with_rigid_wheelset(mut self) -> Self {
         for a in &mut self.axles {
@@ -163,65 +114,6 @@ pub struct BogieFrame {
     pub damping: f64,
 }
 
-/// The contact filter of a config: `kind` at the patch of the static load.
-pub fn contact_filter(c: &Config, kind: FilterKind) -> ContactFilter {
-    contact_filter_for(c, kind, c.wheelset.static_load)
-}
-
-/// The contact filter `kind` at the patch of the load `load` [N].
-fn contact_filter_for(c: &Config, kind: FilterKind, load: f64) -> ContactFilter {
-    match kind {
-        FilterKind::None => ContactFilter::None,
-        FilterKind::Hertz => ContactFilter::Hertz {
-            half_length: patch_half_length(
-                c.contact.hertz_constant,
-                load,
-                c.wheel.radius,
-                c.contact.rail_crown_radius,
-            ),
-        },
-    }
-}
-
-/// The excitation of a config. Measured profiles are read by the caller and passed as
-/// samples: the wheel's (angle [rad], r - R0 [m]) and the rail's (position [m], height [m]).
-pub fn excitation_from_config(
-    c: &Config,
-    wheel_profile: Option<&[(f64, f64)]>,
-    rail_profile: Option<&[(f64, f64)]>,
-) -> Result<Excitation, ExcitationError> {
-    let e = &c.excitation;
-    let wheel = WheelDefects {
-        harmonics: e
-            .harmonics
-            .iter()
-            .map(|h| Harmonic {
-                order: h.order,
-                amplitude: h.amplitude,
-                phase: h.phase,
-            })
-            .collect(),
-        flats: e.flats.iter().map(|f| f.to_flat(c.wheel.radius)).collect(),
-        measured: wheel_profile.map(<[_]>::to_vec),
-    };
-    wheel.validate(c.wheel.radius, "excitation.flats")?;
-    let rail = RailIrregularity {
-        measured: rail_profile.map(|s| MeasuredRail {
-            samples: s.to_vec(),
-            periodic: e.rail.profile_periodic,
-        }),
-        roughness: e
-            .rail
-            .roughness
-            .iter()
-            .map(|r| r.to_spec())
-            .collect::<Result<_, _>>()?,
-        defects: e.rail.defects.iter().map(|d| d.to_defect()).collect(),
-    };
-    rail.validate("excitation.rail.defects")?;
-    Ok(Excitation { wheel, rail })
-}
-
 /// Errors of the solvers' inputs.
 #[derive(Debug, thiserror::Error)]
 pub enum EngineError {
@@ -232,7 +124,7 @@ pub enum EngineError {
     #[error(transparent)]
     FiniteTrack(#[from] crate::track::fe::FiniteTrackError),
     #[error(transparent)]
-    Invalid(#[from] crate::config::ConfigError),
+    Range(#[from] crate::range::OutOfRange),
     #[error(transparent)]
     Excitation(#[from] ExcitationError),
     #[error("{0}")]
@@ -250,7 +142,7 @@ pub enum EngineError {
 
 /// Refuses a rolling radius outside the range the config accepts for `wheel.radius`.
 fn check_wheel_radius(radius: f64) -> Result<(), EngineError> {
-    crate::config::check_range(
+    crate::range::check_range(
         "wheel_radius",
         radius,
         WHEEL_RADIUS_RANGE.0,

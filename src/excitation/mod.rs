@@ -19,7 +19,10 @@ pub mod wheel;
 pub use profile::SampledProfile;
 pub use rail::{MeasuredRail, RailDefect, RailDefectKind, RailIrregularity, RailTables};
 pub use roughness::{RoughnessSpec, Spectrum};
-pub use wheel::{sagitta, Flat, FlatShape, Harmonic, WheelDefects};
+pub use wheel::{
+    check_harmonic, sagitta, Flat, FlatShape, Harmonic, WheelDefects, MAX_HARMONIC_AMPLITUDE,
+    MAX_HARMONIC_ORDER,
+};
 
 use crate::contact::ContactFilter;
 use std::f64::consts::TAU;
@@ -28,7 +31,7 @@ use std::f64::consts::TAU;
 #[derive(Debug, thiserror::Error)]
 pub enum ExcitationError {
     #[error(transparent)]
-    Invalid(#[from] crate::config::ConfigError),
+    Range(#[from] crate::range::OutOfRange),
     #[error("{key} = {value} is out of range: allowed {range}")]
     OutOfRange {
         key: String,
@@ -54,7 +57,7 @@ pub(crate) fn check_finite_range(
     } else {
         Err(ExcitationError::OutOfRange {
             key: key.to_string(),
-            value: crate::config::show(value),
+            value: crate::range::show(value),
             range: format!("[{min}, {max}] {unit}"),
         })
     }

@@ -23,8 +23,31 @@
 //! neglects the offset between contact point and wheel centre).
 
 use super::{check_finite_range, ExcitationError};
-use crate::config::check_harmonic;
+use crate::range::{check_range, OutOfRange};
 use std::f64::consts::PI;
+
+/// Highest harmonic order and largest harmonic amplitude [m] of the wheel's out-of-roundness
+/// (the config's harmonics and the node's `defect` limits alike).
+pub const MAX_HARMONIC_ORDER: u32 = 100;
+pub const MAX_HARMONIC_AMPLITUDE: f64 = 5e-3;
+
+/// Validates one harmonic of the out-of-roundness (order 1 ..= [`MAX_HARMONIC_ORDER`],
+/// amplitude 0 ..= [`MAX_HARMONIC_AMPLITUDE`], phase within +-1000 rad), naming `key`.
+pub fn check_harmonic(key: &str, order: u32, amplitude: f64, phase: f64) -> Result<(), OutOfRange> {
+    check_range(
+        &format!("{key}.order"),
+        order as f64,
+        1.0,
+        MAX_HARMONIC_ORDER as f64,
+    )?;
+    check_range(
+        &format!("{key}.amplitude"),
+        amplitude,
+        0.0,
+        MAX_HARMONIC_AMPLITUDE,
+    )?;
+    check_range(&format!("{key}.phase"), phase, -1e3, 1e3)
+}
 
 /// One harmonic of the radius deviation.
 #[derive(Debug, Clone, Copy, PartialEq)]

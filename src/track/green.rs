@@ -54,19 +54,6 @@ pub struct GreenSettings {
 }
 
 impl GreenSettings {
-    pub fn from_config(n: &crate::config::NumericsConfig) -> Self {
-        Self {
-            sample_rate: n.sample_rate,
-            band_limit: n.band_limit,
-            frequency_step: n.frequency_step,
-            memory: n.memory,
-            points_per_bay: n.points_per_bay,
-            max_speed: n.max_speed,
-            ramp_speed_step: n.ramp_speed_step,
-            reach: 0.0,
-        }
-    }
-
     pub fn time_step(&self) -> f64 {
         1.0 / self.sample_rate
     }

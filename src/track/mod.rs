@@ -13,7 +13,6 @@ pub mod green;
 pub mod periodic;
 pub mod support;
 
-use crate::config::TrackConfig;
 use crate::timoshenko::BeamSection;
 
 pub use green::{GreensMatrix, RailGreenGrid};
@@ -46,34 +45,6 @@ pub struct SupportParameters {
     pub subgrade_c_maxwell: f64,
 }
 
-impl SupportParameters {
-    pub fn from_config(t: &TrackConfig) -> Self {
-        Self {
-            foot_distance: t.rail.foot_distance,
-            pad_k_longitudinal: t.pad.k_longitudinal,
-            pad_k_vertical: t.pad.k_vertical,
-            pad_k_rotational: t.pad.k_rotational,
-            pad_c_longitudinal: t.pad.c_longitudinal,
-            pad_c_vertical: t.pad.c_vertical,
-            pad_c_rotational: t.pad.c_rotational,
-            sleeper_mass: t.sleeper.mass,
-            sleeper_inertia: t.sleeper.inertia,
-            pad_height: t.sleeper.pad_height,
-            ballast_k_longitudinal: t.ballast.k_longitudinal,
-            ballast_k_vertical: t.ballast.k_vertical,
-            ballast_k_rotational: t.ballast.k_rotational,
-            ballast_c_longitudinal: t.ballast.c_longitudinal,
-            ballast_c_vertical: t.ballast.c_vertical,
-            ballast_c_rotational: t.ballast.c_rotational,
-            ballast_mass: t.ballast.mass,
-            subgrade_k_kelvin: t.subgrade.k_kelvin,
-            subgrade_k_maxwell: t.subgrade.k_maxwell,
-            subgrade_c_kelvin: t.subgrade.c_kelvin,
-            subgrade_c_maxwell: t.subgrade.c_maxwell,
-        }
-    }
-}
-
 /// How the support acts on the rail: the full model of eqs 5-7, or (for analytic checks) a
 /// given frequency-independent complex stiffness.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -101,23 +72,6 @@ pub struct Track {
 }
 
 impl Track {
-    pub fn from_config(t: &TrackConfig) -> Self {
-        let r = &t.rail;
-        Self {
-            rail: BeamSection {
-                youngs_modulus: r.youngs_modulus,
-                shear_modulus: r.shear_modulus,
-                shear_coefficient: r.shear_coefficient,
-                area: r.area,
-                second_moment: r.second_moment,
-                mass_per_length: r.mass_per_length,
-                rotary_inertia: r.density * r.second_moment,
-            },
-            spacing: t.sleeper.spacing,
-            support: SupportModel::Ballasted(SupportParameters::from_config(t)),
-        }
-    }
-
     /// Pinned-pinned frequency of one bay of the Timoshenko rail [Hz]: the lower root of the
     /// Timoshenko dispersion relation at the wavenumber pi/d, where a simply supported span has
     /// its first mode (Timoshenko 1921; Mead, J Sound Vib 190 (1996) for its role as the edge of

@@ -15,10 +15,18 @@ pub mod fe;
 pub mod modal;
 pub mod transfer;
 
-use crate::config::{BodyKind, WheelsetConfig};
 use crate::timoshenko::BeamSection;
 
 pub use modal::{ModalWheelset, WheelsetStepper};
+
+/// What a rigid body on the axle is (Fig. 2).
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum BodyKind {
+    AxleBox,
+    Wheel,
+    BrakeDisc,
+}
 
 /// A rigid body attached to the axle (Table 1).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -55,34 +63,6 @@ pub struct SymmetricMode {
 }
 
 impl Wheelset {
-    pub fn from_config(c: &WheelsetConfig) -> Self {
-        let axle = BeamSection {
-            youngs_modulus: c.youngs_modulus,
-            shear_modulus: c.shear_modulus,
-            shear_coefficient: c.shear_coefficient,
-            area: c.area,
-            second_moment: c.second_moment,
-            mass_per_length: c.mass_per_length,
-            rotary_inertia: c.density * c.second_moment,
-        };
-        let mut bodies: Vec<Body> = c
-            .bodies
-            .iter()
-            .map(|b| Body {
-                kind: b.kind,
-                position: b.position,
-                mass: b.mass,
-                inertia: b.inertia,
-            })
-            .collect();
-        bodies.sort_by(|a, b| a.position.total_cmp(&b.position));
-        Self {
-            axle,
-            length: c.length,
-            bodies,
-        }
-    }
-
     /// Half the total mass of the wheelset, M of eq 18 [kg].
     pub fn half_mass(&self) -> f64 {
         0.5 * (self.axle.mass_per_length * self.length

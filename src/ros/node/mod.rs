@@ -54,8 +54,9 @@ use super::msgs::{
     RailIrregularity as RailMsg, SimulationStatus, WheelDefect,
 };
 use super::parameters::NodeParameters;
+use crate::config::excitation_from_config;
 use crate::config::Config;
-use crate::engine::{excitation_from_config, GreensMatrixSolver, Model};
+use crate::engine::{GreensMatrixSolver, Model};
 use crate::record::{BagMetadata, BagOptions, BagWriter, QosProfile, TopicId, TopicInfo};
 use crate::track::RailGreenGrid;
 use control::Control;

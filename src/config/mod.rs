@@ -4,8 +4,11 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+mod build;
+pub use build::{contact_filter, excitation_from_config};
+
 /// The default configuration (the paper's section-4 case), embedded in the binary.
-pub const DEFAULT_TOML: &str = include_str!("../config/default.toml");
+pub const DEFAULT_TOML: &str = include_str!("../../config/default.toml");
 
 /// `[node]` is the ROS 2 layer's schema; re-exported here, where the file is read.
 pub use crate::ros::config::{ImuConfig, NodeConfig, NodeLimits, RecordConfig, SensorConfig};
@@ -25,6 +28,8 @@ pub enum ConfigError {
     },
     #[error("config: {key}: {reason}")]
     Invalid { key: String, reason: String },
+    #[error("config: {0}")]
+    Excitation(#[from] crate::excitation::ExcitationError),
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -227,14 +232,7 @@ pub struct BodyConfig {
     pub inertia: f64,
 }
 
-/// What a rigid body on the axle is (Fig. 2).
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum BodyKind {
-    AxleBox,
-    Wheel,
-    BrakeDisc,
-}
+pub use crate::wheelset::BodyKind;
 
 /// Table 2 of the paper.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -490,25 +488,20 @@ fn default_ramp_speed_step() -> f64 {
     0.25
 }
 
-/// A value as an error message shows it: plain, or in exponent form when very small or large.
-pub fn show(value: f64) -> String {
-    if value != 0.0 && value.is_finite() && !(1e-4..1e15).contains(&value.abs()) {
-        format!("{value:e}")
-    } else {
-        format!("{value}")
-    }
-}
+pub use crate::range::show;
 
 /// Checks `min <= value <= max` (and finiteness), naming the key on failure.
 pub fn check_range(key: &str, value: f64, min: f64, max: f64) -> Result<(), ConfigError> {
-    if value.is_finite() && value >= min && value <= max {
-        Ok(())
-    } else {
-        Err(ConfigError::OutOfRange {
-            key: key.to_string(),
-            value: show(value),
-            range: format!("[{min}, {max}]"),
-        })
+    Ok(crate::range::check_range(key, value, min, max)?)
+}
+
+impl From<crate::range::OutOfRange> for ConfigError {
+    fn from(e: crate::range::OutOfRange) -> Self {
+        ConfigError::OutOfRange {
+            key: e.key,
+            value: e.value,
+            range: e.range,
+        }
     }
 }
 
@@ -829,32 +822,18 @@ fn merge(base: &mut toml::Value, user: toml::Value) {
     }
 }
 
-/// Validates one harmonic of the out-of-roundness (order >= 1, amplitude >= 0, finite phase).
-/// Highest harmonic order and largest harmonic amplitude [m] of the wheel's out-of-roundness
-/// (the config's harmonics and the node's `defect` limits alike).
-pub const MAX_HARMONIC_ORDER: u32 = 100;
-pub const MAX_HARMONIC_AMPLITUDE: f64 = 5e-3;
+pub use crate::excitation::{MAX_HARMONIC_AMPLITUDE, MAX_HARMONIC_ORDER};
 
+/// A harmonic of the config, checked by the excitation's own rule.
 pub fn check_harmonic(
     key: &str,
     order: u32,
     amplitude: f64,
     phase: f64,
 ) -> Result<(), ConfigError> {
-    check_range(
-        &format!("{key}.order"),
-        order as f64,
-        1.0,
-        MAX_HARMONIC_ORDER as f64,
-    )?;
-    check_range(
-        &format!("{key}.amplitude"),
-        amplitude,
-        0.0,
-        MAX_HARMONIC_AMPLITUDE,
-    )?;
-    check_range(&format!("{key}.phase"), phase, -1e3, 1e3)?;
-    Ok(())
+    Ok(crate::excitation::check_harmonic(
+        key, order, amplitude, phase,
+    )?)
 }
 
 #[cfg(test)]
