@@ -25,7 +25,9 @@ fn rows() -> Vec<(String, String)> {
         .map(|l| {
             let cells: Vec<&str> = l.trim().trim_matches('|').split(" | ").collect();
             assert_eq!(cells.len(), 2, "a row has an input and an answer: {l}");
-            (cells[0].trim().to_string(), cells[1].trim().to_string())
+            // `\|` is a literal `|` inside a cell.
+            let cell = |c: &str| c.trim().replace("\\|", "|");
+            (cell(cells[0]), cell(cells[1]))
         })
         .collect()
 }
