@@ -111,7 +111,8 @@ async fn serve(
 }
 
 /// The chunk loop. Chunk k covers simulated time [k T, (k+1) T); it is solved at the start
-/// of its wall-clock slot `start + k T / rate_factor` (an absolute deadline: no drift), and
+/// of its wall-clock slot `start + k T / rate_factor` (an absolute deadline: no drift; a
+/// pause or a new rate factor moves `start`, see [`Pacer`]), and
 /// each message is published when the simulated time it depends on has come (the decimated
 /// outputs in ticks of a few ms, so that a keep-last-10 subscriber loses nothing). With
 /// rate factor 0 everything goes out at once. A chunk solved after the end of its slot is an
