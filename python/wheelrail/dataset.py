@@ -177,7 +177,10 @@ def _part(spec: Mapping, block: int, out: str) -> dict:
     columns = {}
     for k, v in rows.items():
         if isinstance(v[0], np.ndarray):
-            columns[k] = pa.array(v, type=pa.list_(pa.float64()))
+            # One list<float64> column from the concatenated samples and their offsets (a
+            # list of arrays converts element by element: 4 ms a sample).
+            offsets = np.concatenate([[0], np.cumsum([len(x) for x in v])]).astype(np.int64)
+            columns[k] = pa.LargeListArray.from_arrays(pa.array(offsets), pa.array(np.concatenate(v)))
         else:
             columns[k] = pa.array(v)
     path = Path(out) / f"part-{first:06d}.parquet"

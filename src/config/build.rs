@@ -9,6 +9,8 @@ use crate::timoshenko::BeamSection;
 use crate::track::green::GreenSettings;
 use crate::track::{SupportModel, SupportParameters, Track};
 use crate::wheelset::{Body, ModalWheelset, Wheelset};
+use std::collections::HashMap;
+use std::sync::{Mutex, OnceLock};
 
 impl Wheelset {
     pub fn from_config(c: &WheelsetConfig) -> Self {
@@ -102,11 +104,32 @@ impl GreenSettings {
     }
 }
 
+/// The modal wheelset of `ws`, computed once per (wheelset, damping, band) in this process:
+/// the modes are the most expensive part of building a model (~15 ms of the ~20 ms), and
+/// sweeps and datasets build many models of one wheelset. At most 64 are kept.
+fn modal_wheelset(ws: &Wheelset, damping: f64, band_hz: f64) -> ModalWheelset {
+    type Cache = Mutex<HashMap<String, ModalWheelset>>;
+    static CACHE: OnceLock<Cache> = OnceLock::new();
+    // Debug prints floats so that they read back exactly: equal keys, equal inputs.
+    let key = format!("{ws:?}|{damping:?}|{band_hz:?}");
+    let cache = CACHE.get_or_init(Default::default);
+    if let Some(m) = cache.lock().unwrap_or_else(|e| e.into_inner()).get(&key) {
+        return m.clone();
+    }
+    let modal = ws.modal(damping, band_hz);
+    let mut map = cache.lock().unwrap_or_else(|e| e.into_inner());
+    if map.len() >= 64 {
+        map.clear();
+    }
+    map.insert(key, modal.clone());
+    modal
+}
+
 impl Model {
     pub fn from_config(c: &Config) -> Self {
         let ws = Wheelset::from_config(&c.wheelset);
         let axle = Axle {
-            wheelset: ws.modal(c.wheelset.modal_damping, c.wheelset.mode_band),
+            wheelset: modal_wheelset(&ws, c.wheelset.modal_damping, c.wheelset.mode_band),
             structure: Some(ws),
             wheel_radius: c.wheel.radius,
             static_load: c.wheelset.static_load,
