@@ -59,8 +59,18 @@ fn with_value(key: &str, value: toml::Value) -> String {
 }
 
 proptest! {
-    // Each config case builds the wheelset's modes (~0.1 s): 100 cases.
-    #![proptest_config(ProptestConfig { cases: 100, max_shrink_iters: 100, ..ProptestConfig::default() })]
+    // 100 cases (a config case may build the wheelset's modes). A fixed seed keeps CI
+    // repeatable; PROPTEST_RNG_SEED=<n> explores other cases.
+    #![proptest_config(ProptestConfig {
+        cases: 100,
+        max_shrink_iters: 100,
+        rng_seed: if std::env::var_os("PROPTEST_RNG_SEED").is_some() {
+            ProptestConfig::default().rng_seed
+        } else {
+            proptest::test_runner::RngSeed::Fixed(20_261_215)
+        },
+        ..ProptestConfig::default()
+    })]
 
     /// One config value changed: refused naming its key, or accepted and the model builds.
     #[test]

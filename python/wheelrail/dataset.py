@@ -72,7 +72,7 @@ def _draw(rng: np.random.Generator, dist: Any, name: str):
     raise ValueError(f"spec: {name}: unknown distribution {kind!r}; allowed uniform, integers, choice")
 
 
-def _get_config_key(config: dict, dotted: str, value):
+def _set_config_key(config: dict, dotted: str, value):
     table = config
     parts = dotted.split(".")
     for p in parts[:-1]:
@@ -129,7 +129,7 @@ def sample_case(spec: Mapping, i: int) -> tuple[dict, dict, Optional[dict]]:
     track = spec.get("track", {})
     if track:
         overrides = {key: float(_draw(rng, dist, key)) for key, dist in sorted(track.items())}
-        labels.update({key: v for key, v in overrides.items()})
+        labels.update(overrides)
     return kw, labels, overrides
 
 
@@ -138,7 +138,7 @@ def _config_for(overrides: Optional[dict]):
         return None
     config = tomllib.loads(_default_config_text())
     for key, value in overrides.items():
-        _get_config_key(config, key, value)
+        _set_config_key(config, key, value)
     return config
 
 

@@ -171,7 +171,9 @@ fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
     );
     println!("wheelrail bench --node (recording on, DDS on loopback, nobody subscribed)");
     let scratch = std::env::temp_dir().join(format!("wheelrail-bench-{}", std::process::id()));
-    let run = |name: &str, rate_factor: f64, duration: f64| -> Result<_> {
+    // One recorded run; with `read_back`, the bag's `signals` are checked for gaps (messages,
+    // gaps) before it is deleted.
+    let run = |name: &str, rate_factor: f64, duration: f64, read_back: bool| -> Result<_> {
         let mut c = config.clone();
         c.node.rate_factor = rate_factor;
         c.node.duration = duration;
@@ -193,10 +195,13 @@ fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
             .filter_map(|e| e.ok()?.metadata().ok())
             .map(|m| m.len())
             .sum();
+        let gaps = read_back
+            .then(|| signal_gaps(&scratch.join(name)))
+            .transpose()?;
         std::fs::remove_dir_all(scratch.join(name))?;
-        Ok((report, bag_bytes))
+        Ok((report, bag_bytes, gaps))
     };
-    let (r, bytes) = run("realtime", 1.0, 20.0)?;
+    let (r, bytes, _) = run("realtime", 1.0, 20.0, false)?;
     println!(
         "  real time, 20 s at defaults: CPU {:5.2} % of one core (target < 10 %), {} overruns, \
          {:.0} messages/s, bag {:.2} MB/s; wall clock - simulated time at the end {:+.2} ms",
@@ -206,7 +211,7 @@ fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
         bytes as f64 / r.sim_time / 1e6,
         (r.wall_time - r.sim_time) * 1e3
     );
-    let (r, _) = run("fast", 0.0, 120.0)?;
+    let (r, _, _) = run("fast", 0.0, 120.0, false)?;
     println!(
         "  as fast as possible, 120 s simulated: {:6.1} x real time (target >= 50 x); solver {:.0} %, \
          messages + recording {:.0} % of the wall time",
@@ -217,45 +222,18 @@ fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
     let duration = args.memory_hours * 3600.0;
     let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let soak = args.soak.then(|| commander(0, stop.clone())).transpose()?;
-    let soak_bag = scratch.join("soak");
-    let (r, bytes) = if soak.is_some() {
-        // Kept until the gaps are counted.
-        let mut c = config.clone();
-        c.node.rate_factor = 0.0;
-        c.node.duration = duration;
-        c.node.localhost_only = true;
-        c.validate()?;
-        let report = run_node(
-            &c,
-            &RunOptions {
-                domain_id: 0,
-                bag: Some(soak_bag.clone()),
-                status_line: false,
-                profile: None,
-                rail_profile: None,
-                ros_args: Default::default(),
-            },
-        )?;
-        let bytes = std::fs::read_dir(&soak_bag)?
-            .filter_map(|e| e.ok()?.metadata().ok())
-            .map(|m| m.len())
-            .sum();
-        (report, bytes)
-    } else {
-        run("memory", 0.0, duration)?
-    };
+    let (r, bytes, gaps) = run("memory", 0.0, duration, soak.is_some())?;
     if let Some(handle) = soak {
         stop.store(true, std::sync::atomic::Ordering::SeqCst);
         let sent = handle
             .join()
             .map_err(|_| anyhow::anyhow!("the commander panicked"))??;
-        let (messages, gaps) = signal_gaps(&soak_bag)?;
-        std::fs::remove_dir_all(&soak_bag)?;
+        let (messages, gaps) = gaps.expect("read back for the soak");
         let received = r.accepted_inputs + r.refused_inputs;
         // The commander stops when the node has: its last few are in flight, not lost.
         let ok = r.accepted_inputs <= sent.good
             && r.refused_inputs <= sent.bad
-            && sent.good + sent.bad - received <= 3;
+            && (sent.good + sent.bad).saturating_sub(received) <= 3;
         println!(
             "  soak: sent {} valid and {} invalid commands, the node received {} (the rest in flight \
              at the stop): accepted {} <= valid sent, refused {} <= invalid sent: {}; signals {} \

@@ -517,6 +517,31 @@ pub(crate) fn whole_multiple(key: &str, value: f64, what: &str) -> Result<(), Co
     }
 }
 
+/// What a steel-like beam section (axle or rail) may be: wide enough for any real one, narrow
+/// enough that the transfer matrices and dispersion relations stay computable (measured: a
+/// second moment of 1e-300 m^4, merely positive, made the wheelset's mode search run for
+/// minutes).
+struct SectionRanges {
+    /// kg/m^3
+    density: (f64, f64),
+    /// Pa (Young's and shear moduli)
+    modulus: (f64, f64),
+    /// kg/m, the lower bound (the upper one is the section's own)
+    min_mass_per_length: f64,
+    /// m^2
+    area: (f64, f64),
+    /// m^4
+    second_moment: (f64, f64),
+}
+
+const SECTION: SectionRanges = SectionRanges {
+    density: (500.0, 5e4),
+    modulus: (1e9, 1e13),
+    min_mass_per_length: 1.0,
+    area: (1e-5, 1.0),
+    second_moment: (1e-9, 1.0),
+};
+
 fn positive(key: &str, value: f64, max: f64) -> Result<(), ConfigError> {
     if value.is_finite() && value > 0.0 && value <= max {
         Ok(())
@@ -569,13 +594,38 @@ impl Config {
     /// Physical and numerical plausibility of every value.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let w = &self.wheelset;
-        positive("wheelset.density", w.density, 1e5)?;
-        positive("wheelset.youngs_modulus", w.youngs_modulus, 1e13)?;
-        positive("wheelset.shear_modulus", w.shear_modulus, 1e13)?;
-        positive("wheelset.length", w.length, 10.0)?;
-        positive("wheelset.mass_per_length", w.mass_per_length, 1e5)?;
-        positive("wheelset.area", w.area, 1.0)?;
-        positive("wheelset.second_moment", w.second_moment, 1.0)?;
+        check_range(
+            "wheelset.density",
+            w.density,
+            SECTION.density.0,
+            SECTION.density.1,
+        )?;
+        check_range(
+            "wheelset.youngs_modulus",
+            w.youngs_modulus,
+            SECTION.modulus.0,
+            SECTION.modulus.1,
+        )?;
+        check_range(
+            "wheelset.shear_modulus",
+            w.shear_modulus,
+            SECTION.modulus.0,
+            SECTION.modulus.1,
+        )?;
+        check_range("wheelset.length", w.length, 0.5, 10.0)?;
+        check_range(
+            "wheelset.mass_per_length",
+            w.mass_per_length,
+            SECTION.min_mass_per_length,
+            1e5,
+        )?;
+        check_range("wheelset.area", w.area, SECTION.area.0, SECTION.area.1)?;
+        check_range(
+            "wheelset.second_moment",
+            w.second_moment,
+            SECTION.second_moment.0,
+            SECTION.second_moment.1,
+        )?;
         check_range("wheelset.shear_coefficient", w.shear_coefficient, 0.01, 1.0)?;
         positive("wheelset.static_load", w.static_load, 1e7)?;
         check_range("wheelset.modal_damping", w.modal_damping, 0.0, 0.99)?;
@@ -613,9 +663,19 @@ impl Config {
         }
 
         let r = &self.track.rail;
-        positive("track.rail.mass_per_length", r.mass_per_length, 1e4)?;
-        positive("track.rail.area", r.area, 1.0)?;
-        positive("track.rail.second_moment", r.second_moment, 1.0)?;
+        check_range(
+            "track.rail.mass_per_length",
+            r.mass_per_length,
+            SECTION.min_mass_per_length,
+            1e4,
+        )?;
+        check_range("track.rail.area", r.area, SECTION.area.0, SECTION.area.1)?;
+        check_range(
+            "track.rail.second_moment",
+            r.second_moment,
+            SECTION.second_moment.0,
+            SECTION.second_moment.1,
+        )?;
         check_range(
             "track.rail.shear_coefficient",
             r.shear_coefficient,
@@ -623,9 +683,24 @@ impl Config {
             1.0,
         )?;
         check_range("track.rail.foot_distance", r.foot_distance, 0.0, 1.0)?;
-        positive("track.rail.youngs_modulus", r.youngs_modulus, 1e13)?;
-        positive("track.rail.shear_modulus", r.shear_modulus, 1e13)?;
-        positive("track.rail.density", r.density, 1e5)?;
+        check_range(
+            "track.rail.youngs_modulus",
+            r.youngs_modulus,
+            SECTION.modulus.0,
+            SECTION.modulus.1,
+        )?;
+        check_range(
+            "track.rail.shear_modulus",
+            r.shear_modulus,
+            SECTION.modulus.0,
+            SECTION.modulus.1,
+        )?;
+        check_range(
+            "track.rail.density",
+            r.density,
+            SECTION.density.0,
+            SECTION.density.1,
+        )?;
         let p = &self.track.pad;
         positive("track.pad.k_longitudinal", p.k_longitudinal, 1e12)?;
         positive("track.pad.k_vertical", p.k_vertical, 1e12)?;

@@ -325,53 +325,37 @@ fn yaml_value(v: &serde_yaml_ng::Value) -> Result<ParameterValue, String> {
         Y::Number(n) => ParameterValue::Double(n.as_f64().ok_or("number out of range")?),
         Y::String(s) => ParameterValue::String(s.clone()),
         Y::Sequence(items) => {
-            let values: Vec<ParameterValue> =
-                items.iter().map(yaml_value).collect::<Result<_, _>>()?;
-            let all = |f: fn(&ParameterValue) -> bool| values.iter().all(f);
-            if all(|v| matches!(v, ParameterValue::Boolean(_))) && !values.is_empty() {
-                ParameterValue::BooleanArray(
-                    values
-                        .iter()
-                        .map(|v| matches!(v, ParameterValue::Boolean(true)))
-                        .collect(),
-                )
-            } else if all(|v| matches!(v, ParameterValue::Integer(_))) && !values.is_empty() {
-                ParameterValue::IntegerArray(
-                    values
-                        .iter()
-                        .map(|v| {
-                            if let ParameterValue::Integer(i) = v {
-                                *i
-                            } else {
-                                0
-                            }
-                        })
-                        .collect(),
-                )
-            } else if all(|v| matches!(v, ParameterValue::Integer(_) | ParameterValue::Double(_))) {
-                ParameterValue::DoubleArray(
-                    values
-                        .iter()
-                        .map(|v| match v {
-                            ParameterValue::Integer(i) => *i as f64,
-                            ParameterValue::Double(d) => *d,
-                            _ => 0.0,
-                        })
-                        .collect(),
-                )
-            } else if all(|v| matches!(v, ParameterValue::String(_))) {
-                ParameterValue::StringArray(
-                    values
-                        .iter()
-                        .map(|v| {
-                            if let ParameterValue::String(s) = v {
-                                s.clone()
-                            } else {
-                                String::new()
-                            }
-                        })
-                        .collect(),
-                )
+            use ParameterValue as P;
+            let values: Vec<P> = items.iter().map(yaml_value).collect::<Result<_, _>>()?;
+            // Some(list) when every element converts; an empty list is one of doubles.
+            fn every<T>(values: &[P], f: impl Fn(&P) -> Option<T>) -> Option<Vec<T>> {
+                values.iter().map(f).collect()
+            }
+            if let Some(b) = every(&values, |v| match v {
+                P::Boolean(b) => Some(*b),
+                _ => None,
+            })
+            .filter(|v| !v.is_empty())
+            {
+                P::BooleanArray(b)
+            } else if let Some(i) = every(&values, |v| match v {
+                P::Integer(i) => Some(*i),
+                _ => None,
+            })
+            .filter(|v| !v.is_empty())
+            {
+                P::IntegerArray(i)
+            } else if let Some(d) = every(&values, |v| match v {
+                P::Integer(i) => Some(*i as f64),
+                P::Double(d) => Some(*d),
+                _ => None,
+            }) {
+                P::DoubleArray(d)
+            } else if let Some(s) = every(&values, |v| match v {
+                P::String(s) => Some(s.clone()),
+                _ => None,
+            }) {
+                P::StringArray(s)
             } else {
                 return Err("a list must hold values of one type".into());
             }

@@ -31,6 +31,7 @@ enum Range {
 }
 
 /// One declared parameter.
+#[derive(Clone)]
 struct Spec {
     name: &'static str,
     description: &'static str,
@@ -295,6 +296,7 @@ fn show(v: &ParameterValue) -> String {
 }
 
 /// The node's parameters and their current values.
+#[derive(Clone)]
 pub struct NodeParameters {
     specs: Vec<Spec>,
     state: State,

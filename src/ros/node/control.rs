@@ -99,7 +99,6 @@ pub struct Control {
     /// Counters at the last report: a WARN says what happened since.
     reported_overruns: u64,
     reported_refused: u64,
-    pub published: u64,
 }
 
 fn server<Req: Message + Clone + 'static, Resp: Message + 'static>(
@@ -162,7 +161,6 @@ impl Control {
             last_report: None,
             reported_overruns: 0,
             reported_refused: 0,
-            published: 0,
         })
     }
 
@@ -220,8 +218,7 @@ impl Control {
         }
         while let Ok(Some((id, req))) = self.servers.set_atomically.receive_request() {
             // All or nothing: every value is tried on a copy first.
-            let before = self.parameters.config().clone();
-            let mut trial = NodeParameters::new(&before);
+            let mut trial = self.parameters.clone();
             let refused = req
                 .parameter
                 .iter()
@@ -324,9 +321,8 @@ impl Control {
             changed_parameters: changed,
             deleted_parameters: vec![],
         };
-        if self.parameter_events.publish(event).is_ok() {
-            self.published += 1;
-        }
+        // A lost event is not worth more than the change itself, which is made.
+        let _ = self.parameter_events.publish(event);
     }
 
     /// A speed accepted on `speed_cmd`: the `speed` parameter follows.
@@ -387,9 +383,7 @@ impl Control {
                 values,
             }],
         };
-        if self.diagnostics.publish(array.clone()).is_ok() {
-            self.published += 1;
-        }
+        let _ = self.diagnostics.publish(array.clone());
         Some(array)
     }
 }

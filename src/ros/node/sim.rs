@@ -97,7 +97,7 @@ impl Sim<'_> {
         let radius = self.config.wheel.radius;
         // The last valid command of each kind (and target wheelset) wins.
         let mut last: Vec<Option<Command>> = Vec::new();
-        let mut speeds = Vec::new();
+        let mut last_speed = None;
         let mut keep = |slot: usize, c: Command| {
             if last.len() <= slot {
                 last.resize_with(slot + 1, || None);
@@ -111,7 +111,7 @@ impl Sim<'_> {
                     check_speed(msg.data, &limits)
                         .map_err(|e| e.to_string())
                         .map(|v| {
-                            speeds.push(v);
+                            last_speed = Some(v);
                             keep(0, Command::Speed(v))
                         })
                 }
@@ -173,7 +173,7 @@ impl Sim<'_> {
             let _ = solver.send(command);
         }
         // The `speed` parameter follows the last accepted speed_cmd.
-        if let Some(&v) = speeds.last() {
+        if let Some(v) = last_speed {
             self.control.follow_speed(v);
         }
     }
