@@ -50,25 +50,28 @@ impl HertzContact {
         if free <= 0.0 {
             return (0.0, free);
         }
-        // g(d) = d + compliance C_H d^1.5 - free: increasing and convex on [0, free], with
-        // its root in (0, free]. Newton from the right of the root converges monotonically.
+        // In s = sqrt(z_delta): h(s) = s^2 (1 + compliance C_H s) - free, increasing and
+        // convex for s > 0, with its root in (0, sqrt(free)]; Newton needs no square root per
+        // iteration. From the right of the root it converges monotonically (from the left,
+        // the first step lands on the right), and quadratically: the error after a step of
+        // relative size e is at most (s h'' / 2 h') e^2 <= e^2, so once a step is below
+        // 1e-8 s the root is reached to 1e-16 and no further step is taken.
         let c = compliance * self.constant;
-        let g = |d: f64| d + c * d * d.sqrt() - free;
-        let mut d = if guess > 0.0 && guess <= free && g(guess) >= 0.0 {
-            guess
+        let h = |s: f64| s * s * (1.0 + c * s) - free;
+        let mut s = if guess > 0.0 && guess <= free {
+            guess.sqrt()
         } else {
-            free
+            free.sqrt()
         };
         for _ in 0..60 {
-            let gd = g(d);
-            let step = gd / (1.0 + 1.5 * c * d.sqrt());
-            d -= step;
-            if step.abs() <= 1e-15 * free {
+            let step = h(s) / (s * (2.0 + 3.0 * c * s));
+            s -= step;
+            if step.abs() <= 1e-8 * s {
                 break;
             }
         }
-        let d = d.max(0.0);
-        (self.force(d), d)
+        let d = s * s;
+        (self.constant * d * s, d)
     }
 }
 
@@ -190,6 +193,22 @@ mod tests {
             let (q, d) = h.solve_step(free, compliance, 0.0);
             assert!((d - (free - compliance * q)).abs() < 1e-14);
             assert!((q - h.force(d)).abs() < 1e-9 * q.max(1.0));
+            // From a guess left or right of the root, near or far: the same root to 1e-15.
+            for guess in [
+                0.01 * d,
+                0.9 * d,
+                0.999_999 * d,
+                1.000_001 * d,
+                1.1 * d,
+                free,
+            ] {
+                let (qg, dg) = h.solve_step(free, compliance, guess);
+                assert!(
+                    (dg - d).abs() <= 1e-15 * d,
+                    "guess {guess:e}: {dg:e} vs {d:e}"
+                );
+                assert!((qg - q).abs() <= 1e-14 * q.max(1.0), "guess {guess:e}");
+            }
         }
         assert_eq!(h.solve_step(-1e-6, 1e-9, 0.0).0, 0.0);
         // The linearised stiffness at 70 kN: 1.5 C_H^(2/3) Q^(1/3) = 1.28 GN/m.

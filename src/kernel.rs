@@ -6,7 +6,8 @@
 //!
 //! Kernels and history are f32 (the history holds deviations from the static load, so its
 //! values are small and f32 keeps them to 2 mN); each SIMD lane accumulates in f32 and the
-//! lanes are summed in f64. The error against the plain reference (every product summed in
+//! lanes are summed in f64 (the rows are short since the history went multi-rate, a few
+//! hundred taps, so the merge of the lanes is kept to a few vector instructions). The error against the plain reference (every product summed in
 //! f64, exact for f32 inputs) is bounded by `(n / lanes + lanes) * 2^-24 * sum |a_i h_i|`
 //! ([`error_bound`]); `tests/kernel.rs` pins every path the machine has to it on random
 //! inputs. `WHEELRAIL_SIMD=scalar|avx2|avx512` forces a path (for tests and comparisons).
@@ -36,9 +37,8 @@ impl SimdPath {
     /// f32 lanes summed independently (for the error bound).
     fn lanes(self) -> usize {
         match self {
-            SimdPath::Scalar => 8,
-            SimdPath::Avx2 => 16,
-            SimdPath::Avx512 => 32,
+            SimdPath::Scalar | SimdPath::Avx2 => 8,
+            SimdPath::Avx512 => 16,
         }
     }
 }
@@ -164,10 +164,12 @@ fn finish(acc_a: &[f32], acc_b: &[f32], a: &[f32], b: &[f32], h: &[f32], n: usiz
 mod x86 {
     use std::arch::x86_64::*;
 
-    /// Two rows, two 8-lane accumulators each (16 taps per iteration).
+    /// Two rows, two 8-lane accumulators each (16 taps per iteration), then one 8-tap step;
+    /// the accumulators are merged in f32 and the 8 lanes summed in f64, the last < 8 taps
+    /// added in f64.
     #[target_feature(enable = "avx2,fma")]
     pub unsafe fn dot2_avx2(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
-        let n = h.len() / 16 * 16;
+        let len = h.len();
         let (pa, pb, ph) = (a.as_ptr(), b.as_ptr(), h.as_ptr());
         let (mut a0, mut a1, mut b0, mut b1) = (
             _mm256_setzero_ps(),
@@ -176,8 +178,8 @@ mod x86 {
             _mm256_setzero_ps(),
         );
         let mut i = 0;
-        while i < n {
-            // SAFETY: i + 16 <= n <= len of all three slices.
+        // SAFETY (every load below): i + width <= len, the length of all three slices.
+        while i + 16 <= len {
             unsafe {
                 let h0 = _mm256_loadu_ps(ph.add(i));
                 let h1 = _mm256_loadu_ps(ph.add(i + 8));
@@ -188,22 +190,39 @@ mod x86 {
             }
             i += 16;
         }
-        let mut la = [0.0f32; 16];
-        let mut lb = [0.0f32; 16];
-        // SAFETY: the arrays hold 16 floats each.
-        unsafe {
-            _mm256_storeu_ps(la.as_mut_ptr(), a0);
-            _mm256_storeu_ps(la.as_mut_ptr().add(8), a1);
-            _mm256_storeu_ps(lb.as_mut_ptr(), b0);
-            _mm256_storeu_ps(lb.as_mut_ptr().add(8), b1);
+        if i + 8 <= len {
+            unsafe {
+                let h0 = _mm256_loadu_ps(ph.add(i));
+                a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), h0, a0);
+                b0 = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(i)), h0, b0);
+            }
+            i += 8;
         }
-        super::finish(&la, &lb, a, b, h, n)
+        let lanes_sum = |v: __m256| -> f64 {
+            let wide = _mm256_add_pd(
+                _mm256_cvtps_pd(_mm256_castps256_ps128(v)),
+                _mm256_cvtps_pd(_mm256_extractf128_ps(v, 1)),
+            );
+            let pair = _mm_add_pd(_mm256_castpd256_pd128(wide), _mm256_extractf128_pd(wide, 1));
+            _mm_cvtsd_f64(_mm_add_sd(pair, _mm_unpackhi_pd(pair, pair)))
+        };
+        let (mut sa, mut sb) = (
+            lanes_sum(_mm256_add_ps(a0, a1)),
+            lanes_sum(_mm256_add_ps(b0, b1)),
+        );
+        for k in i..len {
+            sa += a[k] as f64 * h[k] as f64;
+            sb += b[k] as f64 * h[k] as f64;
+        }
+        (sa, sb)
     }
 
-    /// Two rows, two 16-lane accumulators each (32 taps per iteration).
+    /// Two rows, two 16-lane accumulators each (32 taps per iteration), then one 16-tap step
+    /// and the last < 16 taps by masked loads; the accumulators are merged in f32 and the 16
+    /// lanes summed in f64.
     #[target_feature(enable = "avx512f")]
     pub unsafe fn dot2_avx512(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
-        let n = h.len() / 32 * 32;
+        let len = h.len();
         let (pa, pb, ph) = (a.as_ptr(), b.as_ptr(), h.as_ptr());
         let (mut a0, mut a1, mut b0, mut b1) = (
             _mm512_setzero_ps(),
@@ -212,8 +231,9 @@ mod x86 {
             _mm512_setzero_ps(),
         );
         let mut i = 0;
-        while i < n {
-            // SAFETY: i + 32 <= n <= len of all three slices.
+        // SAFETY (every load below): i + width <= len, the length of all three slices; the
+        // masked loads touch only the lanes below len.
+        while i + 32 <= len {
             unsafe {
                 let h0 = _mm512_loadu_ps(ph.add(i));
                 let h1 = _mm512_loadu_ps(ph.add(i + 16));
@@ -224,15 +244,33 @@ mod x86 {
             }
             i += 32;
         }
-        let mut la = [0.0f32; 32];
-        let mut lb = [0.0f32; 32];
-        // SAFETY: the arrays hold 32 floats each.
-        unsafe {
-            _mm512_storeu_ps(la.as_mut_ptr(), a0);
-            _mm512_storeu_ps(la.as_mut_ptr().add(16), a1);
-            _mm512_storeu_ps(lb.as_mut_ptr(), b0);
-            _mm512_storeu_ps(lb.as_mut_ptr().add(16), b1);
+        if i + 16 <= len {
+            unsafe {
+                let h0 = _mm512_loadu_ps(ph.add(i));
+                a0 = _mm512_fmadd_ps(_mm512_loadu_ps(pa.add(i)), h0, a0);
+                b0 = _mm512_fmadd_ps(_mm512_loadu_ps(pb.add(i)), h0, b0);
+            }
+            i += 16;
         }
-        super::finish(&la, &lb, a, b, h, n)
+        if i < len {
+            let mask: __mmask16 = (1u16 << (len - i)) - 1;
+            unsafe {
+                let h1 = _mm512_maskz_loadu_ps(mask, ph.add(i));
+                a1 = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(mask, pa.add(i)), h1, a1);
+                b1 = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(mask, pb.add(i)), h1, b1);
+            }
+        }
+        let lanes_sum = |v: __m512| -> f64 {
+            let low = _mm512_cvtps_pd(_mm512_castps512_ps256(v));
+            let high = _mm512_cvtps_pd(_mm256_castpd_ps(_mm512_extractf64x4_pd(
+                _mm512_castps_pd(v),
+                1,
+            )));
+            _mm512_reduce_add_pd(_mm512_add_pd(low, high))
+        };
+        (
+            lanes_sum(_mm512_add_ps(a0, a1)),
+            lanes_sum(_mm512_add_ps(b0, b1)),
+        )
     }
 }

@@ -33,3 +33,4 @@ pub mod sensor;
 pub mod timoshenko;
 pub mod track;
 pub mod wheelset;
+mod wrap;

@@ -9,7 +9,7 @@ use wheelrail::config::Config;
 use wheelrail::engine::finite_element::FiniteElementSettings;
 use wheelrail::engine::{run_constant_speed, BogieFrame, Chunk, Model, SolverKind};
 use wheelrail::excitation::{Excitation, Flat, FlatShape, Harmonic, WheelDefects};
-use wheelrail::track::RailGreenGrid;
+use wheelrail::track::{ForceHistory, RailGreenGrid};
 
 fn polygon() -> Excitation {
     Excitation::new(vec![Harmonic {
@@ -249,14 +249,14 @@ fn cross_green_functions_are_reciprocal() {
     let d = m.track.spacing;
     let p = grid.points_per_bay();
     let h = d / p as f64;
-    let taps = grid.taps();
-    // A unit force history at one tap j: response(x, history) picks kernel tap j.
+    // A unit force j steps back: response(x, history) picks kernel tap j.
     for a in [0, 5, 17, 31] {
         let x = a as f64 * h;
         let x_other = (x + 2.5).rem_euclid(d);
         for j in [1usize, 30, 200, 900] {
-            let mut history = vec![0.0f32; taps - 1];
-            history[taps - 1 - j] = 1.0;
+            let mut history = ForceHistory::new(ahead.layout());
+            history.push(1.0);
+            (1..j).for_each(|_| history.push(0.0));
             let (g1, _) = ahead.response(x, &history, 0.0);
             let (g2, _) = behind.response(x_other, &history, 0.0);
             assert!(

@@ -7,7 +7,7 @@ use wheelrail::banded::SymmetricBand;
 use wheelrail::config::Config;
 use wheelrail::track::fe::FiniteTrack;
 use wheelrail::track::green::{GreenSettings, RailGreenGrid};
-use wheelrail::track::Track;
+use wheelrail::track::{ForceHistory, Track};
 
 /// Deflection under a unit force moving at `speed` [m/s], sampled along one bay after 40 m of
 /// travel: (distance travelled from a support [m], FE deflection [m/N]).
@@ -82,7 +82,7 @@ fn moving_load_deflection_matches_direct_integration() {
     for (speed, tol) in [(62.0, 3e-3), (20.0, 6e-3)] {
         let gm = grid.greens_matrix(speed, 0.0).unwrap();
         // A constant unit force: the static load 1 N, no deviations.
-        let history = vec![0.0f32; gm.taps() - 1];
+        let history = ForceHistory::new(gm.layout());
         let fe = fe_moving_load(&track, speed, settings.time_step());
         let mut spread = (
             f64::INFINITY,

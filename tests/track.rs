@@ -6,7 +6,7 @@ use wheelrail::config::Config;
 use wheelrail::track::fe::FiniteTrack;
 use wheelrail::track::green::{GreenSettings, RailGreenGrid};
 use wheelrail::track::periodic::FloquetWaves;
-use wheelrail::track::{PeriodicTrack, SupportModel, SupportStiffness, Track};
+use wheelrail::track::{ForceHistory, PeriodicTrack, SupportModel, SupportStiffness, Track};
 
 fn track() -> Track {
     Track::from_config(&Config::paper_default().track)
@@ -216,9 +216,10 @@ fn greens_matrix_is_periodic_in_the_bay() {
     let g = RailGreenGrid::build(&track(), settings).unwrap();
     let gm = g.greens_matrix(62.0, 0.0).unwrap();
     // A force of 70 kN +- 10 kN: the deviations from the static load go in separately.
-    let history: Vec<f32> = (0..gm.taps() - 1)
-        .map(|k| (1e4 * (k as f64 * 0.02).sin()) as f32)
-        .collect();
+    let mut history = ForceHistory::new(gm.layout());
+    for k in 0..gm.taps() - 1 {
+        history.push(1e4 * (k as f64 * 0.02).sin());
+    }
     for x in [0.0, 0.13, 0.31, 0.597] {
         let a = gm.response(x, &history, 7e4);
         let b = gm.response(x + 0.6, &history, 7e4);

@@ -100,6 +100,8 @@ impl GreenSettings {
             max_speed: n.max_speed,
             ramp_speed_step: n.ramp_speed_step,
             reach: 0.0,
+            full_rate_memory: n.full_rate_memory,
+            tail_block: n.tail_block,
         }
     }
 }

@@ -478,6 +478,20 @@ pub struct NumericsConfig {
     /// Largest Green's function grid accepted [bytes] (checked before anything is built).
     #[serde(default = "default_grid_memory")]
     pub max_grid_memory: f64,
+    /// The most recent part of `memory` applied tap by tap [s]; older taps act in blocks.
+    #[serde(default = "default_full_rate_memory")]
+    pub full_rate_memory: f64,
+    /// Samples per block of the older part of the memory (1 = every tap at full rate).
+    #[serde(default = "default_tail_block")]
+    pub tail_block: usize,
+}
+
+fn default_full_rate_memory() -> f64 {
+    0.01
+}
+
+fn default_tail_block() -> usize {
+    4
 }
 
 fn default_grid_memory() -> f64 {
@@ -836,6 +850,13 @@ impl Config {
             });
         }
         check_range("numerics.ramp_speed_step", n.ramp_speed_step, 0.0, 5.0)?;
+        check_range(
+            "numerics.full_rate_memory",
+            n.full_rate_memory,
+            0.0,
+            n.memory,
+        )?;
+        check_range("numerics.tail_block", n.tail_block as f64, 1.0, 64.0)?;
 
         self.vehicle.validate(self.wheel.radius)?;
         let run = &self.run;

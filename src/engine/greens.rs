@@ -22,6 +22,7 @@ use super::vehicle::Vehicle;
 use super::{check_speed, Chunk, EngineError, Kinematics, Model, Sample};
 use crate::excitation::{ContactInput, Excitation, RailIrregularity, WheelDefects};
 use crate::track::green::{GreensMatrix, RailGreenGrid};
+use crate::track::ForceHistory;
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -54,10 +55,8 @@ pub struct GreensMatrixSolver {
     vehicle: Vehicle,
     /// Static offset of each wheel centre [m]: z = offset + wheelset motion.
     wheel_offsets: Vec<f64>,
-    /// Each wheel's last taps-1 forces as deviations from its static load (f32 for the SIMD
-    /// kernel), twice, so that a contiguous window is always there.
-    histories: Vec<Vec<f32>>,
-    head: usize,
+    /// Each wheel's past forces as deviations from its static load.
+    histories: Vec<ForceHistory>,
     deflections: Vec<f64>,
     /// What each wheel's contact solve last saw within a step (see `solve_contacts`).
     seen: Vec<f64>,
@@ -88,8 +87,7 @@ impl GreensMatrixSolver {
         let matrices = Arc::new(build_set(&grid, &model, speed)?);
         let build_seconds = started.elapsed().as_secs_f64();
         let n = model.axles.len();
-        let taps = matrices[0].taps();
-        let histories: Vec<Vec<f32>> = vec![vec![0.0; 2 * (taps - 1)]; n];
+        let histories = vec![ForceHistory::new(matrices[0].layout()); n];
         let mut cache = HashMap::new();
         cache.insert(speed_key(speed), matrices.clone());
         let preroll = model.preroll_samples(speed);
@@ -106,7 +104,6 @@ impl GreensMatrixSolver {
             blend: None,
             wheel_offsets: vec![0.0; n],
             histories,
-            head: 0,
             seen: vec![f64::NAN; n],
             deflections: vec![0.0; n],
             index: 0,
@@ -130,9 +127,7 @@ impl GreensMatrixSolver {
         let model = &self.model;
         let n = model.axles.len();
         let matrices = &self.matrices;
-        let taps = matrices[0].taps();
-        self.histories.iter_mut().for_each(|h| h.fill(0.0));
-        self.head = 0;
+        self.histories.iter_mut().for_each(ForceHistory::clear);
         self.vehicle = Vehicle::new(model);
         self.seen.fill(f64::NAN);
         self.blend = None;
@@ -140,8 +135,7 @@ impl GreensMatrixSolver {
             let x = self.kinematics.position - model.lag(i);
             let rail = |j: usize| {
                 let q0 = model.axles[j].static_load;
-                let (past, now) =
-                    matrices[j + n - 1 - i].response(x, &self.histories[j][..taps - 1], q0);
+                let (past, now) = matrices[j + n - 1 - i].response(x, &self.histories[j], q0);
                 (past, now * q0)
             };
             let cross: f64 = (0..n)
@@ -290,14 +284,15 @@ impl GreensMatrixSolver {
     }
 
     /// The rail under wheel i from the history of wheel j: (past forces, current weight).
-    fn response(&self, i: usize, j: usize, x: f64, window: &[f32]) -> (f64, f64) {
+    fn response(&self, i: usize, j: usize, x: f64) -> (f64, f64) {
         let m = j + self.model.axles.len() - 1 - i;
         let q0 = self.model.axles[j].static_load;
+        let history = &self.histories[j];
         match &self.blend {
-            None => self.matrices[m].response(x, window, q0),
+            None => self.matrices[m].response(x, history, q0),
             Some((low, high, weight)) => {
-                let (pl, cl) = low[m].response(x, window, q0);
-                let (ph, ch) = high[m].response(x, window, q0);
+                let (pl, cl) = low[m].response(x, history, q0);
+                let (ph, ch) = high[m].response(x, history, q0);
                 (pl + weight * (ph - pl), cl + weight * (ch - cl))
             }
         }
@@ -310,7 +305,6 @@ impl GreensMatrixSolver {
         let mut chunks: Vec<Chunk> = (0..axles)
             .map(|_| Chunk::with_capacity(self.index + 1, 1.0 / dt, n))
             .collect();
-        let taps1 = self.matrices[0].taps() - 1;
         let mut free = vec![0.0; axles];
         let mut rail_past = vec![0.0; axles];
         let mut current = vec![0.0; axles * axles];
@@ -329,8 +323,7 @@ impl GreensMatrixSolver {
                 let x = x0 - self.model.lag(i);
                 let mut past = 0.0;
                 for j in 0..axles {
-                    let window = &self.histories[j][self.head..self.head + taps1];
-                    let (p, c) = self.response(i, j, x, window);
+                    let (p, c) = self.response(i, j, x);
                     past += p;
                     current[i * axles + j] = c;
                 }
@@ -351,10 +344,7 @@ impl GreensMatrixSolver {
             self.vehicle.advance(&wheel_forces);
             for (i, chunk) in chunks.iter_mut().enumerate() {
                 let q = forces[i];
-                let h = &mut self.histories[i];
-                let deviation = (q - self.model.axles[i].static_load) as f32;
-                h[self.head] = deviation;
-                h[self.head + taps1] = deviation;
+                self.histories[i].push(q - self.model.axles[i].static_load);
                 let rail = rail_past[i]
                     + (0..axles)
                         .map(|j| current[i * axles + j] * forces[j])
@@ -391,7 +381,6 @@ impl GreensMatrixSolver {
                     input: inputs[i],
                 });
             }
-            self.head = (self.head + 1) % taps1;
             self.index += 1;
         }
         Ok(chunks)

@@ -270,8 +270,10 @@ impl Chunk {
         self.axle_box_displacement.push(s.axle_box[0]);
         self.axle_box_velocity.push(s.axle_box[1]);
         self.axle_box_acceleration.push(s.axle_box[2]);
-        self.wheel_angle.push(s.rolled_angle.rem_euclid(TAU));
-        self.revolution.push((s.rolled_angle / TAU).floor() as i64);
+        self.wheel_angle
+            .push(crate::wrap::wrap(s.rolled_angle, TAU));
+        self.revolution
+            .push(crate::wrap::floor(s.rolled_angle / TAU) as i64);
         self.wheel_irregularity.push(s.input.wheel);
         self.rail_irregularity.push(s.input.rail);
         self.wheel_defect.push(s.input.wheel_defect);

@@ -190,7 +190,9 @@ impl WheelTable {
         let label = self
             .flats
             .iter()
-            .position(|&(start, length)| (arc - start).rem_euclid(self.circumference) < length)
+            .position(|&(start, length)| {
+                crate::wrap::wrap(arc - start, self.circumference) < length
+            })
             .map_or(0, |i| i as u16 + 1);
         (self.table.value_at(arc), label)
     }
@@ -368,7 +370,7 @@ impl ContactInput {
     /// Rolls `ds` metres further and reads the inputs at track position `x`.
     pub fn advance(&mut self, ds: f64, x: f64) -> ContactSample {
         self.theta += ds / self.radius;
-        let arc = self.theta.rem_euclid(TAU) * self.radius;
+        let arc = crate::wrap::wrap(self.theta, TAU) * self.radius;
         let step = self.fade_step;
         let (wheel, wheel_defect) = self.wheel.eval(step, |t| t.eval(arc));
         let (rail, rail_defect) = self.rail.eval(step, |t| t.eval(x));

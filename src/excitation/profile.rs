@@ -52,7 +52,10 @@ impl SampledProfile {
         }
         let mut u = (x - self.origin) / self.spacing;
         if self.periodic {
-            u = u.rem_euclid(n as f64);
+            // The wheel's arc comes in already within one revolution: no division then.
+            if !(0.0..n as f64).contains(&u) {
+                u = crate::wrap::wrap(u, n as f64);
+            }
         } else if !(0.0..=(n - 1) as f64).contains(&u) {
             return 0.0;
         }

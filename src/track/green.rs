@@ -23,6 +23,7 @@
 //! where g is kinked in the source position), so every tap is exact in time. Between two
 //! receiver phases the solver interpolates the two kernels linearly.
 
+use super::history::{ForceHistory, HistoryLayout};
 use super::periodic::{FloquetWaves, PeriodicError};
 use super::Track;
 use nalgebra::Matrix4;
@@ -51,6 +52,11 @@ pub struct GreenSettings {
     /// Largest distance between two wheels the grid must serve [m] (0 for one wheelset):
     /// the cross Green's functions reach this far plus the travel within the memory.
     pub reach: f64,
+    /// The most recent part of the memory whose taps are applied one by one [s]; beyond it
+    /// the taps are summed in blocks of `tail_block` samples ([`super::history`]).
+    pub full_rate_memory: f64,
+    /// Samples per block of the history beyond `full_rate_memory` (1: every tap at full rate).
+    pub tail_block: usize,
 }
 
 impl GreenSettings {
@@ -61,6 +67,15 @@ impl GreenSettings {
     /// Number of kept taps (the current step included).
     pub fn taps(&self) -> usize {
         (self.memory * self.sample_rate).round() as usize
+    }
+
+    /// How the past forces are kept (full rate, then block sums).
+    pub fn history_layout(&self) -> HistoryLayout {
+        HistoryLayout::new(
+            self.taps() - 1,
+            (self.full_rate_memory * self.sample_rate).round() as usize,
+            self.tail_block,
+        )
     }
 }
 
@@ -488,8 +503,9 @@ impl RailGreenGrid {
                 kernels[a * taps + taps - 1 - j] = self.weight_at(a, xi, j);
             }
         }
+        let layout = self.settings.history_layout();
         Ok(GreensMatrix::from_kernels(
-            speed, offset, d, p, taps, &kernels,
+            speed, offset, d, p, layout, &kernels,
         ))
     }
 }
@@ -513,8 +529,18 @@ pub struct GreensMatrix {
     spacing: f64,
     points: usize,
     taps: usize,
-    /// Per receiver phase, the past taps (oldest first), f32 for the SIMD kernel.
-    past: Vec<f32>,
+    layout: HistoryLayout,
+    /// Whether the older taps act on block sums ([`super::history`]; the wheel's own matrix)
+    /// or every tap is applied (the cross matrices between wheelsets: there the block error
+    /// of a neighbour's flat impacts, ~100 N at 30 m, would exceed the coupling itself).
+    multi_rate: bool,
+    /// Per receiver phase, the full-rate taps of lags `near + block - 1` .. 1 (multi-rate) or
+    /// `lags` .. 1, oldest first, f32 for the SIMD kernel.
+    near: Vec<f32>,
+    /// Per receiver phase and phase r within a block, the mean of the taps of each block
+    /// beyond the `near + r` full-rate lags (oldest first; it multiplies the block's force
+    /// sum).
+    far: Vec<f32>,
     /// Per receiver phase, the sum of its past taps [m/N] (the response to the static load).
     past_sum: Vec<f64>,
     /// Per receiver phase, the current-step weight [m/N].
@@ -522,28 +548,52 @@ pub struct GreensMatrix {
 }
 
 impl GreensMatrix {
-    /// From the full kernels (`taps` per receiver phase, oldest first, the current step last).
+    /// From the full kernels (`taps` per receiver phase, oldest first, the current step last),
+    /// split as `layout` says.
     fn from_kernels(
         speed: f64,
         offset: f64,
         spacing: f64,
         points: usize,
-        taps: usize,
+        layout: HistoryLayout,
         kernels: &[f64],
     ) -> Self {
-        let n = taps - 1;
+        let taps = kernels.len() / points;
+        let lags = taps - 1;
         let rows = || kernels.chunks_exact(taps);
+        // The tap of lag l (1 ..= lags) of a row; none beyond the memory.
+        let tap = |row: &[f64], l: usize| if l <= lags { row[lags - l] } else { 0.0 };
+        let multi_rate = offset == 0.0;
+        let (block, window) = (layout.block, layout.near_window());
+        let window = if multi_rate { window } else { lags };
+        let near = rows()
+            .flat_map(|row| (0..window).map(move |k| tap(row, window - k) as f32))
+            .collect();
+        let far = rows()
+            .filter(|_| multi_rate)
+            .flat_map(|row| {
+                (0..block).flat_map(move |r| {
+                    (0..layout.blocks).map(move |k| {
+                        // Oldest first: block j = blocks - 1 - k lies beyond near + r lags.
+                        let first = layout.near + r + 1 + (layout.blocks - 1 - k) * block;
+                        let sum: f64 = (first..first + block).map(|l| tap(row, l)).sum();
+                        (sum / block as f64) as f32
+                    })
+                })
+            })
+            .collect();
         Self {
             speed,
             offset,
             spacing,
             points,
             taps,
-            past: rows()
-                .flat_map(|r| r[..n].iter().map(|&w| w as f32))
-                .collect(),
-            past_sum: rows().map(|r| r[..n].iter().sum()).collect(),
-            current: rows().map(|r| r[n]).collect(),
+            layout,
+            multi_rate,
+            near,
+            far,
+            past_sum: rows().map(|r| r[..lags].iter().sum()).collect(),
+            current: rows().map(|r| r[lags]).collect(),
         }
     }
 
@@ -551,22 +601,46 @@ impl GreensMatrix {
         self.taps
     }
 
+    /// How the force history must be kept for this matrix.
+    pub fn layout(&self) -> HistoryLayout {
+        self.layout
+    }
+
     /// Rail displacement at the wheel at `position` (eq 20) split as
-    /// (response to the past forces, weight of the current force). The past forces are
-    /// `static_load + deviations[k]`, `deviations` holding the last `taps - 1`, oldest first.
-    pub fn response(&self, position: f64, deviations: &[f32], static_load: f64) -> (f64, f64) {
-        let phase = position.rem_euclid(self.spacing) / self.spacing * self.points as f64;
-        let a = (phase.floor() as usize).min(self.points - 1);
+    /// (response to the past forces, weight of the current force). The past forces are the
+    /// static load plus the deviations in `history` (kept with this matrix's layout).
+    pub fn response(&self, position: f64, history: &ForceHistory, static_load: f64) -> (f64, f64) {
+        debug_assert_eq!(history.layout(), self.layout);
+        let phase = crate::wrap::wrap(position, self.spacing) / self.spacing * self.points as f64;
+        let a = (phase as usize).min(self.points - 1);
         let f = phase - a as f64;
         let next = (a + 1) % self.points;
-        let n = self.taps - 1;
-        let (sl, su) = crate::kernel::dot2(
-            &self.past[a * n..(a + 1) * n],
-            &self.past[next * n..(next + 1) * n],
-            &deviations[..n],
-        );
-        let lower = self.past_sum[a] * static_load + sl;
-        let upper = self.past_sum[next] * static_load + su;
+        let (dynamic_lower, dynamic_upper) = if self.multi_rate {
+            let r = history.filled();
+            let (window, blocks) = (self.layout.near_window(), self.layout.blocks);
+            let skip = self.layout.block - 1 - r;
+            let (nl, nu) = crate::kernel::dot2(
+                &self.near[a * window + skip..(a + 1) * window],
+                &self.near[next * window + skip..(next + 1) * window],
+                history.recent(),
+            );
+            let row = |p: usize| (p * self.layout.block + r) * blocks;
+            let (fl, fu) = crate::kernel::dot2(
+                &self.far[row(a)..row(a) + blocks],
+                &self.far[row(next)..row(next) + blocks],
+                history.blocks(),
+            );
+            (nl + fl, nu + fu)
+        } else {
+            let lags = self.layout.lags;
+            crate::kernel::dot2(
+                &self.near[a * lags..(a + 1) * lags],
+                &self.near[next * lags..(next + 1) * lags],
+                history.all(),
+            )
+        };
+        let lower = self.past_sum[a] * static_load + dynamic_lower;
+        let upper = self.past_sum[next] * static_load + dynamic_upper;
         let past = (1.0 - f) * lower + f * upper;
         let current = (1.0 - f) * self.current[a] + f * self.current[next];
         (past, current)

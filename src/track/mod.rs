@@ -6,16 +6,20 @@
 //! - [`fe`]: a finite track of Timoshenko elements with every support DOF, used as an
 //!   independent check of the receptance and as the time-domain oracle solver;
 //! - [`green`]: time-domain rail Green's functions g(x, xi, t) on a grid along the bay and the
-//!   Green's matrix of the track for a speed and a sample rate (eq 20).
+//!   Green's matrix of the track for a speed and a sample rate (eq 20);
+//! - [`history`]: the contact-force history as the Green's matrix reads it (recent forces at
+//!   full rate, older ones in block sums).
 
 pub mod fe;
 pub mod green;
+pub mod history;
 pub mod periodic;
 pub mod support;
 
 use crate::timoshenko::BeamSection;
 
 pub use green::{GreensMatrix, RailGreenGrid};
+pub use history::{ForceHistory, HistoryLayout};
 pub use periodic::PeriodicTrack;
 pub use support::SupportStiffness;
 

@@ -97,16 +97,14 @@ impl ModalWheelset {
 
 /// One mode (or the rigid translation) stepped exactly over a time step with the force
 /// linear within the step: x_{n+1} = Phi x_n + G0 F_n + G1 F_{n+1}, x = [q, q'].
-#[derive(Debug, Clone)]
 struct ModeFilter {
     phi: Matrix2<f64>,
     g0: Vector2<f64>,
     g1: Vector2<f64>,
-    inv_mass: f64,
     omega: f64,
     zeta: f64,
+    mass: f64,
     axle_box_ratio: f64,
-    state: Vector2<f64>,
 }
 
 impl ModeFilter {
@@ -119,25 +117,17 @@ impl ModeFilter {
         a[(1, 2)] = 1.0 / mass;
         a[(2, 3)] = 1.0;
         let e = (a * dt).exp();
-        let phi = Matrix2::new(e[(0, 0)], e[(0, 1)], e[(1, 0)], e[(1, 1)]);
         let ramp = Vector2::new(e[(0, 3)], e[(1, 3)]) / dt;
         let step = Vector2::new(e[(0, 2)], e[(1, 2)]);
         Self {
-            phi,
+            phi: Matrix2::new(e[(0, 0)], e[(0, 1)], e[(1, 0)], e[(1, 1)]),
             g0: step - ramp,
             g1: ramp,
-            inv_mass: 1.0 / mass,
             omega,
             zeta,
+            mass,
             axle_box_ratio,
-            state: Vector2::zeros(),
         }
-    }
-
-    fn acceleration(&self, force: f64) -> f64 {
-        force * self.inv_mass
-            - 2.0 * self.zeta * self.omega * self.state[1]
-            - self.omega * self.omega * self.state[0]
     }
 }
 
@@ -145,9 +135,29 @@ impl ModeFilter {
 /// equivalent to the convolution with h(t) of eq 18 but O(modes) per step. An optional force
 /// on the axle boxes (a primary suspension's) drives mode i with its axle-box ratio r_i and
 /// is held constant over a step.
+///
+/// The modes (the rigid translation first) are kept as a structure of arrays, one array per
+/// coefficient of their filters, so that each pass over them is a vector loop.
 #[derive(Debug, Clone)]
 pub struct WheelsetStepper {
-    filters: Vec<ModeFilter>,
+    /// Phi, row by row: q' = phi_qq q + phi_qv v + ..., v' = phi_vq q + phi_vv v + ...
+    phi_qq: Vec<f64>,
+    phi_qv: Vec<f64>,
+    phi_vq: Vec<f64>,
+    phi_vv: Vec<f64>,
+    /// G0 and G1: the weights of the force at the start and at the end of the step.
+    g0_q: Vec<f64>,
+    g0_v: Vec<f64>,
+    g1_q: Vec<f64>,
+    g1_v: Vec<f64>,
+    axle_box_ratio: Vec<f64>,
+    inv_mass: Vec<f64>,
+    /// 2 zeta omega and omega^2 of each mode (0 for the rigid translation).
+    damping_rate: Vec<f64>,
+    omega_squared: Vec<f64>,
+    /// Modal displacements and velocities.
+    q: Vec<f64>,
+    v: Vec<f64>,
     force: f64,
     axle_box_force: f64,
     compliance: f64,
@@ -156,22 +166,38 @@ pub struct WheelsetStepper {
 impl WheelsetStepper {
     /// At rest, under zero force, for the time step `dt`.
     pub fn new(model: &ModalWheelset, dt: f64) -> Self {
-        let mut filters = vec![ModeFilter::new(0.0, 0.0, model.half_mass, 1.0, dt)];
-        for m in &model.modes {
-            filters.push(ModeFilter::new(
-                2.0 * PI * m.frequency_hz,
-                model.damping,
-                m.modal_mass,
-                m.axle_box_ratio,
-                dt,
-            ));
-        }
-        let compliance = filters.iter().map(|f| f.g1[0]).sum();
+        // The rigid translation, then the modes.
+        let filters: Vec<ModeFilter> =
+            std::iter::once(ModeFilter::new(0.0, 0.0, model.half_mass, 1.0, dt))
+                .chain(model.modes.iter().map(|m| {
+                    ModeFilter::new(
+                        2.0 * PI * m.frequency_hz,
+                        model.damping,
+                        m.modal_mass,
+                        m.axle_box_ratio,
+                        dt,
+                    )
+                }))
+                .collect();
+        let column = |f: &dyn Fn(&ModeFilter) -> f64| filters.iter().map(f).collect::<Vec<_>>();
         Self {
-            filters,
+            phi_qq: column(&|f| f.phi[(0, 0)]),
+            phi_qv: column(&|f| f.phi[(0, 1)]),
+            phi_vq: column(&|f| f.phi[(1, 0)]),
+            phi_vv: column(&|f| f.phi[(1, 1)]),
+            g0_q: column(&|f| f.g0[0]),
+            g0_v: column(&|f| f.g0[1]),
+            g1_q: column(&|f| f.g1[0]),
+            g1_v: column(&|f| f.g1[1]),
+            axle_box_ratio: column(&|f| f.axle_box_ratio),
+            inv_mass: column(&|f| 1.0 / f.mass),
+            damping_rate: column(&|f| 2.0 * f.zeta * f.omega),
+            omega_squared: column(&|f| f.omega * f.omega),
+            q: vec![0.0; filters.len()],
+            v: vec![0.0; filters.len()],
             force: 0.0,
             axle_box_force: 0.0,
-            compliance,
+            compliance: filters.iter().map(|f| f.g1[0]).sum(),
         }
     }
 
@@ -188,57 +214,69 @@ impl WheelsetStepper {
 
     /// Wheel displacement the next step would have if the wheel force there were zero [m].
     pub fn free_displacement(&self) -> f64 {
-        let a = self.axle_box_force;
-        self.filters
-            .iter()
-            .map(|f| {
-                let r = f.axle_box_ratio * a;
-                (f.phi * f.state + f.g0 * (self.force + r) + f.g1 * r)[0]
-            })
-            .sum()
+        let (force, a) = (self.force, self.axle_box_force);
+        let mut sum = 0.0;
+        for i in 0..self.q.len() {
+            let r = self.axle_box_ratio[i] * a;
+            sum += self.phi_qq[i] * self.q[i]
+                + self.phi_qv[i] * self.v[i]
+                + self.g0_q[i] * (force + r)
+                + self.g1_q[i] * r;
+        }
+        sum
     }
 
     /// Advances one step, the wheel force going linearly from the current value to
     /// `next_force`.
     pub fn advance(&mut self, next_force: f64) {
         let (force, a) = (self.force, self.axle_box_force);
-        for f in &mut self.filters {
-            let r = f.axle_box_ratio * a;
-            f.state = f.phi * f.state + f.g0 * (force + r) + f.g1 * (next_force + r);
+        for i in 0..self.q.len() {
+            let r = self.axle_box_ratio[i] * a;
+            let (f0, f1) = (force + r, next_force + r);
+            let (q, v) = (self.q[i], self.v[i]);
+            self.q[i] =
+                self.phi_qq[i] * q + self.phi_qv[i] * v + self.g0_q[i] * f0 + self.g1_q[i] * f1;
+            self.v[i] =
+                self.phi_vq[i] * q + self.phi_vv[i] * v + self.g0_v[i] * f0 + self.g1_v[i] * f1;
         }
         self.force = next_force;
     }
 
     /// Wheel displacement z [m].
     pub fn wheel_displacement(&self) -> f64 {
-        self.filters.iter().map(|f| f.state[0]).sum()
+        self.q.iter().sum()
     }
 
     /// Axle-box displacement [m].
     pub fn axle_box_displacement(&self) -> f64 {
-        self.filters
+        self.axle_box_ratio
             .iter()
-            .map(|f| f.axle_box_ratio * f.state[0])
+            .zip(&self.q)
+            .map(|(r, q)| r * q)
             .sum()
     }
 
     /// Axle-box velocity [m/s].
     pub fn axle_box_velocity(&self) -> f64 {
-        self.filters
+        self.axle_box_ratio
             .iter()
-            .map(|f| f.axle_box_ratio * f.state[1])
+            .zip(&self.v)
+            .map(|(r, v)| r * v)
             .sum()
     }
 
     /// Axle-box acceleration [m/s^2] (downwards positive).
     pub fn axle_box_acceleration(&self) -> f64 {
-        self.filters
-            .iter()
-            .map(|f| {
-                f.axle_box_ratio
-                    * f.acceleration(self.force + f.axle_box_ratio * self.axle_box_force)
-            })
-            .sum()
+        let mut sum = 0.0;
+        for i in 0..self.q.len() {
+            let r = self.axle_box_ratio[i];
+            let force = self.force + r * self.axle_box_force;
+            sum += r
+                * (force * self.inv_mass[i]
+                    - self.damping_rate[i] * self.v[i]
+                    - self.omega_squared[i] * self.q[i]);
+        }
+        sum
     }
 }
 

@@ -1,0 +1,60 @@
+//! `floor` and `rem_euclid` for the hot loop. The build targets baseline x86-64, which has no
+//! rounding instruction: `f64::floor` is a library call and `f64::rem_euclid` a software
+//! `fmod` (a loop over the exponent difference), and the solver needs five of them per step
+//! (wheel angle, wheel table, bay phase, output angle and revolution). These use the
+//! truncating conversion instead.
+
+/// floor(x); exact for |x| < 2^52, the library's beyond (and for NaN).
+#[inline]
+pub fn floor(x: f64) -> f64 {
+    if x.abs() < 4.0e15 {
+        let t = x as i64 as f64;
+        if t > x {
+            t - 1.0
+        } else {
+            t
+        }
+    } else {
+        x.floor()
+    }
+}
+
+/// x modulo `period` in [0, period) (period > 0), within an ulp of x of `rem_euclid`.
+#[inline]
+pub fn wrap(x: f64, period: f64) -> f64 {
+    let r = x - period * floor(x / period);
+    if r >= period {
+        r - period
+    } else if r < 0.0 {
+        r + period
+    } else {
+        r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn floor_and_wrap_agree_with_the_library() {
+        let period = std::f64::consts::TAU;
+        for k in -20_000..20_000 {
+            let x = k as f64 * 0.01234567 + 1e-3 * (k as f64).sin();
+            assert_eq!(floor(x), x.floor(), "{x}");
+            let (w, r) = (wrap(x, period), x.rem_euclid(period));
+            assert!((0.0..period).contains(&w), "{x}: {w}");
+            assert!(
+                (w - r).abs() <= 4.0 * f64::EPSILON * x.abs().max(1.0),
+                "{x}: {w} vs {r}"
+            );
+        }
+        for x in [-0.0, 0.0, -1.0, 1.0, -1e-300, 5e15, -5e15, 0.5, -0.5] {
+            assert_eq!(floor(x), x.floor(), "{x}");
+        }
+        assert!(floor(f64::NAN).is_nan());
+        // Just below a multiple of the period: still in [0, period).
+        let w = wrap(-1e-18, 0.6);
+        assert!((0.0..0.6).contains(&w), "{w}");
+    }
+}
