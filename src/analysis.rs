@@ -95,9 +95,14 @@ pub fn common_wavelength(spacing: f64, wheel_radius: f64, wheel: &WheelDefects) 
 /// the signal], read off one real FFT of the whole signal: each at its nearest bin, which is
 /// the frequency itself when the window holds whole periods of it (the lines of a periodic
 /// run), and the leaky nearest bin otherwise.
-fn line_amplitudes(signal: &[f64], mean: f64, f: &[f64], sample_rate: f64) -> Vec<f64> {
+fn line_amplitudes(
+    fft: &dyn realfft::RealToComplex<f64>,
+    signal: &[f64],
+    mean: f64,
+    f: &[f64],
+    sample_rate: f64,
+) -> Vec<f64> {
     let n = signal.len();
-    let fft = realfft::RealFftPlanner::<f64>::new().plan_fft_forward(n);
     let mut input: Vec<f64> = signal.iter().map(|x| x - mean).collect();
     let mut spectrum = fft.make_output_vec();
     fft.process(&mut input, &mut spectrum)
@@ -108,6 +113,42 @@ fn line_amplitudes(signal: &[f64], mean: f64, f: &[f64], sample_rate: f64) -> Ve
             2.0 * spectrum[bin].norm() / n as f64
         })
         .collect()
+}
+
+/// Windows this long or longer avoid FFT lengths with a large prime factor.
+const FFT_FRIENDLY_FROM: usize = 1 << 16;
+
+/// Largest prime factor the FFT length may have in a long window.
+const FFT_LARGEST_PRIME: usize = 1000;
+
+fn largest_prime_factor(mut n: usize) -> usize {
+    let mut largest = 1;
+    let mut p = 2;
+    while p * p <= n {
+        while n.is_multiple_of(p) {
+            largest = p;
+            n /= p;
+        }
+        p += 1;
+    }
+    largest.max(n)
+}
+
+/// The analysis window's length: `length(k)` for the first k = 0, 1, .. `max_drop` whose
+/// largest prime factor is at most [`FFT_LARGEST_PRIME`] (or k = 0 when none is). A prime
+/// length sends rustfft to Bluestein's algorithm with FFTs of twice the length and their
+/// twiddles (measured: 0.5 s of the 0.85 s of analysis of a 100 s run, whose 2 034 581-sample
+/// window is prime; three periods fewer, 2 029 936 = 2^4 ... 439, take 0.05 s). Short windows
+/// are left alone: their FFT is fast whatever the length.
+fn fft_friendly(length: impl Fn(usize) -> usize, max_drop: usize) -> usize {
+    let n = length(0);
+    if n < FFT_FRIENDLY_FROM {
+        return n;
+    }
+    (0..=max_drop)
+        .map(&length)
+        .find(|&m| largest_prime_factor(m) <= FFT_LARGEST_PRIME)
+        .unwrap_or(n)
 }
 
 fn rms_about_mean(x: &[f64]) -> (f64, f64) {
@@ -143,10 +184,17 @@ pub fn summarize(
             speed,
         });
     }
-    let n = if periodic {
-        ((periods as f64 * period_s * fs).round() as usize).min(available)
+    // Long windows drop up to 1 % of their periods (or samples) at their start for a fast FFT.
+    let (n, periods) = if periodic {
+        let samples =
+            |k: usize| (((periods - k) as f64 * period_s * fs).round() as usize).min(available);
+        let n = fft_friendly(samples, periods / 100);
+        let kept = (0..=periods / 100)
+            .find(|&k| samples(k) == n)
+            .map_or(periods, |k| periods - k);
+        (n, kept)
     } else {
-        available
+        (fft_friendly(|k| available - k, available / 100), periods)
     };
     let start = chunk.len() - n;
     let q = &chunk.force[start..];
@@ -156,9 +204,10 @@ pub fn summarize(
     let modulation = speed / common_wavelength_m;
     let count = (line_max_hz / modulation).floor() as usize;
     let frequencies: Vec<f64> = (1..=count).map(|k| k as f64 * modulation).collect();
+    let fft = realfft::RealFftPlanner::<f64>::new().plan_fft_forward(n);
     let lines: Vec<Line> = frequencies
         .iter()
-        .zip(line_amplitudes(q, mean, &frequencies, fs))
+        .zip(line_amplitudes(fft.as_ref(), q, mean, &frequencies, fs))
         .map(|(&frequency_hz, amplitude_n)| Line {
             frequency_hz,
             amplitude_n,
@@ -166,7 +215,13 @@ pub fn summarize(
         .collect();
     let acc_lines = frequencies
         .iter()
-        .zip(line_amplitudes(acc, acc_mean, &frequencies, fs))
+        .zip(line_amplitudes(
+            fft.as_ref(),
+            acc,
+            acc_mean,
+            &frequencies,
+            fs,
+        ))
         .map(|(&frequency_hz, amplitude_m_per_s2)| AxleBoxLine {
             frequency_hz,
             amplitude_m_per_s2,
@@ -373,6 +428,21 @@ mod tests {
     use super::*;
     use crate::excitation::Harmonic;
     use crate::excitation::WheelDefects as Excitation;
+
+    #[test]
+    fn long_windows_get_an_fft_friendly_length() {
+        assert_eq!(largest_prime_factor(2_029_936), 439);
+        assert_eq!(largest_prime_factor(2_034_581), 2_034_581);
+        assert_eq!(largest_prime_factor(1), 1);
+        assert_eq!(largest_prime_factor(1 << 20), 2);
+        // The 100 s window of the default case (a prime length): three periods fewer.
+        let period = 2_034_581.0 / 1314.0;
+        let n = fft_friendly(|k| ((1314 - k) as f64 * period).round() as usize, 13);
+        assert_eq!(n, 2_029_936);
+        // Short windows and windows with no friendly length near them stay as they are.
+        assert_eq!(fft_friendly(|k| 20_011 - k, 200), 20_011);
+        assert_eq!(fft_friendly(|_| 2_034_581, 5), 2_034_581);
+    }
 
     /// The paper's case: 0.6 m bays and a 3rd-order polygon on a 2.88 m circumference have a
     /// common wavelength of 4.8 m (section 4: "modulated with the wavelength of 4800 mm").

@@ -47,31 +47,52 @@ impl HertzContact {
     /// combined current-step compliance of wheel and rail, > 0) and Q follows eq 15.
     /// `guess` is a starting deflection (the previous step's). Returns (Q, z_delta).
     pub fn solve_step(&self, free: f64, compliance: f64, guess: f64) -> (f64, f64) {
+        let (q, d, _) = self.solve_step_from_root(free, compliance, guess.max(0.0).sqrt());
+        (q, d)
+    }
+
+    /// [`Self::solve_step`] from a guess of sqrt(z_delta) (the solver extrapolates it from
+    /// the last two steps); returns (Q, z_delta, sqrt(z_delta)) (the root 0 out of contact).
+    pub fn solve_step_from_root(
+        &self,
+        free: f64,
+        compliance: f64,
+        root_guess: f64,
+    ) -> (f64, f64, f64) {
         if free <= 0.0 {
-            return (0.0, free);
+            return (0.0, free, 0.0);
         }
         // In s = sqrt(z_delta): h(s) = s^2 (1 + compliance C_H s) - free, increasing and
-        // convex for s > 0, with its root in (0, sqrt(free)]; Newton needs no square root per
-        // iteration. From the right of the root it converges monotonically (from the left,
-        // the first step lands on the right), and quadratically: the error after a step of
-        // relative size e is at most (s h'' / 2 h') e^2 <= e^2, so once a step is below
-        // 1e-8 s the root is reached to 1e-16 and no further step is taken.
+        // convex for s > 0, with its root in (0, sqrt(free)]; a polynomial, so no square root
+        // per iteration. Halley's iteration (one division, like Newton's) converges cubically:
+        // once a step is below 1e-4 s the root is within ~1e-12 s (Q within 3e-12 of itself,
+        // far below the 1e-8 resolution of the f32 force history), so no further step is
+        // taken: from the solver's extrapolated guess that is 1.18 steps per sample on average
+        // (measured at 62 m/s; 2.0 with a 2e-6 threshold). From a poor guess
+        // it takes Newton's steps while Halley's denominator is not safely positive.
         let c = compliance * self.constant;
-        let h = |s: f64| s * s * (1.0 + c * s) - free;
-        let mut s = if guess > 0.0 && guess <= free {
-            guess.sqrt()
+        let mut s = if root_guess > 0.0 && root_guess * root_guess <= free {
+            root_guess
         } else {
             free.sqrt()
         };
         for _ in 0..60 {
-            let step = h(s) / (s * (2.0 + 3.0 * c * s));
+            let h = s * s * (1.0 + c * s) - free;
+            let slope = s * (2.0 + 3.0 * c * s);
+            let curvature = 2.0 + 6.0 * c * s;
+            let halley = slope * slope - 0.5 * h * curvature;
+            let step = if halley > 0.5 * slope * slope {
+                h * slope / halley
+            } else {
+                h / slope
+            };
             s -= step;
-            if step.abs() <= 1e-8 * s {
+            if step.abs() <= 1e-4 * s {
                 break;
             }
         }
         let d = s * s;
-        (self.constant * d * s, d)
+        (self.constant * d * s, d, s)
     }
 }
 
@@ -193,7 +214,8 @@ mod tests {
             let (q, d) = h.solve_step(free, compliance, 0.0);
             assert!((d - (free - compliance * q)).abs() < 1e-14);
             assert!((q - h.force(d)).abs() < 1e-9 * q.max(1.0));
-            // From a guess left or right of the root, near or far: the same root to 1e-15.
+            // From a guess left or right of the root, near or far: the same root to 1e-11
+            // (the stopping rule leaves ~1e-12 in sqrt(z_delta), twice that in z_delta).
             for guess in [
                 0.01 * d,
                 0.9 * d,
@@ -204,10 +226,12 @@ mod tests {
             ] {
                 let (qg, dg) = h.solve_step(free, compliance, guess);
                 assert!(
-                    (dg - d).abs() <= 1e-15 * d,
+                    (dg - d).abs() <= 1e-11 * d,
                     "guess {guess:e}: {dg:e} vs {d:e}"
                 );
-                assert!((qg - q).abs() <= 1e-14 * q.max(1.0), "guess {guess:e}");
+                assert!((qg - q).abs() <= 2e-11 * q.max(1.0), "guess {guess:e}");
+                // The pair still satisfies both equations (the step's and Hertz's).
+                assert!((dg - (free - compliance * qg)).abs() <= 1e-11 * d);
             }
         }
         assert_eq!(h.solve_step(-1e-6, 1e-9, 0.0).0, 0.0);

@@ -19,10 +19,12 @@ pub fn floor(x: f64) -> f64 {
     }
 }
 
-/// x modulo `period` in [0, period) (period > 0), within an ulp of x of `rem_euclid`.
+/// x modulo `period` in [0, period) (period > 0), within an ulp of x of `rem_euclid`. The
+/// quotient is taken with the reciprocal (a constant when `period` is, as 2 pi is), an
+/// ulp off at worst, which the two corrections below absorb.
 #[inline]
 pub fn wrap(x: f64, period: f64) -> f64 {
-    let r = x - period * floor(x / period);
+    let r = x - period * floor(x * (1.0 / period));
     if r >= period {
         r - period
     } else if r < 0.0 {

@@ -155,8 +155,10 @@ fn receptance_converges_with_supports_and_mesh() {
     }
 }
 
-/// Reciprocity g(x, xi) = g(xi, x) and periodicity g(x + d, xi + d) = g(x, xi) of the
-/// infinite-track receptance (different cells and wave directions are used on each side).
+/// Reciprocity g(x, xi) = g(xi, x), periodicity g(x + d, xi + d) = g(x, xi) and the mirror
+/// symmetry about a support g(-x, -xi) = g(x, xi) of the infinite-track receptance (different
+/// cells and wave directions are used on each side). The grid stores one of each mirror pair
+/// on the strength of the last two.
 #[test]
 fn receptance_is_reciprocal_and_periodic() {
     let periodic = PeriodicTrack::new(track());
@@ -166,15 +168,17 @@ fn receptance_is_reciprocal_and_periodic() {
             let a = periodic.receptance(xi, x, w).unwrap();
             let b = periodic.receptance(x, xi, w).unwrap();
             let c = periodic.receptance(xi + 0.6, x + 0.6, w).unwrap();
+            let mirror = periodic.receptance(-xi, -x, w).unwrap();
             assert!(rel(a, b) < 1e-6, "{f} Hz ({x}, {xi}): {a} vs {b}");
             assert!(rel(a, c) < 1e-6, "{f} Hz periodicity: {a} vs {c}");
+            assert!(rel(a, mirror) < 1e-6, "{f} Hz mirror: {a} vs {mirror}");
         }
     }
 }
 
-/// The time-domain Green's functions: causal, integrating to the static compliance, and
-/// symmetric (the grid holds g for receivers ahead of the source; the mirror image of the
-/// track about a support maps g(a, b, m) onto g(P - b, P - a, m)).
+/// The time-domain Green's functions: causal and integrating to the static compliance; the
+/// grid holds one of each mirror pair (g(a, b, m) = g(P - b, P - a, m), tested on the
+/// receptance above), about half of the pairs with the receiver ahead of the source.
 #[test]
 fn rail_green_functions_are_causal_and_static_in_the_mean() {
     let c = Config::paper_default();
@@ -194,16 +198,10 @@ fn rail_green_functions_are_causal_and_static_in_the_mean() {
         g.integral_support
     );
     let p = g.points_per_bay();
-    for (a, b, m) in [(3, 1, 0), (7, 2, 1), (5, 9, 1)] {
-        for j in [1, 5, 40, 300] {
-            let x = g.weight(m, a, b, j);
-            let y = g.weight(m, p - b, p - a, j);
-            assert!(
-                (x - y).abs() < 1e-4 * g.weight(0, 0, 0, 5).abs(),
-                "({a},{b},{m}) tap {j}: {x} vs {y}"
-            );
-        }
-    }
+    // P^2 pairs per bay ahead (P(P+1)/2 in bay 0), each with its taps, 4 bytes a weight.
+    let all = ((g.bays() - 1) * p * p + p * (p + 1) / 2) * g.taps() * 4;
+    let ratio = g.memory_bytes() as f64 / all as f64;
+    assert!((0.5..0.56).contains(&ratio), "{ratio}");
 }
 
 /// The Green's matrix is periodic in the sleeper bay: the rail response to the same force

@@ -291,11 +291,12 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
     let t = Instant::now();
     let ws = Wheelset::from_config(&config.wheelset);
     let modal = ws.modal(config.wheelset.modal_damping, config.wheelset.mode_band);
+    let modes_s = t.elapsed().as_secs_f64();
     println!(
         "  wheelset modes + h(t) filters ({} modes < {} Hz):        {:8.2} ms",
         modal.modes.len(),
         config.wheelset.mode_band,
-        t.elapsed().as_secs_f64() * 1e3
+        modes_s * 1e3
     );
 
     let t = Instant::now();
@@ -325,8 +326,45 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
     }
     let gm_s = t.elapsed().as_secs_f64() / reps as f64;
     println!("  Green's matrix for one speed (from the grid):             {:8.2} ms  (target < 500 ms with h(t))", gm_s * 1e3);
+    println!(
+        "  set-up of a run (modes + grid + matrix, one core):        {:8.2} s   (target <= 1 s)",
+        modes_s + grid_s + gm_s
+    );
 
     let excitation = wheelrail::config::excitation_from_config(config, None, None)?;
+    // The FE oracle's time per step on the same case (48 elements per bay) and on the rail of
+    // a 0.6 s run with its 0.5 s pre-roll (its cost per step grows with the rail's length;
+    // `cargo bench` uses the same), for the ratios below; only its steps are timed.
+    let fe_step = |model: &Model, steps: usize| -> Result<f64> {
+        let mut model = model.clone();
+        model.preroll = 0.005;
+        let fe = wheelrail::engine::SolverKind::FiniteElement(
+            wheelrail::engine::finite_element::FiniteElementSettings::default(),
+        );
+        let travel = 62.0 * 1.1 + model.lag(model.axles.len() - 1);
+        let mut solver = wheelrail::engine::Solver::new(
+            fe,
+            model,
+            std::slice::from_ref(&excitation),
+            62.0,
+            travel,
+            None,
+        )?;
+        let _ = solver.advance(50)?;
+        let t = Instant::now();
+        let _ = solver.advance(steps)?;
+        Ok(t.elapsed().as_secs_f64() / steps as f64)
+    };
+    let fe_ratio = |gm: f64, fe: Option<f64>| {
+        fe.map_or(String::new(), |fe| {
+            format!(
+                " = {:.0} x faster than the FE oracle ({:.0} us/step)",
+                fe / gm,
+                fe * 1e6
+            )
+        })
+    };
+    let fe_single = (!args.no_fe).then(|| fe_step(&model, 400)).transpose()?;
     let per_step = |excitation: wheelrail::excitation::Excitation| -> Result<f64> {
         let mut solver = GreensMatrixSolver::with_grid(
             model.clone(),
@@ -343,10 +381,11 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
     let plain = per_step(excitation.clone())?;
     let rtf = |s: f64| 1.0 / (s * model.numerics.sample_rate);
     println!(
-        "  Green's-matrix solver: {:6.3} us/step = {:7.1} x real time at {} Hz (target >= 500 x)",
+        "  Green's-matrix solver: {:6.3} us/step = {:7.1} x real time at {} Hz (target >= 500 x){}",
         plain * 1e6,
         rtf(plain),
-        model.numerics.sample_rate
+        model.numerics.sample_rate,
+        fe_ratio(plain, fe_single)
     );
     let mut defective = excitation.clone();
     defective.wheel.flats.push(wheelrail::excitation::Flat {
@@ -398,18 +437,44 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
     let t = Instant::now();
     let _ = bogie.advance(steps)?;
     let bogie_step = t.elapsed().as_secs_f64() / steps as f64;
+    let fe_bogie = (!args.no_fe)
+        .then(|| fe_step(bogie.model(), 200))
+        .transpose()?;
     println!(
         "  bogie (2 wheelsets, 2.5 m): grid {:.2} s ({} bays, {:.0} MB), Green's matrices for a speed {:.1} ms (target < 500 ms), \
-         solver {:6.3} us/step = {:7.1} x real time = {:.2} of one wheelset's speed (target >= 0.25)",
+         solver {:6.3} us/step = {:7.1} x real time = {:.2} of one wheelset's speed (target >= 0.25, >= 150 x){}",
         bogie_grid_s,
         bogie_grid.bays(),
         bogie_grid.memory_bytes() as f64 / 1e6,
         set_s * 1e3,
         bogie_step * 1e6,
         rtf(bogie_step),
-        plain / bogie_step
+        plain / bogie_step,
+        fe_ratio(bogie_step, fe_bogie)
     );
     drop(bogie_grid);
+
+    // End to end as `simulate --json` runs it (solve, analysis, JSON; the grid shared, as
+    // it cancels in the difference): 102 s minus 2 s.
+    let end_to_end = |duration: f64| -> Result<f64> {
+        let case = CaseArgs {
+            duration: Some(duration),
+            ..CaseArgs::default()
+        }
+        .resolve(config)?;
+        let t = Instant::now();
+        let run = run_case(&case, Some(grid.clone()))?;
+        let json = serde_json::to_string(&super::simulate::case_json(&case, &run, false))?;
+        std::hint::black_box(json);
+        Ok(t.elapsed().as_secs_f64())
+    };
+    let long = end_to_end(102.0)?;
+    let short = end_to_end(2.0)?;
+    println!(
+        "  simulate --duration 102 minus --duration 2 (solve, analysis, JSON): {:.2} s = {:6.1} x real time (target >= 300 x)",
+        long - short,
+        100.0 / (long - short)
+    );
 
     if !args.no_fe {
         let base = CaseArgs {
@@ -449,7 +514,7 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
             false,
         )?;
         println!(
-            "  81-point speed sweep, 1 s each, all cores ({}), incl. grid: {:6.2} s (target < 30 s)",
+            "  81-point speed sweep, 1 s each, all cores ({}), incl. grid: {:6.2} s (target < 3 s on 2 cores)",
             rayon::current_num_threads(),
             t.elapsed().as_secs_f64()
         );

@@ -58,6 +58,11 @@ pub struct GreensMatrixSolver {
     /// Each wheel's past forces as deviations from its static load.
     histories: Vec<ForceHistory>,
     deflections: Vec<f64>,
+    /// sqrt of each wheel's deflection at the last two steps (older first), from which the
+    /// contact solve's first guess is extrapolated.
+    roots: Vec<[f64; 2]>,
+    /// Each wheel's root during a step's Gauss-Seidel sweeps.
+    sweep_roots: Vec<f64>,
     /// What each wheel's contact solve last saw within a step (see `solve_contacts`).
     seen: Vec<f64>,
     index: u64,
@@ -106,6 +111,8 @@ impl GreensMatrixSolver {
             histories,
             seen: vec![f64::NAN; n],
             deflections: vec![0.0; n],
+            roots: vec![[0.0; 2]; n],
+            sweep_roots: vec![0.0; n],
             index: 0,
             build_seconds,
         };
@@ -146,6 +153,7 @@ impl GreensMatrixSolver {
             let static_deflection = model.contact.deflection(axle.static_load);
             self.wheel_offsets[i] = static_deflection + past + now + cross;
             self.deflections[i] = static_deflection;
+            self.roots[i] = [static_deflection.sqrt(); 2];
         }
     }
 
@@ -391,24 +399,39 @@ impl GreensMatrixSolver {
     fn solve_contacts(&mut self, free: &[f64], current: &[f64], forces: &mut [f64]) {
         let n = free.len();
         let contact = self.model.contact;
-        let solve =
-            |i: usize, f: f64, guess: f64, steppers: &[crate::wheelset::WheelsetStepper]| {
-                contact.solve_step(f, steppers[i].compliance() + current[i * n + i], guess)
-            };
+        let solve = |i: usize,
+                     f: f64,
+                     guess: f64,
+                     steppers: &[crate::wheelset::WheelsetStepper]| {
+            contact.solve_step_from_root(f, steppers[i].compliance() + current[i * n + i], guess)
+        };
+        // Each wheel's first guess: its root extrapolated linearly from the last two steps
+        // (one Newton step fewer than from the last one, measured).
+        let predicted = |&[older, last]: &[f64; 2]| {
+            if older > 0.0 && last > 0.0 {
+                2.0 * last - older
+            } else {
+                last
+            }
+        };
         if n == 1 {
-            let (q, d) = solve(
+            let (q, d, s) = solve(
                 0,
                 free[0],
-                self.deflections[0].max(0.0),
+                predicted(&self.roots[0]),
                 &self.vehicle.steppers,
             );
             forces[0] = q;
             self.deflections[0] = d;
+            self.roots[0] = [self.roots[0][1], s];
             return;
         }
         // What each wheel's solve last saw: a wheel whose input did not change keeps its
         // solution (uncoupled wheels come out exactly as they would alone).
         self.seen.fill(f64::NAN);
+        for (root, history) in self.sweep_roots.iter_mut().zip(&self.roots) {
+            *root = predicted(history);
+        }
         for sweep in 0..MAX_SWEEPS {
             let mut change: f64 = 0.0;
             for i in 0..n {
@@ -421,15 +444,18 @@ impl GreensMatrixSolver {
                     continue;
                 }
                 self.seen[i] = input;
-                let guess = self.deflections[i].max(0.0);
-                let (q, d) = solve(i, input, guess, &self.vehicle.steppers);
+                let (q, d, s) = solve(i, input, self.sweep_roots[i], &self.vehicle.steppers);
                 change = change.max((q - forces[i]).abs());
                 forces[i] = q;
                 self.deflections[i] = d;
+                self.sweep_roots[i] = s;
             }
             if sweep > 0 && change <= 1e-9 * self.model.axles[0].static_load {
                 break;
             }
+        }
+        for (history, &root) in self.roots.iter_mut().zip(&self.sweep_roots) {
+            *history = [history[1], root];
         }
     }
 }

@@ -9,7 +9,8 @@
 //! `W_j = int g(t_j - s) hat(s) ds`, `hat` the unit hat function of width 2 dt,
 //!
 //! so that `w(t_n) = sum_j W_j Q_{n-j}` is exact for a contact force that is linear between
-//! samples (point-sampling the kernel at t = 0 doubles the current-step weight). W is computed
+//! samples (point-sampling the kernel at t = 0 doubles the current-step weight). Of each pair
+//! and its mirror image about a support only one is kept (`GridLayout`). W is computed
 //! by inverse FFT of `H(omega) * dt sinc^2(omega dt / 2)`, with H the Floquet receptance
 //! ([`super::periodic`]). The receptance tends to `exp(-i w r / c_s) / (i w Z_s)` at high
 //! frequency (shear wave, `Z_s = 2 sqrt(m kappa G S)`), i.e. g jumps to 1/Z_s when the shear
@@ -96,7 +97,70 @@ pub fn grid_memory_estimate(
 ) -> f64 {
     let taps = (memory * sample_rate).round() as usize;
     let bays = grid_bays(bay, taps, 1.0 / sample_rate, max_speed, reach);
-    (bays * points_per_bay * points_per_bay * taps * std::mem::size_of::<f32>()) as f64
+    let pairs = GridLayout::new(points_per_bay, bays).pairs();
+    (pairs * taps * std::mem::size_of::<f32>()) as f64
+}
+
+/// Which (bay m, receiver a, source b) pairs the grid stores, and where.
+///
+/// The track is symmetric about a support and g is reciprocal, so
+/// `g(m d + a h, b h) = g(-b h, -m d - a h)`, which one bay-shift maps onto the pair
+/// `(m + [a > 0] - [b > 0], (P - b) mod P, (P - a) mod P)`: an involution. Only one pair of
+/// each image pair is stored (a = 0 with b = 0, or a > 0 with a + b <= P), which halves the
+/// grid and its build; `tests/track.rs` checks the symmetry on the receptance itself.
+#[derive(Debug, Clone)]
+struct GridLayout {
+    points: usize,
+    /// First stored pair of each row (m, a); the row holds b = 0 ..= its last.
+    row_start: Vec<usize>,
+    pairs: usize,
+}
+
+impl GridLayout {
+    fn new(points: usize, bays: usize) -> Self {
+        let mut row_start = Vec::with_capacity(bays * points);
+        let mut pairs = 0;
+        for m in 0..bays {
+            for a in 0..points {
+                row_start.push(pairs);
+                pairs += Self::row_len(points, m, a);
+            }
+        }
+        Self {
+            points,
+            row_start,
+            pairs,
+        }
+    }
+
+    /// Stored sources of row (m, a): b = 0 .. row_len (in bay 0 only sources behind, b <= a).
+    fn row_len(points: usize, m: usize, a: usize) -> usize {
+        let last = if a == 0 { 0 } else { points - a };
+        let last = if m == 0 { last.min(a) } else { last };
+        last + 1
+    }
+
+    fn pairs(&self) -> usize {
+        self.pairs
+    }
+
+    fn is_stored(&self, m: usize, a: usize, b: usize) -> bool {
+        b < Self::row_len(self.points, m, a)
+    }
+
+    /// Index of the stored pair that holds (m, a, b) (itself or its mirror image).
+    fn index(&self, m: usize, a: usize, b: usize) -> usize {
+        let p = self.points;
+        let (m, a, b) = if self.is_stored(m, a, b) {
+            (m, a, b)
+        } else if a == 0 {
+            debug_assert!(m > 0, "bay 0 holds no source ahead of the receiver");
+            (m - 1, p - b, 0)
+        } else {
+            (m, p - b, p - a)
+        };
+        self.row_start[m * p + a] + b
+    }
 }
 
 /// Errors building the Green's functions.
@@ -121,7 +185,8 @@ pub struct RailGreenGrid {
     points: usize,
     bays: usize,
     taps: usize,
-    /// data[((m * P + a) * P + b) * taps + j]
+    layout: GridLayout,
+    /// data[layout.index(m, a, b) * taps + j]
     data: Vec<f32>,
     /// Largest |W| at negative times (the last quarter of the FFT period, where a causal g
     /// vanishes) relative to the largest |W| of the grid.
@@ -262,6 +327,7 @@ impl RailGreenGrid {
             })
             .collect();
         let block = bays * p * taps;
+        let layout = GridLayout::new(p, bays);
         struct SourceResult {
             weights: Vec<f32>,
             /// Largest |W| at negative times and at kept times, over this source's pairs.
@@ -281,13 +347,15 @@ impl RailGreenGrid {
                 for m in 0..bays {
                     let amp = (m >= 1).then(|| src.right_amplitudes(&bin.waves, m as i64));
                     for a in 0..p {
+                        if !layout.is_stored(m, a, b) {
+                            continue;
+                        }
                         let value = match amp {
                             Some(amp) => {
                                 let row = bin.right_rows[a];
                                 row[0] * amp[0] + row[1] * amp[1]
                             }
-                            None if a >= b => src.displacement_after(&bin.transfers[a - b]),
-                            None => continue,
+                            None => src.displacement_after(&bin.transfers[a - b]),
                         };
                         spectra[(m * p + a) * bins + k] = value;
                     }
@@ -302,7 +370,7 @@ impl RailGreenGrid {
             let mut integral_at_self = 0.0;
             for m in 0..bays {
                 for a in 0..p {
-                    if m == 0 && a < b {
+                    if !layout.is_stored(m, a, b) {
                         continue;
                     }
                     let r = (m * p + a - b) as f64 * h;
@@ -360,7 +428,7 @@ impl RailGreenGrid {
         // Sources in batches of one per thread, each scattered from [b][m][a][j] into the
         // final [m][a][b][j] layout before the next batch: the build's peak memory is the
         // grid plus one batch, not the grid twice.
-        let mut data = vec![0.0f32; bays * p * p * taps];
+        let mut data = vec![0.0f32; layout.pairs() * taps];
         let (mut negative, mut peak, mut integral_support) = (0.0f64, 0.0f64, 0.0);
         let batch = rayon::current_num_threads().max(1);
         for first in (0..p).step_by(batch) {
@@ -376,9 +444,9 @@ impl RailGreenGrid {
                     integral_support = s.integral_at_self;
                 }
                 for m in 0..bays {
-                    for a in 0..p {
+                    for a in (0..p).filter(|&a| layout.is_stored(m, a, b)) {
                         let from = (m * p + a) * taps;
-                        let to = ((m * p + a) * p + b) * taps;
+                        let to = layout.index(m, a, b) * taps;
                         data[to..to + taps].copy_from_slice(&s.weights[from..from + taps]);
                     }
                 }
@@ -395,6 +463,7 @@ impl RailGreenGrid {
             points: p,
             bays,
             taps,
+            layout,
             data,
             causality_error,
             static_compliance_support,
@@ -404,8 +473,7 @@ impl RailGreenGrid {
 
     /// Step weight W_j [m/N] for a receiver at `m d + a h`, source at `b h`.
     pub fn weight(&self, m: usize, a: usize, b: usize, j: usize) -> f64 {
-        let p = self.points;
-        self.data[((m * p + a) * p + b) * self.taps + j] as f64
+        self.data[self.layout.index(m, a, b) * self.taps + j] as f64
     }
 
     pub fn points_per_bay(&self) -> usize {

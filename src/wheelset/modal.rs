@@ -151,13 +151,13 @@ pub struct WheelsetStepper {
     g1_q: Vec<f64>,
     g1_v: Vec<f64>,
     axle_box_ratio: Vec<f64>,
-    inv_mass: Vec<f64>,
     /// 2 zeta omega and omega^2 of each mode (0 for the rigid translation).
     damping_rate: Vec<f64>,
     omega_squared: Vec<f64>,
     /// Modal displacements and velocities.
     q: Vec<f64>,
     v: Vec<f64>,
+    sums: StateSums,
     force: f64,
     axle_box_force: f64,
     compliance: f64,
@@ -190,11 +190,23 @@ impl WheelsetStepper {
             g1_q: column(&|f| f.g1[0]),
             g1_v: column(&|f| f.g1[1]),
             axle_box_ratio: column(&|f| f.axle_box_ratio),
-            inv_mass: column(&|f| 1.0 / f.mass),
             damping_rate: column(&|f| 2.0 * f.zeta * f.omega),
             omega_squared: column(&|f| f.omega * f.omega),
             q: vec![0.0; filters.len()],
             v: vec![0.0; filters.len()],
+            sums: StateSums {
+                start_weight: filters.iter().map(|f| f.g0[0]).sum(),
+                axle_box_weight: filters
+                    .iter()
+                    .map(|f| f.axle_box_ratio * (f.g0[0] + f.g1[0]))
+                    .sum(),
+                accelerance: filters.iter().map(|f| f.axle_box_ratio / f.mass).sum(),
+                axle_box_accelerance: filters
+                    .iter()
+                    .map(|f| f.axle_box_ratio * f.axle_box_ratio / f.mass)
+                    .sum(),
+                ..StateSums::default()
+            },
             force: 0.0,
             axle_box_force: 0.0,
             compliance: filters.iter().map(|f| f.g1[0]).sum(),
@@ -214,70 +226,102 @@ impl WheelsetStepper {
 
     /// Wheel displacement the next step would have if the wheel force there were zero [m].
     pub fn free_displacement(&self) -> f64 {
-        let (force, a) = (self.force, self.axle_box_force);
-        let mut sum = 0.0;
-        for i in 0..self.q.len() {
-            let r = self.axle_box_ratio[i] * a;
-            sum += self.phi_qq[i] * self.q[i]
-                + self.phi_qv[i] * self.v[i]
-                + self.g0_q[i] * (force + r)
-                + self.g1_q[i] * r;
-        }
-        sum
+        let s = &self.sums;
+        s.free_state + self.force * s.start_weight + self.axle_box_force * s.axle_box_weight
     }
 
     /// Advances one step, the wheel force going linearly from the current value to
-    /// `next_force`.
+    /// `next_force`, and sums what the outputs and the next step read of the new state.
     pub fn advance(&mut self, next_force: f64) {
         let (force, a) = (self.force, self.axle_box_force);
-        for i in 0..self.q.len() {
-            let r = self.axle_box_ratio[i] * a;
+        let n = self.q.len();
+        let (q, v) = (&mut self.q[..n], &mut self.v[..n]);
+        let (pqq, pqv, pvq, pvv) = (
+            &self.phi_qq[..n],
+            &self.phi_qv[..n],
+            &self.phi_vq[..n],
+            &self.phi_vv[..n],
+        );
+        let (g0q, g0v, g1q, g1v) = (
+            &self.g0_q[..n],
+            &self.g0_v[..n],
+            &self.g1_q[..n],
+            &self.g1_v[..n],
+        );
+        let (ratio, rate, omega2) = (
+            &self.axle_box_ratio[..n],
+            &self.damping_rate[..n],
+            &self.omega_squared[..n],
+        );
+        let mut sums = StateSums::default();
+        for i in 0..n {
+            let r = ratio[i] * a;
             let (f0, f1) = (force + r, next_force + r);
-            let (q, v) = (self.q[i], self.v[i]);
-            self.q[i] =
-                self.phi_qq[i] * q + self.phi_qv[i] * v + self.g0_q[i] * f0 + self.g1_q[i] * f1;
-            self.v[i] =
-                self.phi_vq[i] * q + self.phi_vv[i] * v + self.g0_v[i] * f0 + self.g1_v[i] * f1;
+            let (qi, vi) = (q[i], v[i]);
+            let qn = pqq[i] * qi + pqv[i] * vi + g0q[i] * f0 + g1q[i] * f1;
+            let vn = pvq[i] * qi + pvv[i] * vi + g0v[i] * f0 + g1v[i] * f1;
+            q[i] = qn;
+            v[i] = vn;
+            sums.wheel += qn;
+            sums.axle_box += ratio[i] * qn;
+            sums.axle_box_velocity += ratio[i] * vn;
+            sums.axle_box_restoring += ratio[i] * (rate[i] * vn + omega2[i] * qn);
+            sums.free_state += pqq[i] * qn + pqv[i] * vn;
         }
+        self.sums = StateSums {
+            start_weight: self.sums.start_weight,
+            axle_box_weight: self.sums.axle_box_weight,
+            accelerance: self.sums.accelerance,
+            axle_box_accelerance: self.sums.axle_box_accelerance,
+            ..sums
+        };
         self.force = next_force;
     }
 
     /// Wheel displacement z [m].
     pub fn wheel_displacement(&self) -> f64 {
-        self.q.iter().sum()
+        self.sums.wheel
     }
 
     /// Axle-box displacement [m].
     pub fn axle_box_displacement(&self) -> f64 {
-        self.axle_box_ratio
-            .iter()
-            .zip(&self.q)
-            .map(|(r, q)| r * q)
-            .sum()
+        self.sums.axle_box
     }
 
     /// Axle-box velocity [m/s].
     pub fn axle_box_velocity(&self) -> f64 {
-        self.axle_box_ratio
-            .iter()
-            .zip(&self.v)
-            .map(|(r, v)| r * v)
-            .sum()
+        self.sums.axle_box_velocity
     }
 
-    /// Axle-box acceleration [m/s^2] (downwards positive).
+    /// Axle-box acceleration [m/s^2] (downwards positive):
+    /// `sum r_i ((F + r_i F_box) / M_i - 2 zeta w_i q_i' - w_i^2 q_i)`.
     pub fn axle_box_acceleration(&self) -> f64 {
-        let mut sum = 0.0;
-        for i in 0..self.q.len() {
-            let r = self.axle_box_ratio[i];
-            let force = self.force + r * self.axle_box_force;
-            sum += r
-                * (force * self.inv_mass[i]
-                    - self.damping_rate[i] * self.v[i]
-                    - self.omega_squared[i] * self.q[i]);
-        }
-        sum
+        let s = &self.sums;
+        self.force * s.accelerance + self.axle_box_force * s.axle_box_accelerance
+            - s.axle_box_restoring
     }
+}
+
+/// Sums over the modes that the outputs and the next step need: of the state (renewed each
+/// step) and of the filters' coefficients (constant).
+#[derive(Debug, Clone, Copy, Default)]
+struct StateSums {
+    /// sum q_i, sum r_i q_i, sum r_i q_i'.
+    wheel: f64,
+    axle_box: f64,
+    axle_box_velocity: f64,
+    /// sum r_i (2 zeta w_i q_i' + w_i^2 q_i).
+    axle_box_restoring: f64,
+    /// sum (Phi x_i)[0]: the next wheel displacement from the state alone.
+    free_state: f64,
+    /// sum G0_i[0] and sum r_i (G0_i + G1_i)[0]: the next wheel displacement per unit wheel
+    /// force now and per unit axle-box force.
+    start_weight: f64,
+    axle_box_weight: f64,
+    /// sum r_i / M_i and sum r_i^2 / M_i: axle-box acceleration per unit wheel and axle-box
+    /// force.
+    accelerance: f64,
+    axle_box_accelerance: f64,
 }
 
 #[cfg(test)]
