@@ -5,6 +5,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::sync::Arc;
+use wheelrail::cli::bench::one_core;
 use wheelrail::config::excitation_from_config;
 use wheelrail::config::Config;
 use wheelrail::engine::finite_element::FiniteElementSettings;
@@ -13,14 +14,6 @@ use wheelrail::track::RailGreenGrid;
 
 /// Rail travelled by the FE oracle's benches [m]: a 0.6 s run and its pre-roll at 62 m/s.
 const FE_RAIL: f64 = 62.0 * 1.1;
-
-fn one_core<T: Send>(f: impl FnOnce() -> T + Send) -> T {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .expect("thread pool")
-        .install(f)
-}
 
 fn benches(c: &mut Criterion) {
     let config = Config::paper_default();

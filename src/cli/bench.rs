@@ -269,7 +269,8 @@ fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
     Ok(())
 }
 
-fn one_core<T: Send>(f: impl FnOnce() -> T + Send) -> T {
+/// Runs `f` on a rayon pool of one thread (the one-core figures; `cargo bench` uses it too).
+pub fn one_core<T: Send>(f: impl FnOnce() -> T + Send) -> T {
     rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()
