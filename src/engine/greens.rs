@@ -7,7 +7,7 @@
 //! 3. rail under wheel i: w_i = sum over every wheel j of its past forces through the cross
 //!    Green's matrix of their distance, plus the current-step weights C_ij Q_j (eq 20);
 //! 4. deflections z_delta,i = z_i - w_i + (r - R0)_i + eta_i, and the forces Q_i from the
-//!    Hertz law (eq 15): implicit in the current forces (one scalar Newton per wheel; with
+//!    Hertz law (eq 15): implicit in the current forces (one scalar Halley solve per wheel; with
 //!    several wheels, Gauss-Seidel sweeps over the cross weights C_ij, which the shear-wave
 //!    travel time between wheels makes tiny);
 //! 5. histories and vehicle states move on.
@@ -406,7 +406,7 @@ impl GreensMatrixSolver {
             contact.solve_step_from_root(f, steppers[i].compliance() + current[i * n + i], guess)
         };
         // Each wheel's first guess: its root extrapolated linearly from the last two steps
-        // (one Newton step fewer than from the last one, measured).
+        // (1.18 Halley steps per solve on average at 62 m/s, see `solve_step_from_root`).
         let predicted = |&[older, last]: &[f64; 2]| {
             if older > 0.0 && last > 0.0 {
                 2.0 * last - older

@@ -600,7 +600,7 @@ pub struct GreensMatrix {
     layout: HistoryLayout,
     /// Whether the older taps act on block sums ([`super::history`]; the wheel's own matrix)
     /// or every tap is applied (the cross matrices between wheelsets: there the block error
-    /// of a neighbour's flat impacts, ~100 N at 30 m, would exceed the coupling itself).
+    /// of a neighbour's flat impacts 30 m ahead, 136 N, was 18 times the coupling itself).
     multi_rate: bool,
     /// Per receiver phase, the full-rate taps of lags `near + block - 1` .. 1 (multi-rate) or
     /// `lags` .. 1, oldest first, f32 for the SIMD kernel.

@@ -2,12 +2,12 @@
 //! sample rate, older ones as sums over blocks of samples (a multi-rate history).
 //!
 //! The rail Green's functions are sharp for a few milliseconds after a force (the shear front,
-//! the rail's bending waves passing the sleepers) and smooth afterwards (the track and
+//! the rail's bending waves passing the sleepers) and slower afterwards (the track and
 //! subgrade ringing at tens to hundreds of hertz). So the kernel's taps beyond `near` lags are
 //! summed in blocks of `block` samples, and each block's mean tap multiplies the sum of the
-//! forces of its block. That is exact for a force constant within a block, keeps the response to the
-//! static load exact, and costs `near + memory / block` multiply-adds per row instead of one
-//! per tap. Blocks are aligned with absolute sample indices, so a block is summed once,
+//! forces of its block. That is exact for a force constant within a block, keeps the response
+//! to the static load exact, and costs `near + memory / block` multiply-adds per row instead
+//! of one per tap. Blocks are aligned with absolute sample indices, so a block is summed once,
 //! when it completes; the `r` forces of the block in progress and the `near` lags before them
 //! are read one by one (`near + r` taps at full rate, `r` = 0 .. block - 1).
 //!

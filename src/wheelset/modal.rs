@@ -158,6 +158,7 @@ pub struct WheelsetStepper {
     q: Vec<f64>,
     v: Vec<f64>,
     sums: StateSums,
+    weights: ForceWeights,
     force: f64,
     axle_box_force: f64,
     compliance: f64,
@@ -194,9 +195,10 @@ impl WheelsetStepper {
             omega_squared: column(&|f| f.omega * f.omega),
             q: vec![0.0; filters.len()],
             v: vec![0.0; filters.len()],
-            sums: StateSums {
-                start_weight: filters.iter().map(|f| f.g0[0]).sum(),
-                axle_box_weight: filters
+            sums: StateSums::default(),
+            weights: ForceWeights {
+                start: filters.iter().map(|f| f.g0[0]).sum(),
+                axle_box: filters
                     .iter()
                     .map(|f| f.axle_box_ratio * (f.g0[0] + f.g1[0]))
                     .sum(),
@@ -205,7 +207,6 @@ impl WheelsetStepper {
                     .iter()
                     .map(|f| f.axle_box_ratio * f.axle_box_ratio / f.mass)
                     .sum(),
-                ..StateSums::default()
             },
             force: 0.0,
             axle_box_force: 0.0,
@@ -226,8 +227,8 @@ impl WheelsetStepper {
 
     /// Wheel displacement the next step would have if the wheel force there were zero [m].
     pub fn free_displacement(&self) -> f64 {
-        let s = &self.sums;
-        s.free_state + self.force * s.start_weight + self.axle_box_force * s.axle_box_weight
+        let w = &self.weights;
+        self.sums.free_state + self.force * w.start + self.axle_box_force * w.axle_box
     }
 
     /// Advances one step, the wheel force going linearly from the current value to
@@ -268,13 +269,7 @@ impl WheelsetStepper {
             sums.axle_box_restoring += ratio[i] * (rate[i] * vn + omega2[i] * qn);
             sums.free_state += pqq[i] * qn + pqv[i] * vn;
         }
-        self.sums = StateSums {
-            start_weight: self.sums.start_weight,
-            axle_box_weight: self.sums.axle_box_weight,
-            accelerance: self.sums.accelerance,
-            axle_box_accelerance: self.sums.axle_box_accelerance,
-            ..sums
-        };
+        self.sums = sums;
         self.force = next_force;
     }
 
@@ -296,14 +291,14 @@ impl WheelsetStepper {
     /// Axle-box acceleration [m/s^2] (downwards positive):
     /// `sum r_i ((F + r_i F_box) / M_i - 2 zeta w_i q_i' - w_i^2 q_i)`.
     pub fn axle_box_acceleration(&self) -> f64 {
-        let s = &self.sums;
-        self.force * s.accelerance + self.axle_box_force * s.axle_box_accelerance
-            - s.axle_box_restoring
+        let w = &self.weights;
+        self.force * w.accelerance + self.axle_box_force * w.axle_box_accelerance
+            - self.sums.axle_box_restoring
     }
 }
 
-/// Sums over the modes that the outputs and the next step need: of the state (renewed each
-/// step) and of the filters' coefficients (constant).
+/// Sums over the modes of the state that the outputs and the next step need (renewed each
+/// step).
 #[derive(Debug, Clone, Copy, Default)]
 struct StateSums {
     /// sum q_i, sum r_i q_i, sum r_i q_i'.
@@ -314,10 +309,15 @@ struct StateSums {
     axle_box_restoring: f64,
     /// sum (Phi x_i)[0]: the next wheel displacement from the state alone.
     free_state: f64,
+}
+
+/// Sums over the modes of the filters' force weights (constant).
+#[derive(Debug, Clone, Copy)]
+struct ForceWeights {
     /// sum G0_i[0] and sum r_i (G0_i + G1_i)[0]: the next wheel displacement per unit wheel
     /// force now and per unit axle-box force.
-    start_weight: f64,
-    axle_box_weight: f64,
+    start: f64,
+    axle_box: f64,
     /// sum r_i / M_i and sum r_i^2 / M_i: axle-box acceleration per unit wheel and axle-box
     /// force.
     accelerance: f64,
