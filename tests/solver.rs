@@ -167,6 +167,51 @@ fn greens_matrix_converges() {
     }
 }
 
+/// The multi-rate force history (taps beyond `numerics.full_rate_memory` on block sums of
+/// `numerics.tail_block` samples) against every tap at full rate: extremes, effective force
+/// and the main lines within 0.1 % (measured when it was introduced: at most 0.03 % here,
+/// 0.085 % for the rigid wheelset's minimum, 0.08 % for lines at 95 m/s).
+#[test]
+fn multi_rate_history_matches_every_tap_at_full_rate() {
+    let base = Model::from_config(&Config::paper_default());
+    assert!(base.numerics.tail_block > 1, "the default is multi-rate");
+    for (name, model, speed) in [
+        ("elastic, 62 m/s", base.clone(), 62.0),
+        ("rigid, 62 m/s", base.clone().with_rigid_wheelset(), 62.0),
+        ("elastic, 95 m/s", base.clone(), 95.0),
+    ] {
+        let mut full_rate = model.clone();
+        full_rate.numerics.tail_block = 1;
+        let s = run(&model, SolverKind::GreensMatrix, speed, 100e-6, 0.6, None);
+        let r = run(
+            &full_rate,
+            SolverKind::GreensMatrix,
+            speed,
+            100e-6,
+            0.6,
+            None,
+        );
+        close(s.max_force_n, r.max_force_n, 1e-3, &format!("{name}: max"));
+        close(s.min_force_n, r.min_force_n, 1e-3, &format!("{name}: min"));
+        close(
+            s.effective_force_n,
+            r.effective_force_n,
+            1e-3,
+            &format!("{name}: effective"),
+        );
+        let f = 3.0 * speed / (2.0 * PI * model.leading().wheel_radius);
+        for f in [f, speed / model.track.spacing] {
+            let (a, b) = (s.line_near(f).unwrap(), r.line_near(f).unwrap());
+            close(
+                a.amplitude_n,
+                b.amplitude_n,
+                1e-3,
+                &format!("{name}: line {f:.1} Hz"),
+            );
+        }
+    }
+}
+
 /// Linear limit: for small defects the dynamic force scales with the amplitude and matches
 /// the frequency-domain estimate |dr / (alpha_wheel + alpha_rail + alpha_contact)|, with the
 /// rail receptance averaged along the bay (the wheel samples every phase). At 15 m/s the

@@ -78,7 +78,8 @@ impl GreensMatrixSolver {
     }
 
     /// A solver sharing an existing grid (built for the same track and numerics, reaching
-    /// at least as far as this model's wheels are apart). `excitations` holds one entry per
+    /// at least as far as this model's wheels are apart; the Green's matrices, and so the
+    /// force history's layout, follow the grid's settings). `excitations` holds one entry per
     /// wheelset (their rails are the same rail), or one for all.
     pub fn with_grid(
         model: Model,
