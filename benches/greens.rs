@@ -5,15 +5,12 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::sync::Arc;
-use wheelrail::cli::bench::one_core;
+use wheelrail::cli::bench::{one_core, FE_BENCH_RAIL};
 use wheelrail::config::excitation_from_config;
 use wheelrail::config::Config;
 use wheelrail::engine::finite_element::FiniteElementSettings;
 use wheelrail::engine::{GreensMatrixSolver, Model, Solver, SolverKind};
 use wheelrail::track::RailGreenGrid;
-
-/// Rail travelled by the FE oracle's benches [m]: a 0.6 s run and its pre-roll at 62 m/s.
-const FE_RAIL: f64 = 62.0 * 1.1;
 
 fn benches(c: &mut Criterion) {
     let config = Config::paper_default();
@@ -48,7 +45,7 @@ fn benches(c: &mut Criterion) {
             short.clone(),
             std::slice::from_ref(&excitation),
             62.0,
-            FE_RAIL,
+            FE_BENCH_RAIL,
             None,
         )
         .unwrap()

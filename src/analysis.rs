@@ -134,21 +134,19 @@ fn largest_prime_factor(mut n: usize) -> usize {
     largest.max(n)
 }
 
-/// The analysis window's length: `length(k)` for the first k = 0, 1, .. `max_drop` whose
-/// largest prime factor is at most [`FFT_LARGEST_PRIME`] (or k = 0 when none is). A prime
+/// How many periods (or samples) the analysis window drops: the first k = 0, 1, .. `max_drop`
+/// for which `length(k)` has no prime factor above [`FFT_LARGEST_PRIME`] (0 when none has). A prime
 /// length sends rustfft to Bluestein's algorithm with FFTs of twice the length and their
 /// twiddles (measured: 0.5 s of the 0.85 s of analysis of a 100 s run, whose 2 034 581-sample
 /// window is prime; three periods fewer, 2 029 936 = 2^4 ... 439, take 0.05 s). Short windows
 /// are left alone: their FFT is fast whatever the length.
-fn fft_friendly(length: impl Fn(usize) -> usize, max_drop: usize) -> usize {
-    let n = length(0);
-    if n < FFT_FRIENDLY_FROM {
-        return n;
+fn fft_friendly_drop(length: impl Fn(usize) -> usize, max_drop: usize) -> usize {
+    if length(0) < FFT_FRIENDLY_FROM {
+        return 0;
     }
     (0..=max_drop)
-        .map(&length)
-        .find(|&m| largest_prime_factor(m) <= FFT_LARGEST_PRIME)
-        .unwrap_or(n)
+        .find(|&k| largest_prime_factor(length(k)) <= FFT_LARGEST_PRIME)
+        .unwrap_or(0)
 }
 
 fn rms_about_mean(x: &[f64]) -> (f64, f64) {
@@ -188,13 +186,11 @@ pub fn summarize(
     let (n, periods) = if periodic {
         let samples =
             |k: usize| (((periods - k) as f64 * period_s * fs).round() as usize).min(available);
-        let n = fft_friendly(samples, periods / 100);
-        let kept = (0..=periods / 100)
-            .find(|&k| samples(k) == n)
-            .map_or(periods, |k| periods - k);
-        (n, kept)
+        let drop = fft_friendly_drop(samples, periods / 100);
+        (samples(drop), periods - drop)
     } else {
-        (fft_friendly(|k| available - k, available / 100), periods)
+        let drop = fft_friendly_drop(|k| available - k, available / 100);
+        (available - drop, periods)
     };
     let start = chunk.len() - n;
     let q = &chunk.force[start..];
@@ -437,11 +433,11 @@ mod tests {
         assert_eq!(largest_prime_factor(1 << 20), 2);
         // The 100 s window of the default case (a prime length): three periods fewer.
         let period = 2_034_581.0 / 1314.0;
-        let n = fft_friendly(|k| ((1314 - k) as f64 * period).round() as usize, 13);
-        assert_eq!(n, 2_029_936);
+        let samples = |k: usize| ((1314 - k) as f64 * period).round() as usize;
+        assert_eq!(samples(fft_friendly_drop(samples, 13)), 2_029_936);
         // Short windows and windows with no friendly length near them stay as they are.
-        assert_eq!(fft_friendly(|k| 20_011 - k, 200), 20_011);
-        assert_eq!(fft_friendly(|_| 2_034_581, 5), 2_034_581);
+        assert_eq!(fft_friendly_drop(|k| 20_011 - k, 200), 0);
+        assert_eq!(fft_friendly_drop(|_| 2_034_581, 5), 0);
     }
 
     /// The paper's case: 0.6 m bays and a 3rd-order polygon on a 2.88 m circumference have a

@@ -269,6 +269,10 @@ fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
     Ok(())
 }
 
+/// Rail the FE oracle's benchmarks travel [m]: a 0.6 s run and its 0.5 s pre-roll at 62 m/s
+/// (its cost per step grows with the rail's length).
+pub const FE_BENCH_RAIL: f64 = 62.0 * 1.1;
+
 /// Runs `f` on a rayon pool of one thread (the one-core figures; `cargo bench` uses it too).
 pub fn one_core<T: Send>(f: impl FnOnce() -> T + Send) -> T {
     rayon::ThreadPoolBuilder::new()
@@ -342,7 +346,7 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
         let fe = wheelrail::engine::SolverKind::FiniteElement(
             wheelrail::engine::finite_element::FiniteElementSettings::default(),
         );
-        let travel = 62.0 * 1.1 + model.lag(model.axles.len() - 1);
+        let travel = FE_BENCH_RAIL + model.lag(model.axles.len() - 1);
         let mut solver = wheelrail::engine::Solver::new(
             fe,
             model,
