@@ -41,6 +41,8 @@ enum Command {
     Bag(cli::bag::BagArgs),
     /// Two wheelsets on one rail: a flat's effect on the trailing wheel, Q_eff vs speed.
     Bogie(cli::bogie::BogieArgs),
+    /// Labelled samples for monitoring models (spec of distributions -> Parquet parts).
+    Dataset(cli::dataset::DatasetArgs),
     /// Timings: Green's function grid, Green's matrix per speed, solvers, sweep.
     Bench(cli::bench::BenchArgs),
 }
@@ -71,6 +73,7 @@ fn main() {
         Some(Command::Bench(a)) => cli::bench::run(&config, &a),
         Some(Command::Bag(a)) => cli::bag::run(&a),
         Some(Command::Bogie(a)) => cli::bogie::run(&config, &a),
+        Some(Command::Dataset(a)) => cli::dataset::run(&config, &a),
     });
     if let Err(e) = result {
         eprintln!("error: {e:#}");

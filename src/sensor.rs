@@ -183,6 +183,12 @@ impl Accelerometer {
         self.spec = spec;
     }
 
+    /// Group delay of the anti-alias filter in input samples: output k is the measured
+    /// signal at input index `k * factor - delay`.
+    pub fn delay(&self) -> usize {
+        self.decimator.delay()
+    }
+
     /// Measures a stretch of the true signal; pushes the output samples.
     pub fn process(&mut self, signal: &[f64], output: &mut Vec<f64>) {
         let Some(spec) = self.spec else {

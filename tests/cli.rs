@@ -178,7 +178,7 @@ fn node_checks_its_settings_before_starting() {
         (
             "points_per_bay = 48",
             "points_per_bay = 512",
-            "would need 4.99 GB",
+            "would need 5.03 GB",
         ),
         (
             "max_order = 40",

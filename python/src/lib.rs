@@ -10,6 +10,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyBytes;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
+use wheelrail::cli::dataset::{spec_from_toml, Dataset, PartEntry};
 use wheelrail::cli::simulate::{case_json, run_case, run_signals, Case, CaseArgs};
 use wheelrail::config::Config;
 use wheelrail::engine::{Chunk, SolverKind};
@@ -68,63 +69,13 @@ fn config(path: Option<&str>, json: Option<&str>) -> anyhow::Result<Config> {
 
 /// Every channel of a chunk as little-endian float64 bytes, named with its unit.
 fn channels(c: &Chunk) -> Vec<(&'static str, Vec<u8>)> {
-    fn bytes(values: impl ExactSizeIterator<Item = f64>) -> Vec<u8> {
-        let mut out = Vec::with_capacity(8 * values.len());
-        for v in values {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
-        out
-    }
-    let n = c.len();
-    vec![
-        ("time_s", bytes((0..n).map(|i| c.time(i)))),
-        ("contact_force_n", bytes(c.force.iter().copied())),
-        (
-            "wheel_displacement_m",
-            bytes(c.wheel_displacement.iter().copied()),
-        ),
-        (
-            "rail_displacement_m",
-            bytes(c.rail_displacement.iter().copied()),
-        ),
-        ("deflection_m", bytes(c.deflection.iter().copied())),
-        (
-            "in_contact",
-            bytes(c.in_contact.iter().map(|&b| f64::from(u8::from(b)))),
-        ),
-        (
-            "axle_box_displacement_m",
-            bytes(c.axle_box_displacement.iter().copied()),
-        ),
-        (
-            "axle_box_velocity_m_per_s",
-            bytes(c.axle_box_velocity.iter().copied()),
-        ),
-        (
-            "axle_box_acceleration_m_per_s2",
-            bytes(c.axle_box_acceleration.iter().copied()),
-        ),
-        ("speed_m_per_s", bytes(c.speed.iter().copied())),
-        ("position_m", bytes(c.position.iter().copied())),
-        ("wheel_angle_rad", bytes(c.wheel_angle.iter().copied())),
-        ("revolution", bytes(c.revolution.iter().map(|&r| r as f64))),
-        (
-            "wheel_irregularity_m",
-            bytes(c.wheel_irregularity.iter().copied()),
-        ),
-        (
-            "rail_irregularity_m",
-            bytes(c.rail_irregularity.iter().copied()),
-        ),
-        (
-            "wheel_defect",
-            bytes(c.wheel_defect.iter().map(|&d| f64::from(d))),
-        ),
-        (
-            "rail_defect",
-            bytes(c.rail_defect.iter().map(|&d| f64::from(d))),
-        ),
-    ]
+    Chunk::CHANNELS
+        .iter()
+        .map(|&name| {
+            let values = c.channel(name).expect("a channel of Chunk::CHANNELS");
+            (name, values.iter().flat_map(|v| v.to_le_bytes()).collect())
+        })
+        .collect()
 }
 
 /// Per wheelset, its named channels.
@@ -183,7 +134,7 @@ fn simulate<'py>(
 ) -> PyResult<(String, PySignals<'py>)> {
     let (summary, chunks) = py
         .detach(|| run(argv, config_path, config_json, signals, summarize))
-        .map_err(|e| PyValueError::new_err(format!("{e:#}")))?;
+        .map_err(value_error)?;
     let chunks = chunks
         .into_iter()
         .map(|c| {
@@ -193,6 +144,110 @@ fn simulate<'py>(
         })
         .collect();
     Ok((summary, chunks))
+}
+
+/// The dataset of a spec (TOML text, or JSON of a dict) on a config; the last one is kept, so
+/// that the parts of one dataset share its checks (and, through the crate, its grid).
+fn dataset_of(
+    spec_toml: Option<String>,
+    spec_json: Option<String>,
+    config_path: Option<String>,
+    config_json: Option<String>,
+) -> anyhow::Result<Arc<Dataset>> {
+    type Last = Mutex<Option<(String, Arc<Dataset>)>>;
+    static LAST: Last = Mutex::new(None);
+    let key = format!("{spec_toml:?}|{spec_json:?}|{config_path:?}|{config_json:?}");
+    let mut last = LAST.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((k, d)) = last.as_ref() {
+        if *k == key {
+            return Ok(d.clone());
+        }
+    }
+    let source = match (spec_toml, spec_json) {
+        (Some(text), _) => spec_from_toml(&text)?,
+        (None, Some(text)) => {
+            serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("spec: not a table: {e}"))?
+        }
+        (None, None) => anyhow::bail!("spec: none given"),
+    };
+    let d = Arc::new(Dataset::new(
+        source,
+        config(config_path.as_deref(), config_json.as_deref())?,
+    )?);
+    *last = Some((key, d.clone()));
+    Ok(d)
+}
+
+fn value_error(e: anyhow::Error) -> PyErr {
+    PyValueError::new_err(format!("{e:#}"))
+}
+
+/// The parts of a dataset (of shard (K, N), or all).
+#[pyfunction]
+#[pyo3(signature = (spec_toml=None, spec_json=None, config_path=None, config_json=None, shard=None))]
+fn dataset_parts(
+    spec_toml: Option<String>,
+    spec_json: Option<String>,
+    config_path: Option<String>,
+    config_json: Option<String>,
+    shard: Option<(u64, u64)>,
+) -> PyResult<Vec<u64>> {
+    if let Some((k, n)) = shard {
+        if !(1 <= k && k <= n) {
+            return Err(PyValueError::new_err(format!(
+                "shard = {k}/{n}: needs 1 <= K <= N"
+            )));
+        }
+    }
+    let d = dataset_of(spec_toml, spec_json, config_path, config_json).map_err(value_error)?;
+    Ok(d.shard_parts(shard))
+}
+
+/// Makes one part of a dataset under `out` (the GIL released); returns its manifest entry as
+/// JSON.
+#[pyfunction]
+#[pyo3(signature = (part, out, spec_toml=None, spec_json=None, config_path=None, config_json=None))]
+fn dataset_part(
+    py: Python<'_>,
+    part: u64,
+    out: String,
+    spec_toml: Option<String>,
+    spec_json: Option<String>,
+    config_path: Option<String>,
+    config_json: Option<String>,
+) -> PyResult<String> {
+    py.detach(|| -> anyhow::Result<String> {
+        let d = dataset_of(spec_toml, spec_json, config_path, config_json)?;
+        anyhow::ensure!(
+            part < d.spec.parts(),
+            "part {part}: the dataset has {} part(s)",
+            d.spec.parts()
+        );
+        let entry = d.write_part(part, std::path::Path::new(&out), &|| ())?;
+        Ok(serde_json::to_string(&entry)?)
+    })
+    .map_err(value_error)
+}
+
+/// Writes the manifest of the parts made (JSON list of entries); returns it as JSON.
+#[pyfunction]
+#[pyo3(signature = (parts_json, out, spec_toml=None, spec_json=None, config_path=None, config_json=None, shard=None))]
+fn dataset_manifest(
+    parts_json: String,
+    out: String,
+    spec_toml: Option<String>,
+    spec_json: Option<String>,
+    config_path: Option<String>,
+    config_json: Option<String>,
+    shard: Option<(u64, u64)>,
+) -> PyResult<String> {
+    let d = dataset_of(spec_toml, spec_json, config_path, config_json).map_err(value_error)?;
+    let parts: Vec<PartEntry> =
+        serde_json::from_str(&parts_json).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let manifest = d
+        .write_manifest(std::path::Path::new(&out), shard, &parts)
+        .map_err(value_error)?;
+    Ok(manifest.to_string())
 }
 
 /// The keyword names `simulate` takes (the CLI's long flags, `-` written `_`), with whether
@@ -236,6 +291,9 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(keywords, m)?)?;
     m.add_function(wrap_pyfunction!(grids_built, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_toml, m)?)?;
+    m.add_function(wrap_pyfunction!(dataset_parts, m)?)?;
+    m.add_function(wrap_pyfunction!(dataset_part, m)?)?;
+    m.add_function(wrap_pyfunction!(dataset_manifest, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -135,6 +135,32 @@ def test_sweep_locally_and_on_a_two_process_cluster_equal_the_serial_run():
     assert all(b <= 1 for b in built.values()), built
 
 
+SPEC_TOML = """
+samples = 6
+seed = 7
+duration = 0.2
+shard_size = 2
+channels = ["axle_box_acceleration_m_per_s2", "contact_force_n"]
+speed = {uniform = [30.0, 70.0]}
+
+[defect]
+weights = {none = 1, polygon = 1, flat = 1}
+polygon_order = {integers = [1, 10]}
+polygon_amplitude = {uniform = [1e-5, 1e-4]}
+flat_length = {uniform = [0.02, 0.05]}
+flat_depth = {uniform = [1e-4, 5e-4]}
+
+[rail]
+roughness = {choice = ["none", "iso3095"]}
+
+[track]
+"track.pad.k_vertical" = {uniform = [2.0e8, 3.5e8]}
+
+[sensor]
+rate = 5000.0
+noise_density = {uniform = [1e-3, 1e-2]}
+"""
+
 SPEC = {
     "samples": 6, "seed": 7, "duration": 0.2, "shard_size": 2,
     "channels": ["axle_box_acceleration_m_per_s2", "contact_force_n"],
@@ -144,39 +170,56 @@ SPEC = {
                "flat_length": {"uniform": [0.02, 0.05]}, "flat_depth": {"uniform": [1e-4, 5e-4]}},
     "rail": {"roughness": {"choice": ["none", "iso3095"]}},
     "track": {"track.pad.k_vertical": {"uniform": [2.0e8, 3.5e8]}},
+    "sensor": {"rate": 5000.0, "noise_density": {"uniform": [1e-3, 1e-2]}},
 }
 
 
-def read_dataset(out):
+def parts(out):
+    """The Parquet parts of a dataset directory, as bytes."""
+    return {f: (out / f).read_bytes() for f in sorted(os.listdir(out)) if f.endswith(".parquet")}
+
+
+def test_dataset_is_reproducible_sharded_on_dask_and_the_cli(tmp_path):
     import pyarrow.parquet as pq
-    files = sorted(f for f in os.listdir(out) if f.endswith(".parquet"))
-    return {f: pq.read_table(os.path.join(out, f)).to_pylist() for f in files}
-
-
-def test_dataset_is_reproducible_sharded_and_on_dask(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
+    spec_path = tmp_path / "spec.toml"
+    spec_path.write_text(SPEC_TOML)
     serial = tmp_path / "serial"
-    m = wheelrail.dataset(SPEC, str(serial))
-    assert sum(p["samples"] for p in m["parts"]) == 6 and (serial / "manifest.json").exists()
-    data = read_dataset(serial)
-    rows = [r for part in data.values() for r in part]
+    m = wheelrail.dataset(str(spec_path), str(serial))
+    assert m["samples"] == 6 and [p["first_sample"] for p in m["parts"]] == [0, 2, 4]
+    assert (serial / "manifest.json").exists()
+    rows = [r for f in sorted(parts(serial)) for r in pq.read_table(serial / f).to_pylist()]
     assert [r["sample"] for r in rows] == list(range(6))
     for r in rows:
         assert len(r["axle_box_acceleration_m_per_s2"]) == 4000  # 0.2 s at 20 kHz
+        assert len(r["accelerometer_m_per_s2"]) == 1000  # 0.2 s at the sensor's 5 kHz
         assert np.isfinite(r["axle_box_acceleration_m_per_s2"]).all()
+        assert max(r["contact_force_n"]) == r["max_force_n"]
         assert r["defect"] in ("none", "polygon", "flat") and 30 <= r["speed_m_per_s"] <= 70
         assert 2.0e8 <= r["track.pad.k_vertical"] <= 3.5e8
+        assert 1e-3 <= r["sensor_noise_density_m_per_s2_per_sqrt_hz"] <= 1e-2
+        # The labels say what the sample is: a flat's length, a polygon's order.
+        assert (r["flat_length_m"] > 0) == (r["defect"] == "flat")
+        assert (r["polygon_order"] > 0) == (r["defect"] == "polygon")
+    data = parts(serial)
+    # The same spec as a dict: the same samples.
+    wheelrail.dataset(SPEC, str(tmp_path / "dict"))
+    assert parts(tmp_path / "dict") == data
+    # The CLI makes the same files, byte for byte.
+    subprocess.run([BIN, "dataset", str(spec_path), "--out", str(tmp_path / "cli"), "--no-progress"],
+                   check=True, capture_output=True)
+    assert parts(tmp_path / "cli") == data
     # Shards 1/2 and 2/2 make the same parts.
     sharded = tmp_path / "sharded"
-    wheelrail.dataset(SPEC, str(sharded), shard=(1, 2))
-    wheelrail.dataset(SPEC, str(sharded), shard=(2, 2))
-    assert read_dataset(sharded) == data
+    wheelrail.dataset(str(spec_path), str(sharded), shard=(1, 2))
+    wheelrail.dataset(str(spec_path), str(sharded), shard=(2, 2))
+    assert parts(sharded) == data
     # And so does a two-process cluster.
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None, host="127.0.0.1") as cluster, \
             distributed.Client(cluster) as client:
-        wheelrail.dataset(SPEC, str(tmp_path / "dask"), client=client)
-    assert read_dataset(tmp_path / "dask") == data
+        wheelrail.dataset(str(spec_path), str(tmp_path / "dask"), client=client)
+    assert parts(tmp_path / "dask") == data
 
 
 def test_dataset_spec_errors_name_the_key(tmp_path):
@@ -184,3 +227,9 @@ def test_dataset_spec_errors_name_the_key(tmp_path):
         wheelrail.dataset({**SPEC, "speed": {"uniform": [70.0, 30.0]}}, str(tmp_path / "a"))
     with pytest.raises(ValueError, match="'track.nope' is not a config key"):
         wheelrail.dataset({**SPEC, "track": {"track.nope": 1.0}}, str(tmp_path / "b"))
+    with pytest.raises(ValueError, match="sensor.rate = 3000: the solver's rate"):
+        wheelrail.dataset({**SPEC, "sensor": {"rate": 3000.0}}, str(tmp_path / "c"))
+    with pytest.raises(ValueError, match="spec: defect.weights.dent: unknown defect"):
+        wheelrail.dataset({**SPEC, "defect": {"weights": {"dent": 1.0}}}, str(tmp_path / "d"))
+    with pytest.raises(ValueError, match=r"spec: speed = 120 is out of range: allowed \[0, 100\]"):
+        wheelrail.dataset({**SPEC, "speed": 120.0}, str(tmp_path / "e"))

@@ -480,6 +480,16 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
         long - short,
         100.0 / (long - short)
     );
+    let samples = 200;
+    let (dataset_s, part_setup_s) = one_core(|| dataset_seconds(config, &grid, samples))?;
+    println!(
+        "  dataset of {samples} one-second samples (polygon or flat, 30-80 m/s), one core, grid built: {:.2} s = {:6.1} x real time = {:.0} % of the solver (target >= 90 %; per sample {:.2} ms, of which the Green's matrix of its speed {:.2} ms)",
+        dataset_s,
+        samples as f64 / dataset_s,
+        100.0 * samples as f64 / dataset_s / rtf(plain),
+        dataset_s / samples as f64 * 1e3,
+        part_setup_s * 1e3
+    );
 
     if !args.no_fe {
         let base = CaseArgs {
@@ -525,4 +535,28 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// Seconds for `samples` one-second dataset samples (after one sample that builds the grid),
+/// and the time of one Green's matrix at a dataset speed.
+fn dataset_seconds(config: &Config, grid: &RailGreenGrid, samples: u64) -> Result<(f64, f64)> {
+    use super::dataset::Dataset;
+    let spec = |n: u64| {
+        serde_json::json!({
+            "samples": n, "seed": 1, "duration": 1.0, "shard_size": n,
+            "speed": {"uniform": [30.0, 80.0]},
+            "defect": {"weights": {"polygon": 1, "flat": 1}},
+        })
+    };
+    let dir = std::env::temp_dir().join(format!("wheelrail-bench-dataset-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    Dataset::new(spec(1), config.clone())?.write_part(0, &dir, &|| ())?;
+    let dataset = Dataset::new(spec(samples), config.clone())?;
+    let t = Instant::now();
+    dataset.write_part(0, &dir, &|| ())?;
+    let seconds = t.elapsed().as_secs_f64();
+    std::fs::remove_dir_all(&dir)?;
+    let t = Instant::now();
+    std::hint::black_box(grid.greens_matrix(55.0, 0.0)?);
+    Ok((seconds, t.elapsed().as_secs_f64()))
 }

@@ -4,6 +4,7 @@
 pub mod bag;
 pub mod bench;
 pub mod bogie;
+pub mod dataset;
 pub mod modes;
 pub mod node;
 pub mod paper;

@@ -242,6 +242,56 @@ impl Chunk {
     pub fn time(&self, i: usize) -> f64 {
         (self.first_index + i as u64) as f64 / self.sample_rate
     }
+
+    /// Every channel's name with its unit (the names of `simulate --csv`'s columns, the
+    /// Python module's signals and the dataset's columns), in this order.
+    pub const CHANNELS: [&'static str; 17] = [
+        "time_s",
+        "contact_force_n",
+        "wheel_displacement_m",
+        "rail_displacement_m",
+        "deflection_m",
+        "in_contact",
+        "axle_box_displacement_m",
+        "axle_box_velocity_m_per_s",
+        "axle_box_acceleration_m_per_s2",
+        "speed_m_per_s",
+        "position_m",
+        "wheel_angle_rad",
+        "revolution",
+        "wheel_irregularity_m",
+        "rail_irregularity_m",
+        "wheel_defect",
+        "rail_defect",
+    ];
+
+    /// The channel `name` (one of [`Chunk::CHANNELS`]) as f64 values (flags as 0/1, indices
+    /// and counts as whole numbers); None for an unknown name.
+    pub fn channel(&self, name: &str) -> Option<Vec<f64>> {
+        fn f64s<T: Copy>(v: &[T], f: impl Fn(T) -> f64) -> Vec<f64> {
+            v.iter().map(|&x| f(x)).collect()
+        }
+        Some(match name {
+            "time_s" => (0..self.len()).map(|i| self.time(i)).collect(),
+            "contact_force_n" => self.force.clone(),
+            "wheel_displacement_m" => self.wheel_displacement.clone(),
+            "rail_displacement_m" => self.rail_displacement.clone(),
+            "deflection_m" => self.deflection.clone(),
+            "in_contact" => f64s(&self.in_contact, |b| f64::from(u8::from(b))),
+            "axle_box_displacement_m" => self.axle_box_displacement.clone(),
+            "axle_box_velocity_m_per_s" => self.axle_box_velocity.clone(),
+            "axle_box_acceleration_m_per_s2" => self.axle_box_acceleration.clone(),
+            "speed_m_per_s" => self.speed.clone(),
+            "position_m" => self.position.clone(),
+            "wheel_angle_rad" => self.wheel_angle.clone(),
+            "revolution" => f64s(&self.revolution, |r| r as f64),
+            "wheel_irregularity_m" => self.wheel_irregularity.clone(),
+            "rail_irregularity_m" => self.rail_irregularity.clone(),
+            "wheel_defect" => f64s(&self.wheel_defect, f64::from),
+            "rail_defect" => f64s(&self.rail_defect, f64::from),
+            _ => return None,
+        })
+    }
 }
 
 /// One sample of all channels, as a solver produces it.

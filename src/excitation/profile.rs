@@ -82,20 +82,14 @@ impl SampledProfile {
         }
         let n = self.values.len();
         if self.periodic {
-            let values = (0..n)
-                .map(|i| {
-                    weights
-                        .iter()
-                        .enumerate()
-                        .map(|(k, w)| {
-                            let j = (i + k) as isize - half as isize;
-                            w * self.values[j.rem_euclid(n as isize) as usize]
-                        })
-                        .sum()
-                })
+            // The table with `half` wrapped samples at both ends, so that every window is one
+            // contiguous slice (a 2^20-sample roughness table through a 50-sample patch:
+            // 0.1 s with a remainder per product, a few ms like this).
+            let wrapped: Vec<f64> = (0..n + 2 * half)
+                .map(|i| self.values[(i + n - half % n) % n])
                 .collect();
             return Self {
-                values,
+                values: convolve_valid(&wrapped, weights),
                 ..self.clone()
             };
         }
@@ -122,6 +116,33 @@ impl SampledProfile {
             periodic: false,
         }
     }
+}
+
+/// `out[i] = sum over k of weights[k] * input[i + k]` for every full window, each sum taken
+/// in the order of k from -0.0 (as `Iterator::sum` does: the same bits), eight outputs at a
+/// time so that the products vectorise across outputs.
+fn convolve_valid(input: &[f64], weights: &[f64]) -> Vec<f64> {
+    const LANES: usize = 8;
+    let n = input.len() + 1 - weights.len();
+    let mut out = vec![0.0; n];
+    let mut blocks = out.chunks_exact_mut(LANES);
+    let mut start = 0;
+    for block in &mut blocks {
+        let mut acc = [-0.0f64; LANES];
+        for (k, &w) in weights.iter().enumerate() {
+            let x = &input[start + k..start + k + LANES];
+            for l in 0..LANES {
+                acc[l] += w * x[l];
+            }
+        }
+        block.copy_from_slice(&acc);
+        start += LANES;
+    }
+    for (l, o) in blocks.into_remainder().iter_mut().enumerate() {
+        let i = start + l;
+        *o = weights.iter().zip(&input[i..]).map(|(w, x)| w * x).sum();
+    }
+    out
 }
 
 #[cfg(test)]

@@ -18,6 +18,7 @@ use super::{check_finite_range, ExcitationError, SampledProfile};
 use rand::{rngs::StdRng, RngExt, SeedableRng};
 use rustfft::num_complex::Complex64;
 use std::f64::consts::PI;
+use std::sync::{Arc, OnceLock};
 
 /// A published roughness spectrum.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -65,20 +66,13 @@ impl Spectrum {
         }
         match self {
             Spectrum::Iso3095 => {
-                // The band whose centre wavelength is nearest in log.
-                let (centre_cm, level) = ISO3095_LIMIT
-                    .iter()
-                    .copied()
-                    .min_by(|a, b| {
-                        (a.0 * 1e-2 / lambda)
-                            .ln()
-                            .abs()
-                            .total_cmp(&(b.0 * 1e-2 / lambda).ln().abs())
-                    })
-                    .expect("non-empty table");
-                let rms = 1e-6 * 10f64.powf(level / 20.0);
-                let kc = 2.0 * PI / (centre_cm * 1e-2);
-                rms * rms / (kc * (THIRD_OCTAVE_HALF - THIRD_OCTAVE_HALF.recip()))
+                // The band whose centre wavelength is nearest in log: the first band whose
+                // lower edge (the geometric mean of its centre and the next, shorter one)
+                // lies below lambda.
+                let band = (0..ISO3095_LIMIT.len() - 1)
+                    .find(|&i| lambda * lambda > ISO3095_LIMIT[i].0 * ISO3095_LIMIT[i + 1].0 * 1e-4)
+                    .unwrap_or(ISO3095_LIMIT.len() - 1);
+                iso3095_band_psd()[band]
             }
             Spectrum::GermanLow | Spectrum::GermanHigh => {
                 let a = if self == Spectrum::GermanLow {
@@ -91,6 +85,19 @@ impl Spectrum {
             }
         }
     }
+}
+
+/// The PSD of each ISO 3095 band [m^2/(rad/m)]: the band's mean square over its width in
+/// wavenumber (computed once).
+fn iso3095_band_psd() -> &'static [f64; ISO3095_LIMIT.len()] {
+    static PSD: OnceLock<[f64; ISO3095_LIMIT.len()]> = OnceLock::new();
+    PSD.get_or_init(|| {
+        ISO3095_LIMIT.map(|(centre_cm, level)| {
+            let rms = 1e-6 * 10f64.powf(level / 20.0);
+            let kc = 2.0 * PI / (centre_cm * 1e-2);
+            rms * rms / (kc * (THIRD_OCTAVE_HALF - THIRD_OCTAVE_HALF.recip()))
+        })
+    })
 }
 
 /// 2^(1/6): the edges of a one-third-octave band lie at its centre times this or divided.
@@ -155,8 +162,14 @@ pub fn realise(specs: &[RoughnessSpec]) -> SampledProfile {
         let mut rng = StdRng::seed_from_u64(spec.seed);
         let gain = 10f64.powf(spec.offset_db / 20.0);
         for (line, bin) in spectrum.iter_mut().enumerate().take(n / 2).skip(1) {
+            // Every line draws its phase (the same seed, the same phases), even where the
+            // spectrum is empty (most lines of a short-wave spectrum: skipped below).
             let phase = rng.random::<f64>() * 2.0 * PI;
-            let amplitude = gain * (2.0 * spec.spectrum.psd(line as f64 * dk) * dk).sqrt();
+            let psd = spec.spectrum.psd(line as f64 * dk);
+            if psd == 0.0 {
+                continue;
+            }
+            let amplitude = gain * (2.0 * psd * dk).sqrt();
             // a cos(k x + phase) = Re(a e^{i phase} e^{i k x}); the inverse FFT sums
             // c_k e^{+i k x} over the bins: put a/2 e^{i phase} at k and its conjugate at -k.
             *bin += Complex64::from_polar(0.5 * amplitude, phase);
@@ -165,8 +178,11 @@ pub fn realise(specs: &[RoughnessSpec]) -> SampledProfile {
     for k in 1..n / 2 {
         spectrum[n - k] = spectrum[k].conj();
     }
-    rustfft::FftPlanner::new()
-        .plan_fft_inverse(n)
+    // The plan of the one realisation length, made once (planning a 2^20 FFT costs as much
+    // as running it).
+    static INVERSE: OnceLock<Arc<dyn rustfft::Fft<f64>>> = OnceLock::new();
+    INVERSE
+        .get_or_init(|| rustfft::FftPlanner::new().plan_fft_inverse(REALISATION_POINTS))
         .process(&mut spectrum);
     SampledProfile {
         origin: 0.0,

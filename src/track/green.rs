@@ -98,8 +98,16 @@ pub fn grid_memory_estimate(
     let taps = (memory * sample_rate).round() as usize;
     let bays = grid_bays(bay, taps, 1.0 / sample_rate, max_speed, reach);
     let pairs = GridLayout::new(points_per_bay, bays).pairs();
-    (pairs * taps * std::mem::size_of::<f32>()) as f64
+    (pairs * taps.div_ceil(TAP_TILE) * TAP_TILE * std::mem::size_of::<f32>()) as f64
 }
+
+/// Taps of one pair stored side by side (64 bytes): the grid is tiled as
+/// `[j / TAP_TILE][pair][j % TAP_TILE]`. A Green's matrix reads, for each receiver, taps
+/// j, j+1, ... of the pair its source is in and then of the neighbouring pair (the source
+/// moves back one grid point every few taps); with rows of all taps per pair each of those
+/// reads was a cache miss (two thirds of the matrix build's time, measured), with tiles the
+/// neighbouring pairs' taps share a few adjacent cache lines.
+const TAP_TILE: usize = 16;
 
 /// Which (bay m, receiver a, source b) pairs the grid stores, and where.
 ///
@@ -186,8 +194,10 @@ pub struct RailGreenGrid {
     bays: usize,
     taps: usize,
     layout: GridLayout,
-    /// data[layout.index(m, a, b) * taps + j]
+    /// data[(j / TAP_TILE) * tile_stride + layout.index(m, a, b) * TAP_TILE + j % TAP_TILE]
     data: Vec<f32>,
+    /// Stored pairs times [`TAP_TILE`].
+    tile_stride: usize,
     /// Largest |W| at negative times (the last quarter of the FFT period, where a causal g
     /// vanishes) relative to the largest |W| of the grid.
     pub causality_error: f64,
@@ -426,9 +436,10 @@ impl RailGreenGrid {
         };
 
         // Sources in batches of one per thread, each scattered from [b][m][a][j] into the
-        // final [m][a][b][j] layout before the next batch: the build's peak memory is the
+        // tiled layout before the next batch: the build's peak memory is the
         // grid plus one batch, not the grid twice.
-        let mut data = vec![0.0f32; layout.pairs() * taps];
+        let tile_stride = layout.pairs() * TAP_TILE;
+        let mut data = vec![0.0f32; taps.div_ceil(TAP_TILE) * tile_stride];
         let (mut negative, mut peak, mut integral_support) = (0.0f64, 0.0f64, 0.0);
         let batch = rayon::current_num_threads().max(1);
         for first in (0..p).step_by(batch) {
@@ -446,8 +457,12 @@ impl RailGreenGrid {
                 for m in 0..bays {
                     for a in (0..p).filter(|&a| layout.is_stored(m, a, b)) {
                         let from = (m * p + a) * taps;
-                        let to = layout.index(m, a, b) * taps;
-                        data[to..to + taps].copy_from_slice(&s.weights[from..from + taps]);
+                        let to = layout.index(m, a, b) * TAP_TILE;
+                        let row = &s.weights[from..from + taps];
+                        for (tile, taps) in row.chunks(TAP_TILE).enumerate() {
+                            let at = tile * tile_stride + to;
+                            data[at..at + taps.len()].copy_from_slice(taps);
+                        }
                     }
                 }
             }
@@ -465,6 +480,7 @@ impl RailGreenGrid {
             taps,
             layout,
             data,
+            tile_stride,
             causality_error,
             static_compliance_support,
             integral_support,
@@ -473,7 +489,8 @@ impl RailGreenGrid {
 
     /// Step weight W_j [m/N] for a receiver at `m d + a h`, source at `b h`.
     pub fn weight(&self, m: usize, a: usize, b: usize, j: usize) -> f64 {
-        self.data[self.layout.index(m, a, b) * self.taps + j] as f64
+        let pair = self.layout.index(m, a, b);
+        self.data[(j / TAP_TILE) * self.tile_stride + pair * TAP_TILE + j % TAP_TILE] as f64
     }
 
     pub fn points_per_bay(&self) -> usize {
@@ -509,9 +526,11 @@ impl RailGreenGrid {
             }
         };
         // Cell and phase of xi, rounding noise snapped onto the grid (j = 0 is exactly on it).
-        let cell = (xi / d).floor();
+        // (`wrap::floor`: no library call; phase >= 0, so round = floor(phase + 0.5) but for
+        // the ulps below one half, which the snap tolerance leaves alone either way.)
+        let cell = crate::wrap::floor(xi / d);
         let phase = (xi - cell * d) / h;
-        let nearest = phase.round();
+        let nearest = crate::wrap::floor(phase + 0.5);
         let phase = if (phase - nearest).abs() < 1e-9 {
             nearest
         } else {
@@ -520,7 +539,8 @@ impl RailGreenGrid {
         let (cell, b, f) = if phase >= p as f64 {
             (cell + 1.0, 0, 0.0)
         } else {
-            (cell, phase.floor() as usize, phase - phase.floor())
+            let whole = crate::wrap::floor(phase);
+            (cell, whole as usize, phase - whole)
         };
         if cell < 0.0 || (cell == 0.0 && b <= a && (b < a || f == 0.0)) {
             // Source behind (or at) the receiver: m bays back.
