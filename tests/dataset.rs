@@ -291,9 +291,12 @@ fn spec_errors_name_the_key_the_value_and_what_is_allowed() {
         (with("duration", json!(-1.0)), "spec: duration = -1 is out of range: allowed [0.001, 100000]"),
         (with("preroll", json!(20.0)), "spec: preroll = 20 is out of range: allowed [0, 10]"),
         (with("channels", json!(["acceleration"])), "spec: channels: \"acceleration\" is not a channel; allowed \"all\" or time_s,"),
+        (with("channels", json!(["speed_m_per_s"])), "spec: channels: \"speed_m_per_s\" is the label of the sample's (constant) speed"),
         (with("defect", json!({"weights": {"dent": 1.0}})), "spec: defect.weights.dent: unknown defect; allowed none, polygon, flat"),
         (with("defect", json!({"weights": {"flat": -1.0}})), "spec: defect.weights.flat = -1.0: needs a number >= 0"),
-        (with("defect", json!({"polygon_order": {"integers": [0, 3]}})), "spec: defect.polygon_order = 0 is out of range: allowed [1, 1000]"),
+        (with("defect", json!({"polygon_order": {"integers": [0, 3]}})), "spec: defect.polygon_order = 0 is out of range: allowed [1, 100]"),
+        (with("defect", json!({"polygon_amplitude": {"uniform": [1e-5, 0.01]}})), "spec: defect.polygon_amplitude = 0.01 is out of range: allowed [0, 0.005]"),
+        (with("defect", json!({"flat_depth": 0.0})), "spec: defect.flat_depth = 0 is out of range: allowed [0.0000001, 0.005]"),
         (with("defect", json!({"flat_shape": "square"})), "spec: defect.flat_shape: \"square\": allowed rounded, new"),
         (with("rail", json!({"roughness": {"choice": ["iso3095", "bumpy"]}})), "spec: rail.roughness: \"bumpy\": allowed none, iso3095, german-low, german-high"),
         (with("track", json!({"track.nope": 1.0})), "spec: track: 'track.nope' is not a config key"),
@@ -336,4 +339,36 @@ fn spec_errors_name_the_key_the_value_and_what_is_allowed() {
         spec_from_toml("samples = 3\n[defect]\nweights = {polygon = 1}\n").unwrap(),
         json!({"samples": 3, "defect": {"weights": {"polygon": 1}}})
     );
+}
+
+#[test]
+fn a_bogie_dataset_has_every_wheelsets_columns() {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("dataset-bogie");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let d = dataset(json!({
+        "samples": 2, "seed": 1, "duration": 0.05, "wheelsets": 2, "channels": ["all"],
+        "defect": {"weights": {"flat": 1.0}}, "sensor": {"rate": 5000.0},
+    }));
+    let entry = d.write_part(0, &dir, &|| ()).unwrap();
+    let rows = rows(&dir.join(entry.file));
+    assert_eq!(rows.len(), 2);
+    for row in &rows {
+        for channel in wheelrail::engine::Chunk::CHANNELS
+            .iter()
+            .filter(|&&c| c != "speed_m_per_s")
+        {
+            for name in [channel.to_string(), format!("wheelset2.{channel}")] {
+                assert_eq!(f64s(&row[&name]).len(), 1000, "{name}"); // 0.05 s at 20 kHz
+            }
+        }
+        assert_eq!(f64s(&row["wheelset2.accelerometer_m_per_s2"]).len(), 250);
+        // Both wheels roll over the flat (the defects go to every wheelset): both see impacts.
+        assert!(
+            row["max_force_n"].as_f64().unwrap() > 100e3,
+            "{}",
+            row["max_force_n"]
+        );
+        assert!(row["wheelset2.max_force_n"].as_f64().unwrap() > 100e3);
+    }
 }

@@ -367,7 +367,7 @@ pub fn run(config: &Config, args: &DatasetArgs) -> Result<()> {
     let seconds = started.elapsed().as_secs_f64();
     let simulated = samples as f64 * dataset.spec.duration;
     println!(
-        "wrote {samples} samples in {} part(s) to {} ({seconds:.1} s, {:.0}x real time)",
+        "wrote {samples} samples in {} part(s) to {} ({seconds:.1} s, {:.1} x real time)",
         written.len(),
         args.out.display(),
         simulated / seconds

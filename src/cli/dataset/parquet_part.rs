@@ -57,6 +57,11 @@ impl Column {
 
 /// Writes `columns` (equal row counts) as the Parquet file `path`.
 pub fn write(path: &Path, columns: &[(String, Column)]) -> Result<()> {
+    let mut names: Vec<&str> = columns.iter().map(|(n, _)| n.as_str()).collect();
+    names.sort_unstable();
+    if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+        anyhow::bail!("{}: two columns named {}", path.display(), w[0]);
+    }
     let fields = columns
         .iter()
         .map(|(name, c)| c.schema(name).map(Arc::new))

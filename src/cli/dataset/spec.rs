@@ -248,11 +248,7 @@ pub struct Sample {
     pub labels: Vec<(String, Label)>,
 }
 
-fn table(
-    spec: &Map<String, Value>,
-    key: &str,
-    allowed: &[&str],
-) -> Result<Map<String, Value>> {
+fn table(spec: &Map<String, Value>, key: &str, allowed: &[&str]) -> Result<Map<String, Value>> {
     match spec.get(key) {
         None => Ok(Map::new()),
         Some(Value::Object(m)) => {
@@ -343,23 +339,26 @@ impl DatasetSpec {
             Some(n) if (1..=MAX_SAMPLES).contains(&n) => n,
             _ => bail!("spec: samples = {samples}: needs a whole number in [1, {MAX_SAMPLES}]"),
         };
+        // Every channel but the speed: a sample runs at one speed, its label.
+        let allowed: Vec<&str> = wheelrail::engine::Chunk::CHANNELS
+            .into_iter()
+            .filter(|&c| c != "speed_m_per_s")
+            .collect();
         let channels = match spec.get("channels") {
             None => vec!["axle_box_acceleration_m_per_s2".to_string()],
             Some(Value::Array(a)) if a == &[Value::from("all")] => {
-                wheelrail::engine::Chunk::CHANNELS
-                    .iter()
-                    .map(|s| s.to_string())
-                    .collect()
+                allowed.iter().map(|s| s.to_string()).collect()
             }
             Some(Value::Array(a)) => a
                 .iter()
                 .map(|c| match c.as_str() {
-                    Some(name) if wheelrail::engine::Chunk::CHANNELS.contains(&name) => {
-                        Ok(name.to_string())
-                    }
+                    Some(name) if allowed.contains(&name) => Ok(name.to_string()),
+                    Some("speed_m_per_s") => bail!(
+                        "spec: channels: \"speed_m_per_s\" is the label of the sample's (constant) speed, not a channel here"
+                    ),
                     _ => bail!(
                         "spec: channels: {c} is not a channel; allowed \"all\" or {}",
-                        wheelrail::engine::Chunk::CHANNELS.join(", ")
+                        allowed.join(", ")
                     ),
                 })
                 .collect::<Result<_>>()?,
@@ -417,19 +416,28 @@ impl DatasetSpec {
             flat_depth: dist(&d, "defect", "flat_depth", Value::from(5e-4))?,
             flat_shape: dist(&d, "defect", "flat_shape", Value::from("rounded"))?,
         };
-        // The case's own checks apply too (per sample); these refuse the spec at once.
-        defect
-            .polygon_order
-            .check_numbers("defect.polygon_order", 1.0, 1000.0)?;
-        defect
-            .polygon_amplitude
-            .check_numbers("defect.polygon_amplitude", 0.0, 0.01)?;
+        // The ranges the case itself accepts (it checks each sample again), so that a spec
+        // that could draw a refused value is refused at once.
+        use wheelrail::excitation::wheel::{
+            MAX_FLAT_DEPTH, MAX_HARMONIC_AMPLITUDE, MAX_HARMONIC_ORDER,
+        };
+        defect.polygon_order.check_numbers(
+            "defect.polygon_order",
+            1.0,
+            f64::from(MAX_HARMONIC_ORDER),
+        )?;
+        defect.polygon_amplitude.check_numbers(
+            "defect.polygon_amplitude",
+            0.0,
+            MAX_HARMONIC_AMPLITUDE,
+        )?;
+        // A new flat may be as long as the radius, a rounded one longer; the radius bounds both.
         defect
             .flat_length
             .check_numbers("defect.flat_length", 1e-4, base.wheel.radius)?;
         defect
             .flat_depth
-            .check_numbers("defect.flat_depth", 0.0, 0.01)?;
+            .check_numbers("defect.flat_depth", 1e-7, MAX_FLAT_DEPTH)?;
         defect
             .flat_shape
             .check_texts("defect.flat_shape", &["rounded", "new"])?;
