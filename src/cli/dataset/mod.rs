@@ -24,7 +24,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use wheelrail::config::Config;
 use wheelrail::engine::SolverKind;
-use wheelrail::sensor::Accelerometer;
+use wheelrail::sensor::{Accelerometer, SensorSpec};
 use wheelrail::track::RailGreenGrid;
 
 #[derive(Args)]
@@ -161,10 +161,16 @@ impl Dataset {
         let mut sensor_delay = None;
         let wheelsets = chunks
             .iter()
-            .map(|c| {
+            .enumerate()
+            .map(|(k, c)| {
                 let accelerometer = sample.sensor.map(|(rate, spec)| {
                     let factor = (fs / rate).round() as usize;
-                    let passband = self.spec.sensor.as_ref().map_or(0.4, |s| s.passband);
+                    let passband = self.spec.sensor.as_ref().expect("drawn from it").passband;
+                    // Each wheelset's sensor has noise of its own: seed + k.
+                    let spec = SensorSpec {
+                        seed: spec.seed + k as u64,
+                        ..spec
+                    };
                     let mut a = Accelerometer::new(fs, factor, passband, 0.0, Some(spec));
                     sensor_delay = Some(a.delay() as f64 / fs);
                     let mut out = Vec::with_capacity(c.len() / factor + 1);
