@@ -6,7 +6,8 @@
 1. `simulate(duration=10)` in a fresh process against `wheelrail simulate --duration 10
    --json` (both build the grid once): the Python call's overhead.
 2. A dataset of N one-second samples on one worker against the solver alone
-   (`simulate(summary=False, signals=False)` for the same total simulated time).
+   (`simulate(summary=False, signals=False)` for the same total simulated time), both with
+   their grid built. (`wheelrail bench` compares the dataset with the bare step loop.)
 """
 
 import argparse
@@ -60,8 +61,11 @@ def main():
             "speed": {"uniform": [30.0, 80.0]},
             "defect": {"weights": {"polygon": 1, "flat": 1}}}
     with tempfile.TemporaryDirectory() as out:
+        # The dataset keeps its own grid (the last track it saw): build it first, as the
+        # solver's was above, so that both figures leave the grid out.
+        wheelrail.dataset({**spec, "samples": 1}, out, workers=1)
         t = time.perf_counter()
-        wheelrail.dataset(spec, out)
+        wheelrail.dataset(spec, out, workers=1)
         ds = time.perf_counter() - t
     print(f"dataset of {n} one-second samples on one core: {ds:.1f} s = {n / ds:.1f} x real time; "
           f"solver alone {solver:.1f} s = {n / solver:.1f} x; dataset at {100 * solver / ds:.0f} % of it")
