@@ -27,10 +27,24 @@ struct Keywords {
 /// One grid per (track, numerics), built by the first call that needs it.
 type GridCell = Arc<OnceLock<Result<Arc<RailGreenGrid>, String>>>;
 
-fn grids() -> &'static Mutex<HashMap<String, GridCell>> {
-    static GRIDS: OnceLock<Mutex<HashMap<String, GridCell>>> = OnceLock::new();
+/// Grids kept per process (~45 MB each at the defaults): a sweep over track parameters
+/// builds one per track and keeps the last few, not all.
+const KEPT_GRIDS: usize = 4;
+
+/// The kept grids, and their keys oldest first.
+#[derive(Default)]
+struct Grids {
+    cells: HashMap<String, GridCell>,
+    order: std::collections::VecDeque<String>,
+}
+
+fn grids() -> &'static Mutex<Grids> {
+    static GRIDS: OnceLock<Mutex<Grids>> = OnceLock::new();
     GRIDS.get_or_init(Default::default)
 }
+
+/// Grids built in this process so far.
+static BUILT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
 /// The shared grid of a case (None for the FE oracle, which has no grid).
 fn grid_for(case: &Case) -> anyhow::Result<Option<Arc<RailGreenGrid>>> {
@@ -39,13 +53,19 @@ fn grid_for(case: &Case) -> anyhow::Result<Option<Arc<RailGreenGrid>>> {
     }
     // Debug prints floats so that they read back exactly: equal keys, equal grids.
     let key = format!("{:?}|{:?}", case.model.track, case.model.numerics);
-    let cell = grids()
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .entry(key)
-        .or_default()
-        .clone();
+    let cell = {
+        let mut g = grids().lock().unwrap_or_else(|e| e.into_inner());
+        if !g.cells.contains_key(&key) {
+            g.order.push_back(key.clone());
+            while g.order.len() > KEPT_GRIDS {
+                let oldest = g.order.pop_front().expect("non-empty");
+                g.cells.remove(&oldest);
+            }
+        }
+        g.cells.entry(key).or_default().clone()
+    };
     let grid = cell.get_or_init(|| {
+        BUILT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         RailGreenGrid::build(&case.model.track, case.model.numerics)
             .map(Arc::new)
             .map_err(|e| e.to_string())
@@ -271,12 +291,17 @@ fn keywords() -> Vec<(String, bool, bool)> {
 /// Green's-function grids built in this process so far.
 #[pyfunction]
 fn grids_built() -> usize {
+    BUILT.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Green's-function grids kept now (at most [`KEPT_GRIDS`]).
+#[pyfunction]
+fn grids_kept() -> usize {
     grids()
         .lock()
         .unwrap_or_else(|e| e.into_inner())
-        .values()
-        .filter(|c| c.get().is_some())
-        .count()
+        .cells
+        .len()
 }
 
 /// The embedded default config (config/default.toml of the repository).
@@ -290,6 +315,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(keywords, m)?)?;
     m.add_function(wrap_pyfunction!(grids_built, m)?)?;
+    m.add_function(wrap_pyfunction!(grids_kept, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_toml, m)?)?;
     m.add_function(wrap_pyfunction!(dataset_parts, m)?)?;
     m.add_function(wrap_pyfunction!(dataset_part, m)?)?;

@@ -135,6 +135,19 @@ def test_sweep_locally_and_on_a_two_process_cluster_equal_the_serial_run():
     assert all(b <= 1 for b in built.values()), built
 
 
+def test_a_sweep_over_tracks_keeps_only_the_last_grids():
+    import tomllib
+    base = tomllib.loads(wheelrail._native.default_config_toml())
+    built = wheelrail._native.grids_built()
+    for k in range(6):
+        config = json.loads(json.dumps(base))
+        config["track"]["pad"]["k_vertical"] = 2.0e8 + 1.0e7 * k
+        wheelrail.simulate(config=config, duration=0.01, summary=False, signals=False)
+    # One grid per track was built, and no more than four are kept (45 MB each).
+    assert wheelrail._native.grids_built() - built == 6
+    assert wheelrail._native.grids_kept() <= 4
+
+
 SPEC_TOML = """
 samples = 6
 seed = 7
