@@ -32,7 +32,7 @@ pub enum RecordError {
 pub struct BagOptions {
     /// Uncompressed MCAP chunk size [bytes] at which a chunk is closed.
     pub chunk_size: u64,
-    /// zstd level.
+    /// zstd level (0: chunks uncompressed).
     pub compression_level: u32,
     /// zstd worker threads (0: compress in the writing thread).
     pub compression_threads: u32,
@@ -248,7 +248,7 @@ impl BagWriter {
         let mut writer = mcap::WriteOptions::new()
             .profile("ros2")
             .library(concat!("wheelrail ", env!("CARGO_PKG_VERSION")))
-            .compression(Some(mcap::Compression::Zstd))
+            .compression((self.options.compression_level > 0).then_some(mcap::Compression::Zstd))
             .compression_level(self.options.compression_level)
             .compression_threads(self.options.compression_threads)
             .chunk_size(Some(self.options.chunk_size))

@@ -198,7 +198,7 @@ impl NodeConfig {
         check_range(
             "node.record.compression_level",
             r.compression_level as f64,
-            1.0,
+            0.0,
             19.0,
         )?;
         if r.name.contains('/') {
