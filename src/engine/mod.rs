@@ -243,8 +243,8 @@ impl Chunk {
         (self.first_index + i as u64) as f64 / self.sample_rate
     }
 
-    /// Every channel's name with its unit (the names of `simulate --csv`'s columns, the
-    /// Python module's signals and the dataset's columns), in this order.
+    /// Every channel's name with its unit (the Python module's signals and the dataset's
+    /// columns), in this order.
     pub const CHANNELS: [&'static str; 17] = [
         "time_s",
         "contact_force_n",

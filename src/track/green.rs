@@ -104,9 +104,10 @@ pub fn grid_memory_estimate(
 /// Taps of one pair stored side by side (64 bytes): the grid is tiled as
 /// `[j / TAP_TILE][pair][j % TAP_TILE]`. A Green's matrix reads, for each receiver, taps
 /// j, j+1, ... of the pair its source is in and then of the neighbouring pair (the source
-/// moves back one grid point every few taps); with rows of all taps per pair each of those
-/// reads was a cache miss (two thirds of the matrix build's time, measured), with tiles the
-/// neighbouring pairs' taps share a few adjacent cache lines.
+/// moves back one grid point every few taps). With rows of all taps per pair, two thirds of
+/// the build's profile samples sat on those reads (each a new row); tiled, neighbouring
+/// pairs' taps share adjacent cache lines and the build went from 1.6 to 1.4 ms (tiles of 64
+/// taps: no better).
 const TAP_TILE: usize = 16;
 
 /// Which (bay m, receiver a, source b) pairs the grid stores, and where.
