@@ -9,8 +9,18 @@ use std::path::Path;
 pub struct Series<'a> {
     pub name: &'a str,
     pub points: Vec<(f64, f64)>,
-    /// Draw as stems (spectral lines) instead of a polyline.
-    pub stems: bool,
+    pub style: Style,
+}
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Style {
+    /// A polyline.
+    Line,
+    /// Stems from the axis (spectral lines).
+    Stems,
+    /// A dot per point (a scatter of samples).
+    Dots,
 }
 
 /// A panel of a figure.
@@ -114,7 +124,7 @@ fn draw<DB: DrawingBackend>(
             .flat_map(|s| s.points.iter().map(|p| p.1));
         let (x0, x1) = range(xs, panel.log_x);
         let (mut y0, y1) = range(ys, panel.log_y);
-        if panel.series.iter().any(|s| s.stems) && !panel.log_y {
+        if panel.series.iter().any(|s| s.style == Style::Stems) && !panel.log_y {
             y0 = y0.min(0.0);
         }
         let mut builder = ChartBuilder::on(area);
@@ -134,7 +144,14 @@ fn draw<DB: DrawingBackend>(
                     .draw()?;
                 for (i, s) in panel.series.iter().enumerate() {
                     let color = PALETTE[i % PALETTE.len()];
-                    if s.stems {
+                    if s.style == Style::Dots {
+                        chart
+                            .draw_series(
+                                s.points.iter().map(|&p| Circle::new(p, 3, color.filled())),
+                            )?
+                            .label(s.name)
+                            .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
+                    } else if s.style == Style::Stems {
                         let base = if panel.log_y { y0 } else { 0.0 };
                         chart
                             .draw_series(s.points.iter().map(|&(x, y)| {

@@ -147,7 +147,7 @@ fn parts_hold_what_each_labelled_case_simulates() {
     assert_eq!(d.shard_parts(None), vec![0, 1]);
     assert_eq!(d.shard_parts(Some((2, 2))), vec![1]);
     let entries: Vec<_> = (0..2)
-        .map(|p| d.write_part(p, &dir, &|| ()).unwrap())
+        .map(|p| d.write_part(p, &dir, &|_| ()).unwrap())
         .collect();
     assert_eq!(
         entries
@@ -235,6 +235,20 @@ fn shards_together_make_the_whole_dataset_byte_for_byte() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     run("whole", None);
+    // `--plot`: the overview figure, a PNG.
+    let o = Command::new(env!("CARGO_BIN_EXE_wheelrail"))
+        .arg("dataset")
+        .arg(&spec)
+        .arg("--out")
+        .arg(root.join("plotted"))
+        .arg("--no-progress")
+        .arg("--plot")
+        .arg(root.join("overview.png"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let png = std::fs::read(root.join("overview.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     run("sharded", Some("1/2"));
     run("sharded", Some("2/2"));
     let files = |out: &str| -> BTreeMap<String, Vec<u8>> {
@@ -350,7 +364,7 @@ fn a_bogie_dataset_has_every_wheelsets_columns() {
         "samples": 2, "seed": 1, "duration": 0.05, "wheelsets": 2, "channels": ["all"],
         "defect": {"weights": {"flat": 1.0}}, "sensor": {"rate": 5000.0},
     }));
-    let entry = d.write_part(0, &dir, &|| ()).unwrap();
+    let entry = d.write_part(0, &dir, &|_| ()).unwrap();
     let rows = rows(&dir.join(entry.file));
     assert_eq!(rows.len(), 2);
     for row in &rows {

@@ -243,7 +243,7 @@ fn dataset_part(
             "part {part}: the dataset has {} part(s)",
             d.spec.parts()
         );
-        let entry = d.write_part(part, std::path::Path::new(&out), &|| ())?;
+        let entry = d.write_part(part, std::path::Path::new(&out), &|_| ())?;
         Ok(serde_json::to_string(&entry)?)
     })
     .map_err(value_error)

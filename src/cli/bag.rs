@@ -4,7 +4,7 @@
 use anyhow::{Context, Result};
 use clap::Args;
 use std::path::PathBuf;
-use wheelrail::plot::{write_figure, Panel, Series};
+use wheelrail::plot::{write_figure, Panel, Series, Style};
 use wheelrail::record::read::{bag_files, read_bag};
 use wheelrail::ros::msgs::{
     from_cdr, Float64, Imu, Log, PolygonalDefect, SignalChunk, SimulationStatus, WrenchStamped,
@@ -147,7 +147,7 @@ fn plot(args: &BagArgs, path: &std::path::Path) -> Result<()> {
         series: vec![Series {
             name,
             points,
-            stems: false,
+            style: Style::Line,
         }],
         markers: vec![],
     };

@@ -550,10 +550,10 @@ fn dataset_seconds(config: &Config, grid: &RailGreenGrid, samples: u64) -> Resul
     };
     let dir = std::env::temp_dir().join(format!("wheelrail-bench-dataset-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
-    Dataset::new(spec(1), config.clone())?.write_part(0, &dir, &|| ())?;
+    Dataset::new(spec(1), config.clone())?.write_part(0, &dir, &|_| ())?;
     let dataset = Dataset::new(spec(samples), config.clone())?;
     let t = Instant::now();
-    dataset.write_part(0, &dir, &|| ())?;
+    dataset.write_part(0, &dir, &|_| ())?;
     let seconds = t.elapsed().as_secs_f64();
     std::fs::remove_dir_all(&dir)?;
     let t = Instant::now();

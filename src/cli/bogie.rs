@@ -8,7 +8,7 @@ use anyhow::Result;
 use clap::Args;
 use std::path::PathBuf;
 use wheelrail::config::Config;
-use wheelrail::plot::{write_figure, Panel, Series};
+use wheelrail::plot::{write_figure, Panel, Series, Style};
 
 #[derive(Args)]
 pub struct BogieArgs {
@@ -95,12 +95,12 @@ pub fn run(config: &Config, args: &BogieArgs) -> Result<()> {
                     Series {
                         name: "trailing wheel (round), leading wheel flat",
                         points: trace(&bogie.chunks[1]),
-                        stems: false,
+                        style: Style::Line,
                     },
                     Series {
                         name: "lone round wheelset",
                         points: trace(&lone.chunks[0]),
-                        stems: false,
+                        style: Style::Line,
                     },
                 ],
                 markers: vec![],
@@ -115,17 +115,17 @@ pub fn run(config: &Config, args: &BogieArgs) -> Result<()> {
                     Series {
                         name: "one wheelset",
                         points: curve(&one, 0),
-                        stems: false,
+                        style: Style::Line,
                     },
                     Series {
                         name: "bogie, leading wheelset",
                         points: curve(&two, 0),
-                        stems: false,
+                        style: Style::Line,
                     },
                     Series {
                         name: "bogie, trailing wheelset",
                         points: curve(&two, 1),
-                        stems: false,
+                        style: Style::Line,
                     },
                 ],
                 markers: vec![],

@@ -6,7 +6,7 @@ use serde::Serialize;
 use std::f64::consts::PI;
 use std::path::PathBuf;
 use wheelrail::config::Config;
-use wheelrail::plot::{write_figure, Panel, Series};
+use wheelrail::plot::{write_figure, Panel, Series, Style};
 use wheelrail::wheelset::{fe, Wheelset};
 
 #[derive(Args, Default)]
@@ -105,12 +105,12 @@ pub fn run(config: &Config, args: &ModesArgs) -> Result<()> {
                     Series {
                         name: "wheel",
                         points: curve(&|f| modal.wheel_receptance(2.0 * PI * f).norm()),
-                        stems: false,
+                        style: Style::Line,
                     },
                     Series {
                         name: "axle box",
                         points: curve(&|f| modal.axle_box_receptance(2.0 * PI * f).norm()),
-                        stems: false,
+                        style: Style::Line,
                     },
                 ],
                 markers: modal

@@ -163,7 +163,7 @@ pub fn run(config: &Config, args: &ReceptanceArgs) -> Result<()> {
         }
     }
     if let Some(path) = &args.plot {
-        use wheelrail::plot::{write_figure, Panel, Series};
+        use wheelrail::plot::{write_figure, Panel, Series, Style};
         let pts = |v: &[Complex64], g: &dyn Fn(&Complex64) -> f64| -> Vec<(f64, f64)> {
             freqs
                 .iter()
@@ -186,17 +186,17 @@ pub fn run(config: &Config, args: &ReceptanceArgs) -> Result<()> {
                         Series {
                             name: "rail, mid-span",
                             points: pts(&mids, &|c| c.norm()),
-                            stems: false,
+                            style: Style::Line,
                         },
                         Series {
                             name: "rail, above support",
                             points: pts(&sups, &|c| c.norm()),
-                            stems: false,
+                            style: Style::Line,
                         },
                         Series {
                             name: "wheel",
                             points: pts(&wheels, &|c| c.norm()),
-                            stems: false,
+                            style: Style::Line,
                         },
                     ],
                     markers: marker.clone(),
@@ -211,17 +211,17 @@ pub fn run(config: &Config, args: &ReceptanceArgs) -> Result<()> {
                         Series {
                             name: "rail, mid-span",
                             points: pts(&mids, &|c| c.arg().to_degrees()),
-                            stems: false,
+                            style: Style::Line,
                         },
                         Series {
                             name: "rail, above support",
                             points: pts(&sups, &|c| c.arg().to_degrees()),
-                            stems: false,
+                            style: Style::Line,
                         },
                         Series {
                             name: "wheel",
                             points: pts(&wheels, &|c| c.arg().to_degrees()),
-                            stems: false,
+                            style: Style::Line,
                         },
                     ],
                     markers: marker,

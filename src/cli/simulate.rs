@@ -15,7 +15,7 @@ use wheelrail::engine::{run_constant_speed, Chunk, Model, SolverKind};
 use wheelrail::excitation::{
     Excitation, Flat, FlatShape, Harmonic, RailDefect, RailDefectKind, RoughnessSpec, Spectrum,
 };
-use wheelrail::plot::{write_figure, Panel, Series};
+use wheelrail::plot::{write_figure, Panel, Series, Style};
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
 pub enum SolverChoice {
@@ -744,12 +744,12 @@ pub fn plot_case(path: &std::path::Path, c: &Chunk, s: &Summary) -> Result<()> {
                     Series {
                         name: "rail at contact point",
                         points: series(&c.rail_displacement, 1e3),
-                        stems: false,
+                        style: Style::Line,
                     },
                     Series {
                         name: "wheel",
                         points: series(&c.wheel_displacement, 1e3),
-                        stems: false,
+                        style: Style::Line,
                     },
                 ],
                 markers: vec![],
@@ -763,7 +763,7 @@ pub fn plot_case(path: &std::path::Path, c: &Chunk, s: &Summary) -> Result<()> {
                 series: vec![Series {
                     name: "contact force",
                     points: series(&c.force, 1e-3),
-                    stems: false,
+                    style: Style::Line,
                 }],
                 markers: vec![],
             },
@@ -779,7 +779,7 @@ pub fn plot_case(path: &std::path::Path, c: &Chunk, s: &Summary) -> Result<()> {
                 series: vec![Series {
                     name: "single-sided amplitude",
                     points: spectrum,
-                    stems: true,
+                    style: Style::Stems,
                 }],
                 markers: vec![],
             },
@@ -835,7 +835,7 @@ pub fn plot_monitoring(path: &std::path::Path, case: &Case, c: &Chunk, settle: f
                 series: vec![Series {
                     name: "axle box",
                     points: trace,
-                    stems: false,
+                    style: Style::Line,
                 }],
                 markers,
             },
@@ -848,7 +848,7 @@ pub fn plot_monitoring(path: &std::path::Path, case: &Case, c: &Chunk, settle: f
                 series: vec![Series {
                     name: "order spectrum",
                     points: orders,
-                    stems: true,
+                    style: Style::Stems,
                 }],
                 markers: (1..=12).map(|k| (k as f64, format!("{k}"))).collect(),
             },
@@ -861,7 +861,7 @@ pub fn plot_monitoring(path: &std::path::Path, case: &Case, c: &Chunk, settle: f
                 series: vec![Series {
                     name: "envelope spectrum",
                     points: envelope,
-                    stems: true,
+                    style: Style::Stems,
                 }],
                 markers: env_markers,
             },

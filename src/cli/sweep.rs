@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use wheelrail::config::Config;
 use wheelrail::engine::SolverKind;
-use wheelrail::plot::{write_figure, Panel, Series};
+use wheelrail::plot::{write_figure, Panel, Series, Style};
 use wheelrail::track::RailGreenGrid;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -187,7 +187,7 @@ pub fn plot_sweep(
             series: vec![Series {
                 name: "effective force",
                 points: pts(&|r| r.summary.effective_force_n, 1.0),
-                stems: false,
+                style: Style::Line,
             }],
             markers: vec![],
         },
@@ -201,12 +201,12 @@ pub fn plot_sweep(
                 Series {
                     name: "maximum",
                     points: pts(&|r| r.summary.max_force_n, 1e6),
-                    stems: false,
+                    style: Style::Line,
                 },
                 Series {
                     name: "minimum",
                     points: pts(&|r| r.summary.min_force_n, 1e6),
-                    stems: false,
+                    style: Style::Line,
                 },
             ],
             markers: vec![],

@@ -20,10 +20,12 @@ use parquet_part::Column;
 use rayon::prelude::*;
 use serde_json::{json, Value};
 use spec::{DatasetSpec, Label, Sample};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use wheelrail::config::Config;
 use wheelrail::engine::SolverKind;
+use wheelrail::plot::{write_figure, Panel, Series, Style};
 use wheelrail::sensor::{Accelerometer, SensorSpec};
 use wheelrail::track::RailGreenGrid;
 
@@ -40,6 +42,86 @@ pub struct DatasetArgs {
     /// Hide the progress bar.
     #[arg(long)]
     pub no_progress: bool,
+    /// A figure of what was made (.png or .svg): each sample's largest contact force against
+    /// its speed by defect kind, and the axle-box acceleration of the first sample of each
+    /// kind.
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<PathBuf>,
+}
+
+/// What the figure of `--plot` shows: every sample's (speed, largest force) by defect kind,
+/// and the first sample of each kind's acceleration.
+#[derive(Default)]
+struct Overview {
+    points: BTreeMap<String, Vec<(f64, f64)>>,
+    first: BTreeMap<String, (u64, Vec<f64>, f64)>,
+}
+
+impl Overview {
+    fn add(&mut self, s: &SampleSummary) {
+        self.points
+            .entry(s.defect.to_string())
+            .or_default()
+            .push((s.speed, s.max_force / 1e3));
+        let first = self
+            .first
+            .entry(s.defect.to_string())
+            .or_insert_with(|| (u64::MAX, Vec::new(), s.sample_rate));
+        if s.index < first.0 {
+            *first = (s.index, s.acceleration.to_vec(), s.sample_rate);
+        }
+    }
+
+    fn write(&self, path: &Path) -> Result<()> {
+        let traces: Vec<(String, Vec<(f64, f64)>)> = self
+            .first
+            .iter()
+            .map(|(kind, (i, a, fs))| {
+                let points = a
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &y)| (k as f64 / fs, y))
+                    .collect();
+                (format!("sample {i}: {kind}"), points)
+            })
+            .collect();
+        let panels = [
+            Panel {
+                title: "largest contact force of each sample",
+                x_label: "speed [m/s]",
+                y_label: "max force [kN]",
+                log_x: false,
+                log_y: false,
+                series: self
+                    .points
+                    .iter()
+                    .map(|(kind, points)| Series {
+                        name: kind,
+                        points: points.clone(),
+                        style: Style::Dots,
+                    })
+                    .collect(),
+                markers: Vec::new(),
+            },
+            Panel {
+                title: "axle-box acceleration, the first sample of each kind",
+                x_label: "time [s]",
+                y_label: "acceleration [m/s^2]",
+                log_x: false,
+                log_y: false,
+                series: traces
+                    .iter()
+                    .map(|(name, points)| Series {
+                        name,
+                        points: points.clone(),
+                        style: Style::Line,
+                    })
+                    .collect(),
+                markers: Vec::new(),
+            },
+        ];
+        Ok(write_figure(path, &panels)?)
+    }
 }
 
 /// `K/N` with 1 <= K <= N.
@@ -97,6 +179,21 @@ struct SampleOutput {
     wheelsets: Vec<WheelsetOutput>,
     sample_rate: f64,
     sensor_delay: Option<f64>,
+    /// The leading wheelset's axle-box acceleration (for [`SampleSummary`]).
+    acceleration: Vec<f64>,
+}
+
+/// What a caller of [`Dataset::write_part`] hears of each sample as it is done.
+pub struct SampleSummary<'a> {
+    pub index: u64,
+    pub speed: f64,
+    /// none, polygon or flat.
+    pub defect: &'a str,
+    /// The leading wheelset's largest contact force [N].
+    pub max_force: f64,
+    /// Its axle-box acceleration at the solver's rate [m/s^2].
+    pub acceleration: &'a [f64],
+    pub sample_rate: f64,
 }
 
 struct WheelsetOutput {
@@ -156,7 +253,7 @@ impl Dataset {
             )?),
             SolverKind::FiniteElement(_) => None,
         };
-        let chunks = run_signals(&case, grid)?;
+        let mut chunks = run_signals(&case, grid)?;
         let fs = config.numerics.sample_rate;
         let mut sensor_delay = None;
         let wheelsets = chunks
@@ -194,11 +291,17 @@ impl Dataset {
             wheelsets,
             sample_rate: fs,
             sensor_delay,
+            acceleration: std::mem::take(&mut chunks[0].axle_box_acceleration),
         })
     }
 
-    /// Makes part `part` under `out`; `done` is called after each sample.
-    pub fn write_part(&self, part: u64, out: &Path, done: &(dyn Fn() + Sync)) -> Result<PartEntry> {
+    /// Makes part `part` under `out`; `done` hears of each sample when it is done.
+    pub fn write_part(
+        &self,
+        part: u64,
+        out: &Path,
+        done: &(dyn Fn(&SampleSummary) + Sync),
+    ) -> Result<PartEntry> {
         let range = self.spec.part_samples(part);
         let mut labels: Vec<(String, Column)> = Vec::new();
         let mut signals: Vec<(String, Column)> = Vec::new();
@@ -207,6 +310,18 @@ impl Dataset {
             let output = self
                 .run(&sample)
                 .with_context(|| format!("sample {i} ({})", describe(&sample)))?;
+            let defect = match label_of(&sample.labels, "defect") {
+                Some(Label::Text(kind)) => kind.clone(),
+                _ => String::new(),
+            };
+            done(&SampleSummary {
+                index: i,
+                speed: sample.case.speed.unwrap_or_default(),
+                defect: &defect,
+                max_force: output.wheelsets[0].max_force,
+                acceleration: &output.acceleration,
+                sample_rate: output.sample_rate,
+            });
             let mut row: Vec<(String, Label)> = sample.labels;
             row.push((
                 "sample_rate_hz".into(),
@@ -235,7 +350,6 @@ impl Dataset {
             }
             append_labels(&mut labels, row);
             append_lists(&mut signals, lists);
-            done();
         }
         labels.extend(signals);
         let file = format!("part-{:06}.parquet", range.start);
@@ -271,6 +385,10 @@ impl Dataset {
             .with_context(|| format!("writing {}", path.display()))?;
         Ok(manifest)
     }
+}
+
+fn label_of<'a>(labels: &'a [(String, Label)], key: &str) -> Option<&'a Label> {
+    labels.iter().find(|(k, _)| k == key).map(|(_, v)| v)
 }
 
 /// What a sample is, for an error message: its labels that are set.
@@ -333,6 +451,14 @@ pub fn run(config: &Config, args: &DatasetArgs) -> Result<()> {
     let text = std::fs::read_to_string(&args.spec)
         .with_context(|| format!("reading {}", args.spec.display()))?;
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
+    if let Some(path) = &args.plot {
+        let ext = path.extension().and_then(|e| e.to_str());
+        anyhow::ensure!(
+            matches!(ext, Some("png" | "svg")),
+            "--plot {}: unknown extension (use .png or .svg)",
+            path.display()
+        );
+    }
     let dataset = Dataset::new(spec_from_toml(&text)?, config.clone())
         .with_context(|| format!("{}", args.spec.display()))?;
     std::fs::create_dir_all(&args.out)
@@ -354,10 +480,18 @@ pub fn run(config: &Config, args: &DatasetArgs) -> Result<()> {
         .expect("valid template")
         .progress_chars("=> "),
     );
+    let overview = Mutex::new(Overview::default());
     let started = std::time::Instant::now();
     let results: Vec<Result<PartEntry>> = parts
         .par_iter()
-        .map(|&p| dataset.write_part(p, &args.out, &|| bar.inc(1)))
+        .map(|&p| {
+            dataset.write_part(p, &args.out, &|s| {
+                bar.inc(1);
+                if args.plot.is_some() {
+                    overview.lock().unwrap_or_else(|e| e.into_inner()).add(s);
+                }
+            })
+        })
         .collect();
     bar.finish_and_clear();
     let (written, failed): (Vec<_>, Vec<_>) = results.into_iter().partition(Result::is_ok);
@@ -370,6 +504,13 @@ pub fn run(config: &Config, args: &DatasetArgs) -> Result<()> {
         )));
     }
     dataset.write_manifest(&args.out, shard, &written)?;
+    if let Some(path) = &args.plot {
+        overview
+            .into_inner()
+            .unwrap_or_else(|e| e.into_inner())
+            .write(path)?;
+        println!("figure: {}", path.display());
+    }
     let seconds = started.elapsed().as_secs_f64();
     let simulated = samples as f64 * dataset.spec.duration;
     println!(
