@@ -85,9 +85,17 @@ impl SampledProfile {
             // The table with `half` wrapped samples at both ends, so that every window is one
             // contiguous slice (a 2^20-sample roughness table through a 50-sample patch:
             // 0.1 s with a remainder per product, a few ms like this).
-            let wrapped: Vec<f64> = (0..n + 2 * half)
-                .map(|i| self.values[(i + n - half % n) % n])
-                .collect();
+            let wrapped: Vec<f64> = if half < n {
+                let mut w = Vec::with_capacity(n + 2 * half);
+                w.extend_from_slice(&self.values[n - half..]);
+                w.extend_from_slice(&self.values);
+                w.extend_from_slice(&self.values[..half]);
+                w
+            } else {
+                (0..n + 2 * half)
+                    .map(|i| self.values[(i + n - half % n) % n])
+                    .collect()
+            };
             return Self {
                 values: convolve_valid(&wrapped, weights),
                 ..self.clone()
@@ -120,8 +128,38 @@ impl SampledProfile {
 
 /// `out[i] = sum over k of weights[k] * input[i + k]` for every full window, each sum taken
 /// in the order of k from -0.0 (as `Iterator::sum` does: the same bits), eight outputs at a
-/// time so that the products vectorise across outputs.
+/// time so that the products vectorise across outputs: with AVX or AVX-512 where the CPU has
+/// it (chosen at run time; multiplies and adds stay separate, no FMA, so every path gives the
+/// same bits).
 fn convolve_valid(input: &[f64], weights: &[f64]) -> Vec<f64> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F.
+            return unsafe { convolve_valid_avx512(input, weights) };
+        }
+        if is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX.
+            return unsafe { convolve_valid_avx(input, weights) };
+        }
+    }
+    convolve_valid_generic(input, weights)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn convolve_valid_avx512(input: &[f64], weights: &[f64]) -> Vec<f64> {
+    convolve_valid_generic(input, weights)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn convolve_valid_avx(input: &[f64], weights: &[f64]) -> Vec<f64> {
+    convolve_valid_generic(input, weights)
+}
+
+#[inline(always)]
+fn convolve_valid_generic(input: &[f64], weights: &[f64]) -> Vec<f64> {
     const LANES: usize = 8;
     let n = input.len() + 1 - weights.len();
     let mut out = vec![0.0; n];
@@ -148,6 +186,51 @@ fn convolve_valid(input: &[f64], weights: &[f64]) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn periodic_filter_gives_the_bits_of_the_plain_sum_on_every_path() {
+        // A periodic table of 1003 samples (not a multiple of the 8 lanes) through 49 weights.
+        let values: Vec<f64> = (0..1003).map(|i| (i as f64 * 0.37).sin() * 1e-5).collect();
+        let weights: Vec<f64> = (0..49).map(|k| (1.0 + k as f64).recip()).collect();
+        let n = values.len();
+        let half = weights.len() / 2;
+        // The definition, as the filter was written before it was vectorised.
+        let plain: Vec<f64> = (0..n)
+            .map(|i| {
+                weights
+                    .iter()
+                    .enumerate()
+                    .map(|(k, w)| w * values[(i + k + n - half) % n])
+                    .sum()
+            })
+            .collect();
+        let p = SampledProfile {
+            origin: 0.0,
+            spacing: 1e-3,
+            values: values.clone(),
+            periodic: true,
+        };
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&p.filtered(&weights).values), bits(&plain));
+        let mut wrapped = values[n - half..].to_vec();
+        wrapped.extend_from_slice(&values);
+        wrapped.extend_from_slice(&values[..half]);
+        assert_eq!(
+            bits(&convolve_valid_generic(&wrapped, &weights)),
+            bits(&plain)
+        );
+        #[cfg(target_arch = "x86_64")]
+        {
+            if is_x86_feature_detected!("avx") {
+                let avx = unsafe { convolve_valid_avx(&wrapped, &weights) };
+                assert_eq!(bits(&avx), bits(&plain));
+            }
+            if is_x86_feature_detected!("avx512f") {
+                let avx512 = unsafe { convolve_valid_avx512(&wrapped, &weights) };
+                assert_eq!(bits(&avx512), bits(&plain));
+            }
+        }
+    }
 
     #[test]
     fn interpolation_periodic_and_bounded() {
