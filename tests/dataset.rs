@@ -275,13 +275,13 @@ fn shards_together_make_the_whole_dataset_byte_for_byte() {
     );
     assert_eq!(files("sharded"), whole);
     let manifest: Value = serde_json::from_str(
-        &std::fs::read_to_string(root.join("sharded/manifest-1-of-2.json")).unwrap(),
+        &std::fs::read_to_string(root.join("sharded/_manifest-1-of-2.json")).unwrap(),
     )
     .unwrap();
     assert_eq!(manifest["shard"], json!([1, 2]));
     assert_eq!(manifest["samples"], json!(3)); // parts 0 and 2: samples 0, 1 and 4
     let manifest: Value =
-        serde_json::from_str(&std::fs::read_to_string(root.join("whole/manifest.json")).unwrap())
+        serde_json::from_str(&std::fs::read_to_string(root.join("whole/_manifest.json")).unwrap())
             .unwrap();
     assert_eq!(manifest["samples"], json!(5));
     assert_eq!(manifest["spec"]["seed"], json!(2));

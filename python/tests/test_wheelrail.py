@@ -200,7 +200,7 @@ def test_dataset_is_reproducible_sharded_on_dask_and_the_cli(tmp_path):
     serial = tmp_path / "serial"
     m = wheelrail.dataset(str(spec_path), str(serial))
     assert m["samples"] == 6 and [p["first_sample"] for p in m["parts"]] == [0, 2, 4]
-    assert (serial / "manifest.json").exists()
+    assert (serial / "_manifest.json").exists()
     rows = [r for f in sorted(parts(serial)) for r in pq.read_table(serial / f).to_pylist()]
     assert [r["sample"] for r in rows] == list(range(6))
     for r in rows:
@@ -214,6 +214,10 @@ def test_dataset_is_reproducible_sharded_on_dask_and_the_cli(tmp_path):
         # The labels say what the sample is: a flat's length, a polygon's order.
         assert (r["flat_length_m"] > 0) == (r["defect"] == "flat")
         assert (r["polygon_order"] > 0) == (r["defect"] == "polygon")
+    # The directory opens as one table (the manifest's leading `_` keeps readers off it).
+    pd = pytest.importorskip("pandas")
+    df = pd.read_parquet(serial)
+    assert sorted(df["sample"]) == list(range(6)) and len(df["accelerometer_m_per_s2"][0]) == 1000
     data = parts(serial)
     # The same spec as a dict: the same samples.
     wheelrail.dataset(SPEC, str(tmp_path / "dict"))

@@ -62,7 +62,7 @@ def _part(args: dict, part: int, out: str) -> dict:
 def dataset(spec: Any, out: str, client=None, shard: Optional[tuple[int, int]] = None,
             config: Any = None, workers: Optional[int] = None) -> dict:
     """Writes the samples of `spec` (a TOML path or a dict) under `out`; returns the manifest
-    (also written as `out/manifest.json`, or `manifest-K-of-N.json` for a shard).
+    (also written as `out/_manifest.json`, or `_manifest-K-of-N.json` for a shard).
     `shard=(k, n)`: only the parts of shard k of n. `client`: a dask.distributed client
     (each worker builds the track's grid once); otherwise the parts run on local threads (the
     solver releases the GIL). `config`: the base config (TOML path or dict; default the

@@ -361,8 +361,8 @@ impl Dataset {
         })
     }
 
-    /// The manifest of the parts made (also written as `manifest.json`, or
-    /// `manifest-K-of-N.json` for a shard).
+    /// The manifest of the parts made (also written as `_manifest.json`, or
+    /// `_manifest-K-of-N.json` for a shard; Parquet readers skip names starting with `_`).
     pub fn write_manifest(
         &self,
         out: &Path,
@@ -377,8 +377,8 @@ impl Dataset {
             "parts": parts,
         });
         let name = match shard {
-            None => "manifest.json".to_string(),
-            Some((k, n)) => format!("manifest-{k}-of-{n}.json"),
+            None => "_manifest.json".to_string(),
+            Some((k, n)) => format!("_manifest-{k}-of-{n}.json"),
         };
         let path = out.join(name);
         std::fs::write(&path, serde_json::to_string_pretty(&manifest)? + "\n")

@@ -1,7 +1,7 @@
 //! One dataset part as a Parquet file: one row per sample, labels as plain columns, signals
 //! as `list<double>` columns (the 3-level LIST layout pyarrow, pandas and Spark read), one row
-//! group, Snappy pages. Written beside its final name and renamed when complete, so that a
-//! part either exists whole or not at all.
+//! group, Snappy pages. Written under a hidden name beside its final one and renamed when
+//! complete, so that a part either exists whole or not at all.
 
 use anyhow::{Context, Result};
 use parquet::basic::{Compression, LogicalType, Repetition, Type as Physical};
@@ -78,7 +78,13 @@ pub fn write(path: &Path, columns: &[(String, Column)]) -> Result<()> {
             .set_created_by(format!("wheelrail {}", env!("CARGO_PKG_VERSION")))
             .build(),
     );
-    let partial = path.with_extension("parquet.partial");
+    // Hidden while incomplete: readers of the directory (pyarrow, pandas, Spark, Dask) skip
+    // names starting with `.` or `_`.
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let partial = path.with_file_name(format!(".{name}.partial"));
     let file = std::fs::File::create(&partial)
         .with_context(|| format!("creating {}", partial.display()))?;
     let mut writer = SerializedFileWriter::new(file, schema, properties)?;
