@@ -348,6 +348,31 @@ fn spec_errors_name_the_key_the_value_and_what_is_allowed() {
         assert_eq!(o.status.code(), Some(2), "{stderr}");
         assert!(stderr.contains(expected), "{args:?}: {stderr}");
     }
+    // An output directory that holds another spec's dataset is refused before anything runs.
+    let other = dir.join("other.toml");
+    std::fs::write(&other, "samples = 1\nduration = 0.01\n").unwrap();
+    let out = dir.join("taken");
+    let _ = std::fs::remove_dir_all(&out);
+    let make = |spec: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_wheelrail"))
+            .arg("dataset")
+            .arg(spec)
+            .arg("--out")
+            .arg(&out)
+            .arg("--no-progress")
+            .output()
+            .unwrap()
+    };
+    assert!(make(&other).status.success());
+    assert!(make(&other).status.success(), "the same spec again is fine");
+    std::fs::write(&spec, "samples = 1\nduration = 0.02\n").unwrap();
+    let o = make(&spec);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("holds a dataset of another spec (_manifest.json)"),
+        "{stderr}"
+    );
     // TOML is read as the JSON layout is.
     assert_eq!(
         spec_from_toml("samples = 3\n[defect]\nweights = {polygon = 1}\n").unwrap(),

@@ -202,10 +202,12 @@ fn value_error(e: anyhow::Error) -> PyErr {
     PyValueError::new_err(format!("{e:#}"))
 }
 
-/// The parts of a dataset (of shard (K, N), or all).
+/// The parts of a dataset (of shard (K, N), or all) to be made under `out` (refused if `out`
+/// holds a dataset of another spec).
 #[pyfunction]
-#[pyo3(signature = (spec_toml=None, spec_json=None, config_path=None, config_json=None, shard=None))]
+#[pyo3(signature = (out, spec_toml=None, spec_json=None, config_path=None, config_json=None, shard=None))]
 fn dataset_parts(
+    out: String,
     spec_toml: Option<String>,
     spec_json: Option<String>,
     config_path: Option<String>,
@@ -220,6 +222,8 @@ fn dataset_parts(
         }
     }
     let d = dataset_of(spec_toml, spec_json, config_path, config_json).map_err(value_error)?;
+    d.check_out(std::path::Path::new(&out))
+        .map_err(value_error)?;
     Ok(d.shard_parts(shard))
 }
 

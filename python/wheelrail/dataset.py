@@ -68,9 +68,9 @@ def dataset(spec: Any, out: str, client=None, shard: Optional[tuple[int, int]] =
     solver releases the GIL). `config`: the base config (TOML path or dict; default the
     embedded paper case)."""
     args = _spec_args(spec, config)
-    parts = _native.dataset_parts(shard=tuple(shard) if shard else None, **args)
-    Path(out).mkdir(parents=True, exist_ok=True)
     out = os.fspath(out)
+    parts = _native.dataset_parts(out, shard=tuple(shard) if shard else None, **args)
+    Path(out).mkdir(parents=True, exist_ok=True)
     if client is not None:
         entries = client.gather(client.map(_part, [args] * len(parts), parts, [out] * len(parts),
                                            pure=False))

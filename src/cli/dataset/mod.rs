@@ -361,6 +361,32 @@ impl Dataset {
         })
     }
 
+    /// Refuses an output directory that holds the manifest of another spec (its parts would
+    /// mix with these); one of the same spec (another shard, a rerun) is fine.
+    pub fn check_out(&self, out: &Path) -> Result<()> {
+        let Ok(entries) = std::fs::read_dir(out) else {
+            return Ok(()); // not there yet
+        };
+        for entry in entries.flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if !(name.starts_with("_manifest") && name.ends_with(".json")) {
+                continue;
+            }
+            let text = std::fs::read_to_string(entry.path())
+                .with_context(|| format!("reading {}", entry.path().display()))?;
+            let other: Value = serde_json::from_str(&text)
+                .with_context(|| format!("{}: not a manifest", entry.path().display()))?;
+            if other.get("spec") != Some(&self.spec.source) {
+                bail!(
+                    "{} holds a dataset of another spec ({name}); its parts would mix with \
+                     these: choose another --out or remove it",
+                    out.display()
+                );
+            }
+        }
+        Ok(())
+    }
+
     /// The manifest of the parts made (also written as `_manifest.json`, or
     /// `_manifest-K-of-N.json` for a shard; Parquet readers skip names starting with `_`).
     pub fn write_manifest(
@@ -461,6 +487,7 @@ pub fn run(config: &Config, args: &DatasetArgs) -> Result<()> {
     }
     let dataset = Dataset::new(spec_from_toml(&text)?, config.clone())
         .with_context(|| format!("{}", args.spec.display()))?;
+    dataset.check_out(&args.out)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let parts = dataset.shard_parts(shard);
