@@ -144,8 +144,8 @@ fn parts_hold_what_each_labelled_case_simulates() {
         "defect": {"weights": {"polygon": 1.0, "flat": 1.0}},
         "sensor": {"rate": 2000.0},
     }));
-    assert_eq!(d.shard_parts(None), vec![0, 1]);
-    assert_eq!(d.shard_parts(Some((2, 2))), vec![1]);
+    assert_eq!(d.shard_parts(None).unwrap(), vec![0, 1]);
+    assert_eq!(d.shard_parts(Some((2, 2))).unwrap(), vec![1]);
     let entries: Vec<_> = (0..2)
         .map(|p| d.write_part(p, &dir, &|_| ()).unwrap())
         .collect();

@@ -214,17 +214,11 @@ fn dataset_parts(
     config_json: Option<String>,
     shard: Option<(u64, u64)>,
 ) -> PyResult<Vec<u64>> {
-    if let Some((k, n)) = shard {
-        if !(1 <= k && k <= n) {
-            return Err(PyValueError::new_err(format!(
-                "shard = {k}/{n}: needs 1 <= K <= N"
-            )));
-        }
-    }
     let d = dataset_of(spec_toml, spec_json, config_path, config_json).map_err(value_error)?;
+    let parts = d.shard_parts(shard).map_err(value_error)?;
     d.check_out(std::path::Path::new(&out))
         .map_err(value_error)?;
-    Ok(d.shard_parts(shard))
+    Ok(parts)
 }
 
 /// Makes one part of a dataset under `out` (the GIL released); returns its manifest entry as

@@ -130,9 +130,15 @@ pub fn parse_shard(text: &str) -> Result<(u64, u64)> {
         .split_once('/')
         .and_then(|(k, n)| Some((k.trim().parse().ok()?, n.trim().parse().ok()?)));
     match parsed {
-        Some((k, n)) if 1 <= k && k <= n => Ok((k, n)),
+        Some((k, n)) if check_shard((k, n)).is_ok() => Ok((k, n)),
         _ => bail!("--shard {text}: expected K/N with 1 <= K <= N, e.g. 3/10"),
     }
+}
+
+/// Shard K of N is one of N (1-based).
+fn check_shard((k, n): (u64, u64)) -> Result<()> {
+    anyhow::ensure!(1 <= k && k <= n, "shard = {k}/{n}: needs 1 <= K <= N");
+    Ok(())
 }
 
 /// A spec read from TOML text.
@@ -217,10 +223,11 @@ impl Dataset {
     }
 
     /// The parts of shard `shard` (K, N), or every part.
-    pub fn shard_parts(&self, shard: Option<(u64, u64)>) -> Vec<u64> {
-        (0..self.spec.parts())
+    pub fn shard_parts(&self, shard: Option<(u64, u64)>) -> Result<Vec<u64>> {
+        shard.map(check_shard).transpose()?;
+        Ok((0..self.spec.parts())
             .filter(|p| shard.is_none_or(|(k, n)| p % n == k - 1))
-            .collect()
+            .collect())
     }
 
     /// Sample i's config: the base with the spec's pre-roll and the sample's drawn keys.
@@ -490,7 +497,7 @@ pub fn run(config: &Config, args: &DatasetArgs) -> Result<()> {
     dataset.check_out(&args.out)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let parts = dataset.shard_parts(shard);
+    let parts = dataset.shard_parts(shard)?;
     let samples: u64 = parts
         .iter()
         .map(|&p| dataset.spec.part_samples(p).count() as u64)
