@@ -1,5 +1,5 @@
 //! Criterion benches of what `wheelrail bench` prints (statistics over many samples of the
-//! same figures): the grid build, a Green's matrix, the solver per 1000 steps (one wheelset
+//! same figures): the grid build, a Green's matrix (a new speed each time), the solver per 1000 steps (one wheelset
 //! and the two-wheelset bogie) and the FE oracle per 100 steps, all at 62 m/s on the default
 //! case. Divide the step benches by their step counts to compare with `wheelrail bench`.
 
@@ -20,8 +20,11 @@ fn benches(c: &mut Criterion) {
         b.iter(|| one_core(|| RailGreenGrid::build(&model.track, model.numerics).unwrap()))
     });
     let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics).unwrap());
+    // A new speed each time (30-80 m/s, as a dataset's samples): each matrix reads other
+    // parts of the grid, which does not fit in the caches.
+    let mut speeds = (0..).map(|k: u64| 30.0 + (k * 7919 % 5000) as f64 * 0.01);
     c.bench_function("greens_matrix_one_speed", |b| {
-        b.iter(|| grid.greens_matrix(62.0, 0.0).unwrap())
+        b.iter(|| grid.greens_matrix(speeds.next().unwrap(), 0.0).unwrap())
     });
     let mut solver =
         GreensMatrixSolver::with_grid(model.clone(), grid, std::slice::from_ref(&excitation), 62.0)

@@ -310,3 +310,54 @@ fn one_wheelset_is_reproduced_exactly() {
         reference[0].axle_box_acceleration
     );
 }
+
+/// The cross Green's matrices of wheelsets 2.5 m apart act on block sums beyond the
+/// full-rate memory, as each wheel's own matrix does (the shear front from the neighbour
+/// arrives after ~1.2 ms, inside the 10 ms at full rate): against every tap at full rate,
+/// each wheel's force extremes and effective force move by less than 0.1 % (the bar every
+/// multi-rate change is held to, `tests/solver.rs`), a polygon on both wheels at 62 and
+/// 76 m/s and a flat on the leading wheel at 30 and 80 m/s. (30 m apart they keep every tap:
+/// the test above.)
+#[test]
+fn cross_matrices_on_block_sums_match_every_tap() {
+    let blocks = bogie(2, 2.5);
+    assert!(blocks.numerics.tail_block > 1, "the default is multi-rate");
+    let mut every_tap = blocks.clone();
+    every_tap.numerics.tail_block = 1;
+    let cases = [
+        (polygon(), polygon(), 62.0),
+        (polygon(), polygon(), 76.0),
+        (flat(), Excitation::round(), 30.0),
+        (flat(), Excitation::round(), 80.0),
+    ];
+    for (leading, trailing, speed) in cases {
+        let excitations = [leading.clone(), trailing];
+        let run = |m: &Model| {
+            run_constant_speed(SolverKind::GreensMatrix, m, &excitations, speed, 0.6, None).unwrap()
+        };
+        let (a, b) = (run(&blocks), run(&every_tap));
+        for w in 0..2 {
+            let (sa, sb) = (
+                summary(&blocks, &a[w], &leading.wheel, 0.1),
+                summary(&every_tap, &b[w], &leading.wheel, 0.1),
+            );
+            let what = |q: &str| format!("{speed} m/s, wheelset {}: {q}", w + 1);
+            close(sa.max_force_n, sb.max_force_n, 1e-3, &what("max"));
+            // Against the range: a flat's impact may lift the wheel off (min 0).
+            let range = sb.max_force_n - sb.min_force_n;
+            assert!(
+                (sa.min_force_n - sb.min_force_n).abs() <= 1e-3 * range,
+                "{}: {} vs {}",
+                what("min"),
+                sa.min_force_n,
+                sb.min_force_n
+            );
+            close(
+                sa.effective_force_n,
+                sb.effective_force_n,
+                1e-3,
+                &what("effective"),
+            );
+        }
+    }
+}

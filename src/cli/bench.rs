@@ -480,15 +480,29 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
         long - short,
         100.0 / (long - short)
     );
-    let samples = 200;
-    let (dataset_s, part_setup_s) = one_core(|| dataset_seconds(config, &grid, samples))?;
+    // The dataset against the solver in paired rounds (the machine's speed drifts by tens of
+    // per cent within a minute): each round times the plain solver, then 40 new samples.
+    let (rounds, samples) = (5, 40);
+    let mut ratios = Vec::with_capacity(rounds);
+    let (mut dataset_total, mut matrix_total) = (0.0, 0.0);
+    for round in 0..rounds {
+        let solver_rtf = rtf(per_step(excitation.clone())?);
+        let (seconds, matrix_s) =
+            one_core(|| dataset_seconds(config, &grid, samples, round as u64 + 1))?;
+        ratios.push(samples as f64 / seconds / solver_rtf);
+        dataset_total += seconds;
+        matrix_total += matrix_s;
+    }
+    ratios.sort_by(f64::total_cmp);
+    let sample_s = dataset_total / (rounds as u64 * samples) as f64;
     println!(
-        "  dataset of {samples} one-second samples (polygon or flat, 30-80 m/s), one core, grid built: {:.2} s = {:6.1} x real time = {:.0} % of the solver (target >= 90 %; per sample {:.2} ms, of which the Green's matrix of its speed {:.2} ms)",
-        dataset_s,
-        samples as f64 / dataset_s,
-        100.0 * samples as f64 / dataset_s / rtf(plain),
-        dataset_s / samples as f64 * 1e3,
-        part_setup_s * 1e3
+        "  dataset of one-second samples (polygon or flat, 30-80 m/s), one core, grid built, {rounds} rounds of {samples} against the solver in the same round: {:6.1} x real time = {:.0} % of the solver (median; rounds {:.0}-{:.0} %; target >= 90 %; per sample {:.2} ms, of which the Green's matrix of its speed {:.2} ms)",
+        1.0 / sample_s,
+        100.0 * ratios[rounds / 2],
+        100.0 * ratios[0],
+        100.0 * ratios[rounds - 1],
+        sample_s * 1e3,
+        matrix_total / rounds as f64 * 1e3
     );
 
     if !args.no_fe {
@@ -537,13 +551,18 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
     Ok(())
 }
 
-/// Seconds for `samples` one-second dataset samples (after one sample that builds the grid),
-/// and the time of one Green's matrix at a dataset speed.
-fn dataset_seconds(config: &Config, grid: &RailGreenGrid, samples: u64) -> Result<(f64, f64)> {
+/// Seconds for `samples` one-second dataset samples drawn with `seed` (after one sample that
+/// builds the grid), and the mean time of a Green's matrix at 20 speeds of the same range.
+fn dataset_seconds(
+    config: &Config,
+    grid: &RailGreenGrid,
+    samples: u64,
+    seed: u64,
+) -> Result<(f64, f64)> {
     use super::dataset::Dataset;
     let spec = |n: u64| {
         serde_json::json!({
-            "samples": n, "seed": 1, "duration": 1.0, "shard_size": n,
+            "samples": n, "seed": seed, "duration": 1.0, "shard_size": n,
             "speed": {"uniform": [30.0, 80.0]},
             "defect": {"weights": {"polygon": 1, "flat": 1}},
         })
@@ -556,7 +575,12 @@ fn dataset_seconds(config: &Config, grid: &RailGreenGrid, samples: u64) -> Resul
     dataset.write_part(0, &dir, &|_| ())?;
     let seconds = t.elapsed().as_secs_f64();
     std::fs::remove_dir_all(&dir)?;
+    let speeds: Vec<f64> = (0..20)
+        .map(|k| 30.0 + 2.5 * k as f64 + 0.01 * seed as f64)
+        .collect();
     let t = Instant::now();
-    std::hint::black_box(grid.greens_matrix(55.0, 0.0)?);
-    Ok((seconds, t.elapsed().as_secs_f64()))
+    for &speed in &speeds {
+        std::hint::black_box(grid.greens_matrix(speed, 0.0)?);
+    }
+    Ok((seconds, t.elapsed().as_secs_f64() / speeds.len() as f64))
 }

@@ -97,7 +97,7 @@ pub fn grid_memory_estimate(
 ) -> f64 {
     let taps = (memory * sample_rate).round() as usize;
     let bays = grid_bays(bay, taps, 1.0 / sample_rate, max_speed, reach);
-    let pairs = GridLayout::new(points_per_bay, bays).pairs();
+    let pairs = GridLayout::new(points_per_bay, bays).pairs() + 1;
     (pairs * taps.div_ceil(TAP_TILE) * TAP_TILE * std::mem::size_of::<f32>()) as f64
 }
 
@@ -195,9 +195,12 @@ pub struct RailGreenGrid {
     bays: usize,
     taps: usize,
     layout: GridLayout,
-    /// data[(j / TAP_TILE) * tile_stride + layout.index(m, a, b) * TAP_TILE + j % TAP_TILE]
+    /// The stored pair of each receiver phase and source grid point.
+    pairs: PairTable,
+    /// data[(j / TAP_TILE) * tile_stride + layout.index(m, a, b) * TAP_TILE + j % TAP_TILE];
+    /// one more pair after the stored ones, all zero, is what lies beyond the grid's bays.
     data: Vec<f32>,
-    /// Stored pairs times [`TAP_TILE`].
+    /// Stored pairs and the zero pair, times [`TAP_TILE`].
     tile_stride: usize,
     /// Largest |W| at negative times (the last quarter of the FFT period, where a causal g
     /// vanishes) relative to the largest |W| of the grid.
@@ -439,7 +442,7 @@ impl RailGreenGrid {
         // Sources in batches of one per thread, each scattered from [b][m][a][j] into the
         // tiled layout before the next batch: the build's peak memory is the
         // grid plus one batch, not the grid twice.
-        let tile_stride = layout.pairs() * TAP_TILE;
+        let tile_stride = (layout.pairs() + 1) * TAP_TILE;
         let mut data = vec![0.0f32; taps.div_ceil(TAP_TILE) * tile_stride];
         let (mut negative, mut peak, mut integral_support) = (0.0f64, 0.0f64, 0.0);
         let batch = rayon::current_num_threads().max(1);
@@ -479,6 +482,7 @@ impl RailGreenGrid {
             points: p,
             bays,
             taps,
+            pairs: PairTable::new(&layout, bays),
             layout,
             data,
             tile_stride,
@@ -511,91 +515,174 @@ impl RailGreenGrid {
         self.data.len() * std::mem::size_of::<f32>()
     }
 
-    /// W_j for a receiver on grid point `a` of cell 0 and a source at `xi` [m] (any cell),
-    /// interpolated linearly in the source position within its bay. A source ahead of the
-    /// receiver is served by reciprocity, g(x, xi) = g(xi, x): the grid's receiver slot takes
-    /// the source, interpolated within its bay just the same. Zero beyond the grid's reach.
-    fn weight_at(&self, a: usize, xi: f64, j: usize) -> f64 {
-        let p = self.points;
-        let d = self.track.spacing;
-        let h = d / p as f64;
-        let get = |m: usize, r: usize, s: usize| {
-            if m < self.bays {
-                self.weight(m, r, s, j)
-            } else {
-                0.0
-            }
-        };
-        // Cell and phase of xi, rounding noise snapped onto the grid (j = 0 is exactly on it).
-        // (`wrap::floor`: no library call; phase >= 0, so round = floor(phase + 0.5) but for
-        // the ulps below one half, which the snap tolerance leaves alone either way.)
-        let cell = crate::wrap::floor(xi / d);
-        let phase = (xi - cell * d) / h;
-        let nearest = crate::wrap::floor(phase + 0.5);
-        let phase = if (phase - nearest).abs() < 1e-9 {
-            nearest
-        } else {
-            phase
-        };
-        let (cell, b, f) = if phase >= p as f64 {
-            (cell + 1.0, 0, 0.0)
-        } else {
-            let whole = crate::wrap::floor(phase);
-            (cell, whole as usize, phase - whole)
-        };
-        if cell < 0.0 || (cell == 0.0 && b <= a && (b < a || f == 0.0)) {
-            // Source behind (or at) the receiver: m bays back.
-            let m = (-cell) as usize;
-            let mut w = (1.0 - f) * get(m, a, b);
-            if f > 0.0 {
-                w += if b + 1 < p {
-                    f * get(m, a, b + 1)
-                } else {
-                    f * m.checked_sub(1).map_or(0.0, |m1| get(m1, a, 0))
-                };
-            }
-            w
-        } else {
-            // Source ahead: the receiver slot takes it (m bays ahead of the real receiver).
-            let m = cell as usize;
-            let mut w = (1.0 - f) * get(m, b, a);
-            if f > 0.0 {
-                w += if b + 1 < p {
-                    f * get(m, b + 1, a)
-                } else {
-                    f * get(m + 1, 0, a)
-                };
-            }
-            w
-        }
-    }
-
     /// The Green's matrix of the track for a constant speed (eq 20): the rail under a wheel
     /// from the force of a wheel `offset` metres behind it (0: the wheel itself; negative:
     /// a wheel ahead).
+    ///
+    /// Tap j of receiver phase `a h` interpolates linearly between the grid points g and
+    /// g + 1 around its source `a h - offset - V j dt` (within one bay: g + 1 is the next
+    /// bay's support point when g is the last of a bay). The source's grid step and fraction
+    /// are found once per tap (receiver a's are receiver 0's shifted by a points), the stored
+    /// pair of a grid point comes from [`PairTable`], and one receiver's reads are prefetched
+    /// while the one before is interpolated: each new pair is a new cache line of a grid far
+    /// larger than the caches (waiting on those reads was two thirds of the build, the
+    /// per-tap arithmetic with its branches most of the rest: 1.6-2.4 ms, now 0.35-0.65 ms).
     pub fn greens_matrix(&self, speed: f64, offset: f64) -> Result<GreensMatrix, GreenError> {
         let max = self.settings.max_speed;
         if !(0.0..=max).contains(&speed) || !speed.is_finite() {
             return Err(GreenError::SpeedOutOfRange { speed, max });
         }
+        let layout = self.settings.history_layout();
+        // Blocks only where the sharp part of the kernel is at full rate: the shear front
+        // from a force at any lag arrives within half the full-rate memory (a wheel's own
+        // matrix; a neighbour up to ~10 m away at the defaults).
+        let front = offset.abs() / (self.track.rail.shear_wave_speed() - speed);
+        let multi_rate = offset == 0.0 || front <= 0.5 * self.settings.full_rate_memory;
+        Ok(GreensMatrix::from_kernels(
+            speed,
+            offset,
+            self.track.spacing,
+            self.points,
+            layout,
+            multi_rate,
+            &self.kernels(speed, offset),
+        ))
+    }
+
+    /// Every receiver phase's taps W_0 (the current step) .. W_{taps-1}, concatenated.
+    fn kernels(&self, speed: f64, offset: f64) -> Vec<f64> {
         let p = self.points;
         let taps = self.taps;
-        let d = self.track.spacing;
-        let h = d / p as f64;
-        let dt = self.settings.time_step();
+        let h = self.track.spacing / p as f64;
+        let steps_per_tap = speed * self.settings.time_step() / h;
+        // Receiver a h sees the source j taps back at u_j + a grid steps from its support,
+        // u_j that of receiver 0: the same fraction for every receiver.
+        let sources: Vec<(usize, f64)> = (0..taps)
+            .map(|j| self.pairs.point(-offset / h - steps_per_tap * j as f64))
+            .collect();
+        // Where in the grid the two reads of each tap of receiver a in tile t are (and the
+        // fraction), their cache lines asked for.
+        let reads = |a: usize, t: usize, out: &mut Vec<(usize, usize, f64)>| {
+            out.clear();
+            let pairs = self.pairs.row(a);
+            let tile = t * self.tile_stride;
+            let first = t * TAP_TILE;
+            for (r, &(k, f)) in sources[first..(first + TAP_TILE).min(taps)]
+                .iter()
+                .enumerate()
+            {
+                let at = |k: usize| tile + pairs[k] as usize * TAP_TILE + r;
+                let (lower, upper) = (at(k + a), at(k + a + 1));
+                prefetch(&self.data, lower);
+                prefetch(&self.data, upper);
+                out.push((lower, upper, f));
+            }
+        };
         let mut kernels = vec![0.0; p * taps];
-        for a in 0..p {
-            let x = a as f64 * h;
-            for j in 0..taps {
-                let xi = x - offset - speed * j as f64 * dt;
-                // Stored reversed: kernel[taps - 1 - j] multiplies Q_{n-j}.
-                kernels[a * taps + taps - 1 - j] = self.weight_at(a, xi, j);
+        let (mut current, mut next) = (Vec::with_capacity(TAP_TILE), Vec::with_capacity(TAP_TILE));
+        let tiles = taps.div_ceil(TAP_TILE);
+        reads(0, 0, &mut current);
+        // Tile by tile (all receivers' reads of a tile lie in one stretch of the grid), each
+        // receiver's reads asked for while the one before is interpolated.
+        for t in 0..tiles {
+            for a in 0..p {
+                if a + 1 < p {
+                    reads(a + 1, t, &mut next);
+                } else if t + 1 < tiles {
+                    reads(0, t + 1, &mut next);
+                }
+                let kernel = &mut kernels[a * taps..(a + 1) * taps];
+                for (r, &(lower, upper, f)) in current.iter().enumerate() {
+                    let w = (1.0 - f) * self.data[lower] as f64 + f * self.data[upper] as f64;
+                    kernel[t * TAP_TILE + r] = w;
+                }
+                std::mem::swap(&mut current, &mut next);
             }
         }
-        let layout = self.settings.history_layout();
-        Ok(GreensMatrix::from_kernels(
-            speed, offset, d, p, layout, &kernels,
-        ))
+        kernels
+    }
+}
+
+/// floor(x) for |x| < 2^31 (grid steps), as [`crate::wrap::floor`] computes it.
+#[inline]
+fn floor_small(x: f64) -> f64 {
+    let t = x as i32 as f64;
+    t - if t > x { 1.0 } else { 0.0 }
+}
+
+/// Asks for the cache line of `data[at]` (a hint: it neither reads nor faults, whatever
+/// the address).
+#[inline]
+fn prefetch(data: &[f32], at: usize) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch only hints the cache and never faults; SSE is part of baseline
+    // x86-64.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+            data.as_ptr().wrapping_add(at).cast(),
+        )
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (data, at);
+}
+
+/// For each receiver phase a and grid point g (in cells of P points from the receiver's
+/// support, negative behind it), the stored pair that holds g(a h, g h): a source behind
+/// (or at) the receiver m = -cell bays back is pair (m, a, b); a source ahead is served by
+/// reciprocity, g(x, xi) = g(xi, x), as pair (cell, b, a). Points beyond the grid's bays
+/// read the zero pair.
+#[derive(Debug, Clone)]
+struct PairTable {
+    /// Grid points per receiver: -bays P ..= (bays + 1) P.
+    span: usize,
+    lowest: i64,
+    pairs: Vec<u32>,
+}
+
+impl PairTable {
+    fn new(layout: &GridLayout, bays: usize) -> Self {
+        let p = layout.points as i64;
+        let lowest = -(bays as i64) * p;
+        let highest = (bays as i64 + 1) * p;
+        let span = (highest - lowest + 1) as usize;
+        let zero = u32::try_from(layout.pairs()).expect("fewer than 2^32 pairs");
+        let mut pairs = Vec::with_capacity(layout.points * span);
+        for a in 0..p {
+            for g in lowest..=highest {
+                let (cell, b) = (g.div_euclid(p), g.rem_euclid(p));
+                let (m, receiver, source) = if g <= a { (-cell, a, b) } else { (cell, b, a) };
+                pairs.push(if m < bays as i64 {
+                    layout.index(m as usize, receiver as usize, source as usize) as u32
+                } else {
+                    zero
+                });
+            }
+        }
+        Self {
+            span,
+            lowest,
+            pairs,
+        }
+    }
+
+    /// The pairs of receiver phase `a` by grid point, from the table's lowest.
+    fn row(&self, a: usize) -> &[u32] {
+        &self.pairs[a * self.span..(a + 1) * self.span]
+    }
+
+    /// For a source at `u` grid steps from the support of receiver 0: the entry of the grid
+    /// point at or below it (the next entry is the point above; receiver a reads entries a
+    /// further on) and the fraction of the way to the next. A source beyond the grid's bays
+    /// is moved to the edge of the table, where every receiver reads the zero pair (the
+    /// fraction at the lower edge is 0, so the point above it is not read). Without
+    /// branches, so that the taps pipeline. (A source a rounding error below a grid point
+    /// reads it with f = 1 - 1e-15 from the point below: the same weight to 1e-15.)
+    #[inline]
+    fn point(&self, u: f64) -> (usize, f64) {
+        let lowest = self.lowest as f64;
+        let u = u.clamp(lowest, -lowest);
+        let g = floor_small(u);
+        ((g - lowest) as usize, u - g)
     }
 }
 
@@ -619,9 +706,11 @@ pub struct GreensMatrix {
     points: usize,
     taps: usize,
     layout: HistoryLayout,
-    /// Whether the older taps act on block sums ([`super::history`]; the wheel's own matrix)
-    /// or every tap is applied (the cross matrices between wheelsets: there the block error
-    /// of a neighbour's flat impacts 30 m ahead, 136 N, was 18 times the coupling itself).
+    /// Whether the older taps act on block sums ([`super::history`]) or every tap is applied.
+    /// Blocks serve the wheel's own matrix and a neighbour whose shear front arrives within
+    /// half the full-rate memory (2.5 m apart: extremes within 0.1 % of every tap,
+    /// `tests/bogie.rs`); not one 30 m away, whose waves arrive after 15 ms: the block error
+    /// of its flat impacts, 136 N, was 18 times the coupling itself.
     multi_rate: bool,
     /// Per receiver phase, the full-rate taps of lags `near + block - 1` .. 1 (multi-rate) or
     /// `lags` .. 1, oldest first, f32 for the SIMD kernel.
@@ -637,40 +726,61 @@ pub struct GreensMatrix {
 }
 
 impl GreensMatrix {
-    /// From the full kernels (`taps` per receiver phase, oldest first, the current step last),
-    /// split as `layout` says.
+    /// From the full kernels (`taps` per receiver phase, W_0 the current step first), split
+    /// as `layout` says.
     fn from_kernels(
         speed: f64,
         offset: f64,
         spacing: f64,
         points: usize,
         layout: HistoryLayout,
+        multi_rate: bool,
         kernels: &[f64],
     ) -> Self {
         let taps = kernels.len() / points;
         let lags = taps - 1;
+        let (block, blocks) = (layout.block, layout.blocks);
+        let window = if multi_rate {
+            layout.near_window()
+        } else {
+            lags
+        };
+        let mut near = Vec::with_capacity(points * window);
+        let mut far = Vec::with_capacity(if multi_rate {
+            points * block * blocks
+        } else {
+            0
+        });
+        // One row's taps by lag, zero beyond the memory (the last block may reach past it),
+        // and the sums of `block` taps from each lag on.
+        let mut padded = vec![0.0; (layout.near + (blocks + 1) * block + 1).max(taps)];
+        let mut sums = vec![0.0; padded.len() - block + 1];
+        for row in kernels.chunks_exact(taps) {
+            padded[..taps].copy_from_slice(row);
+            // Oldest first: lags window ..= 1.
+            near.extend(padded[1..=window].iter().rev().map(|&w| w as f32));
+            if !multi_rate {
+                continue;
+            }
+            // Lag by lag over all windows at once (vectorised; each window's sum in the order
+            // of its lags, as the plain sum of a window would take it).
+            sums.fill(-0.0);
+            for b in 0..block {
+                for (sum, &w) in sums.iter_mut().zip(&padded[b..]) {
+                    *sum += w;
+                }
+            }
+            let mean = 1.0 / block as f64;
+            for r in 0..block {
+                // Oldest first: block j (0 nearest) holds lags near + r + 1 + j block ...
+                far.extend(
+                    (0..blocks)
+                        .rev()
+                        .map(|j| (sums[layout.near + r + 1 + j * block] * mean) as f32),
+                );
+            }
+        }
         let rows = || kernels.chunks_exact(taps);
-        // The tap of lag l (1 ..= lags) of a row; none beyond the memory.
-        let tap = |row: &[f64], l: usize| if l <= lags { row[lags - l] } else { 0.0 };
-        let multi_rate = offset == 0.0;
-        let (block, window) = (layout.block, layout.near_window());
-        let window = if multi_rate { window } else { lags };
-        let near = rows()
-            .flat_map(|row| (0..window).map(move |k| tap(row, window - k) as f32))
-            .collect();
-        let far = rows()
-            .filter(|_| multi_rate)
-            .flat_map(|row| {
-                (0..block).flat_map(move |r| {
-                    (0..layout.blocks).map(move |k| {
-                        // Oldest first: block j = blocks - 1 - k lies beyond near + r lags.
-                        let first = layout.near + r + 1 + (layout.blocks - 1 - k) * block;
-                        let sum: f64 = (first..first + block).map(|l| tap(row, l)).sum();
-                        (sum / block as f64) as f32
-                    })
-                })
-            })
-            .collect();
         Self {
             speed,
             offset,
@@ -681,8 +791,8 @@ impl GreensMatrix {
             multi_rate,
             near,
             far,
-            past_sum: rows().map(|r| r[..lags].iter().sum()).collect(),
-            current: rows().map(|r| r[lags]).collect(),
+            past_sum: rows().map(|r| sum(&r[1..])).collect(),
+            current: rows().map(|r| r[0]).collect(),
         }
     }
 
@@ -736,6 +846,20 @@ impl GreensMatrix {
     }
 }
 
+/// Sum with eight independent accumulators (a single running sum is a serial chain).
+fn sum(values: &[f64]) -> f64 {
+    const LANES: usize = 8;
+    let mut acc = [0.0; LANES];
+    let chunks = values.chunks_exact(LANES);
+    let tail: f64 = chunks.remainder().iter().sum();
+    for chunk in chunks {
+        for k in 0..LANES {
+            acc[k] += chunk[k];
+        }
+    }
+    acc.iter().sum::<f64>() + tail
+}
+
 /// Dot product with eight independent accumulators, so that the compiler vectorises it
 /// (a single running sum is a serial dependency chain).
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -754,4 +878,112 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
         }
     }
     acc.iter().sum::<f64>() + tail
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::engine::Model;
+
+    impl RailGreenGrid {
+        /// W_j for a receiver on grid point `a` of cell 0 and a source at `xi` [m] (any cell),
+        /// interpolated linearly in the source position within its bay. A source ahead of the
+        /// receiver is served by reciprocity, g(x, xi) = g(xi, x): the grid's receiver slot takes
+        /// the source, interpolated within its bay just the same. Zero beyond the grid's reach.
+        /// The build of the kernels before [`PairTable`] and the prefetch, tap by tap.
+        fn weight_at(&self, a: usize, xi: f64, j: usize) -> f64 {
+            let p = self.points;
+            let d = self.track.spacing;
+            let h = d / p as f64;
+            let get = |m: usize, r: usize, s: usize| {
+                if m < self.bays {
+                    self.weight(m, r, s, j)
+                } else {
+                    0.0
+                }
+            };
+            // Cell and phase of xi, rounding noise snapped onto the grid (j = 0 is exactly on it).
+            // (`wrap::floor`: no library call; phase >= 0, so round = floor(phase + 0.5) but for
+            // the ulps below one half, which the snap tolerance leaves alone either way.)
+            let cell = crate::wrap::floor(xi / d);
+            let phase = (xi - cell * d) / h;
+            let nearest = crate::wrap::floor(phase + 0.5);
+            let phase = if (phase - nearest).abs() < 1e-9 {
+                nearest
+            } else {
+                phase
+            };
+            let (cell, b, f) = if phase >= p as f64 {
+                (cell + 1.0, 0, 0.0)
+            } else {
+                let whole = crate::wrap::floor(phase);
+                (cell, whole as usize, phase - whole)
+            };
+            if cell < 0.0 || (cell == 0.0 && b <= a && (b < a || f == 0.0)) {
+                // Source behind (or at) the receiver: m bays back.
+                let m = (-cell) as usize;
+                let mut w = (1.0 - f) * get(m, a, b);
+                if f > 0.0 {
+                    w += if b + 1 < p {
+                        f * get(m, a, b + 1)
+                    } else {
+                        f * m.checked_sub(1).map_or(0.0, |m1| get(m1, a, 0))
+                    };
+                }
+                w
+            } else {
+                // Source ahead: the receiver slot takes it (m bays ahead of the real receiver).
+                let m = cell as usize;
+                let mut w = (1.0 - f) * get(m, b, a);
+                if f > 0.0 {
+                    w += if b + 1 < p {
+                        f * get(m, b + 1, a)
+                    } else {
+                        f * get(m + 1, 0, a)
+                    };
+                }
+                w
+            }
+        }
+    }
+
+    /// The kernels from the source walked in grid steps, the pair table and prefetched reads
+    /// are those of the plain tap-by-tap interpolation (source position, its bay and phase,
+    /// the stored pair) to 1e-12 of the grid's largest weight (the walk rounds the source
+    /// position differently, ~1e-13 of a grid step): the wheel's own matrix and the cross
+    /// matrices of wheels 2.5 m behind and ahead, up to the grid's highest speed, and a wheel
+    /// beyond the grid's reach (zero).
+    #[test]
+    fn kernels_equal_the_tap_by_tap_interpolation() {
+        let mut model = Model::from_config(&Config::paper_default()).with_wheelsets(2, 2.5);
+        model.numerics.memory = 0.01;
+        let grid = RailGreenGrid::build(&model.track, model.numerics).unwrap();
+        let (p, taps) = (grid.points, grid.taps);
+        let h = grid.track.spacing / p as f64;
+        let dt = grid.settings.time_step();
+        let max = grid.settings.max_speed;
+        for speed in [0.0, 17.3, 62.0, 80.01, max] {
+            for offset in [0.0, 2.5, -2.5, 1.0e3] {
+                let kernels = grid.kernels(speed, offset);
+                let peak = grid.data.iter().fold(0.0f64, |m, &w| m.max(w.abs() as f64));
+                let mut worst = 0.0f64;
+                for a in 0..p {
+                    for j in 0..taps {
+                        let xi = a as f64 * h - offset - speed * j as f64 * dt;
+                        let reference = grid.weight_at(a, xi, j);
+                        let got = kernels[a * taps + j];
+                        worst = worst.max((got - reference).abs() / peak);
+                        assert!(
+                            (got - reference).abs() <= 1e-12 * peak,
+                            "{speed} m/s, {offset} m, a {a}, j {j}: {got} vs {reference}"
+                        );
+                    }
+                }
+                eprintln!("{speed} m/s, {offset} m: largest difference {worst:.1e} of the peak");
+                let beyond = kernels.iter().all(|&w| w == 0.0);
+                assert_eq!(beyond, offset > 100.0, "{speed} m/s, {offset} m");
+            }
+        }
+    }
 }

@@ -15,7 +15,8 @@
 //! contact-force extremes, effective force and lines of the paper's case, a rigid wheelset,
 //! 20 and 95 m/s, flats at 30 and 80 m/s, ISO 3095 roughness and a dipped joint move by at most
 //! 0.1 % (blocks of 8 beyond 5 ms: up to 0.6 % on the extremes under roughness). The cross
-//! Green's matrices between wheelsets keep every tap (see [`super::green::GreensMatrix`]).
+//! Green's matrices between wheelsets use blocks only where the neighbour's shear front
+//! arrives within half the full-rate memory (see [`super::green::GreensMatrix`]).
 
 /// How a history is split: `near` lags at full rate (a multiple of `block`), then `blocks`
 /// block sums of `block` samples each, covering `lags` past forces.
