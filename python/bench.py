@@ -60,10 +60,11 @@ def main():
     spec = {"samples": n, "seed": 1, "duration": 1.0, "shard_size": 100,
             "speed": {"uniform": [30.0, 80.0]},
             "defect": {"weights": {"polygon": 1, "flat": 1}}}
-    with tempfile.TemporaryDirectory() as out:
+    with tempfile.TemporaryDirectory() as warm, tempfile.TemporaryDirectory() as out:
         # The dataset keeps its own grid (the last track it saw): build it first, as the
-        # solver's was above, so that both figures leave the grid out.
-        wheelrail.dataset({**spec, "samples": 1}, out, workers=1)
+        # solver's was above, so that both figures leave the grid out (in a directory of its
+        # own: a directory holding another spec's dataset is refused).
+        wheelrail.dataset({**spec, "samples": 1}, warm, workers=1)
         t = time.perf_counter()
         wheelrail.dataset(spec, out, workers=1)
         ds = time.perf_counter() - t
