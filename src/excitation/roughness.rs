@@ -157,7 +157,8 @@ pub const REALISATION_SPACING: f64 = 0.25e-3;
 pub fn realise(specs: &[RoughnessSpec]) -> SampledProfile {
     let n = REALISATION_POINTS;
     let dk = 2.0 * PI / (n as f64 * REALISATION_SPACING);
-    let mut spectrum = vec![Complex64::new(0.0, 0.0); n];
+    // Lines 0 ..= n/2 of a real signal (0 Hz and the Nyquist line stay empty).
+    let mut spectrum = vec![Complex64::new(0.0, 0.0); n / 2 + 1];
     for spec in specs {
         let mut rng = StdRng::seed_from_u64(spec.seed);
         let gain = 10f64.powf(spec.offset_db / 20.0);
@@ -175,19 +176,20 @@ pub fn realise(specs: &[RoughnessSpec]) -> SampledProfile {
             *bin += Complex64::from_polar(0.5 * amplitude, phase);
         }
     }
-    for k in 1..n / 2 {
-        spectrum[n - k] = spectrum[k].conj();
-    }
-    // The plan of the one realisation length, made once (planning a 2^20 FFT costs as much
-    // as running it).
-    static INVERSE: OnceLock<Arc<dyn rustfft::Fft<f64>>> = OnceLock::new();
-    INVERSE
-        .get_or_init(|| rustfft::FftPlanner::new().plan_fft_inverse(REALISATION_POINTS))
-        .process(&mut spectrum);
+    // The inverse transform of a real signal from its half spectrum (the lines -k are the
+    // conjugates of k): half the work and memory of the complex transform, the same sums to
+    // rounding. Its plan, made once (planning a 2^20 FFT costs as much as running it).
+    static INVERSE: OnceLock<Arc<dyn realfft::ComplexToReal<f64>>> = OnceLock::new();
+    let inverse =
+        INVERSE.get_or_init(|| realfft::RealFftPlanner::new().plan_fft_inverse(REALISATION_POINTS));
+    let mut values = vec![0.0; n];
+    inverse
+        .process(&mut spectrum, &mut values)
+        .expect("buffers sized by the plan, lines 0 and n/2 real");
     SampledProfile {
         origin: 0.0,
         spacing: REALISATION_SPACING,
-        values: spectrum.iter().map(|c| c.re).collect(),
+        values,
         periodic: true,
     }
 }
