@@ -97,7 +97,7 @@ pub fn grid_memory_estimate(
 ) -> f64 {
     let taps = (memory * sample_rate).round() as usize;
     let bays = grid_bays(bay, taps, 1.0 / sample_rate, max_speed, reach);
-    let pairs = GridLayout::new(points_per_bay, bays).pairs() + 1;
+    let pairs = GridLayout::new(points_per_bay, bays).slots();
     (pairs * taps.div_ceil(TAP_TILE) * TAP_TILE * std::mem::size_of::<f32>()) as f64
 }
 
@@ -151,6 +151,11 @@ impl GridLayout {
 
     fn pairs(&self) -> usize {
         self.pairs
+    }
+
+    /// Stored pairs and, after them, the all-zero pair read beyond the grid's bays.
+    fn slots(&self) -> usize {
+        self.pairs + 1
     }
 
     fn is_stored(&self, m: usize, a: usize, b: usize) -> bool {
@@ -442,7 +447,7 @@ impl RailGreenGrid {
         // Sources in batches of one per thread, each scattered from [b][m][a][j] into the
         // tiled layout before the next batch: the build's peak memory is the
         // grid plus one batch, not the grid twice.
-        let tile_stride = (layout.pairs() + 1) * TAP_TILE;
+        let tile_stride = layout.slots() * TAP_TILE;
         let mut data = vec![0.0f32; taps.div_ceil(TAP_TILE) * tile_stride];
         let (mut negative, mut peak, mut integral_support) = (0.0f64, 0.0f64, 0.0);
         let batch = rayon::current_num_threads().max(1);
@@ -537,7 +542,7 @@ impl RailGreenGrid {
         // from a force at any lag arrives within half the full-rate memory (a wheel's own
         // matrix; a neighbour up to ~10 m away at the defaults).
         let front = offset.abs() / (self.track.rail.shear_wave_speed() - speed);
-        let multi_rate = offset == 0.0 || front <= 0.5 * self.settings.full_rate_memory;
+        let multi_rate = front <= 0.5 * self.settings.full_rate_memory;
         Ok(GreensMatrix::from_kernels(
             speed,
             offset,
@@ -601,13 +606,6 @@ impl RailGreenGrid {
         }
         kernels
     }
-}
-
-/// floor(x) for |x| < 2^31 (grid steps), as [`crate::wrap::floor`] computes it.
-#[inline]
-fn floor_small(x: f64) -> f64 {
-    let t = x as i32 as f64;
-    t - if t > x { 1.0 } else { 0.0 }
 }
 
 /// Asks for the cache line of `data[at]` (a hint: it neither reads nor faults, whatever
@@ -681,7 +679,7 @@ impl PairTable {
     fn point(&self, u: f64) -> (usize, f64) {
         let lowest = self.lowest as f64;
         let u = u.clamp(lowest, -lowest);
-        let g = floor_small(u);
+        let g = crate::wrap::floor(u);
         ((g - lowest) as usize, u - g)
     }
 }
@@ -963,10 +961,10 @@ mod tests {
         let h = grid.track.spacing / p as f64;
         let dt = grid.settings.time_step();
         let max = grid.settings.max_speed;
+        let peak = grid.data.iter().fold(0.0f64, |m, &w| m.max(w.abs() as f64));
         for speed in [0.0, 17.3, 62.0, 80.01, max] {
             for offset in [0.0, 2.5, -2.5, 1.0e3] {
                 let kernels = grid.kernels(speed, offset);
-                let peak = grid.data.iter().fold(0.0f64, |m, &w| m.max(w.abs() as f64));
                 let mut worst = 0.0f64;
                 for a in 0..p {
                     for j in 0..taps {
