@@ -140,28 +140,40 @@ impl ModeFilter {
 /// coefficient of their filters, so that each pass over them is a vector loop.
 #[derive(Debug, Clone)]
 pub struct WheelsetStepper {
-    /// Phi, row by row: q' = phi_qq q + phi_qv v + ..., v' = phi_vq q + phi_vv v + ...
-    phi_qq: Vec<f64>,
-    phi_qv: Vec<f64>,
-    phi_vq: Vec<f64>,
-    phi_vv: Vec<f64>,
-    /// G0 and G1: the weights of the force at the start and at the end of the step.
-    g0_q: Vec<f64>,
-    g0_v: Vec<f64>,
-    g1_q: Vec<f64>,
-    g1_v: Vec<f64>,
-    axle_box_ratio: Vec<f64>,
-    /// 2 zeta omega and omega^2 of each mode (0 for the rigid translation).
-    damping_rate: Vec<f64>,
-    omega_squared: Vec<f64>,
-    /// Modal displacements and velocities.
-    q: Vec<f64>,
-    v: Vec<f64>,
+    /// The filters' coefficients, [`LANES`] modes per block (the last block padded with
+    /// modes whose coefficients are all zero, so they stay at rest and add nothing).
+    blocks: Vec<ModeBlock>,
+    /// Modal displacements and velocities, in the same blocks.
+    q: Vec<[f64; LANES]>,
+    v: Vec<[f64; LANES]>,
     sums: StateSums,
     weights: ForceWeights,
     force: f64,
     axle_box_force: f64,
     compliance: f64,
+}
+
+/// Modes per block: the stepper's sums run in this many independent lanes (one 256-bit
+/// vector of f64).
+const LANES: usize = 4;
+
+/// The coefficients of [`LANES`] modal filters, field by field.
+#[derive(Debug, Clone, Copy, Default)]
+struct ModeBlock {
+    /// Phi, row by row: q' = phi_qq q + phi_qv v + ..., v' = phi_vq q + phi_vv v + ...
+    phi_qq: [f64; LANES],
+    phi_qv: [f64; LANES],
+    phi_vq: [f64; LANES],
+    phi_vv: [f64; LANES],
+    /// G0 and G1: the weights of the force at the start and at the end of the step.
+    g0_q: [f64; LANES],
+    g0_v: [f64; LANES],
+    g1_q: [f64; LANES],
+    g1_v: [f64; LANES],
+    axle_box_ratio: [f64; LANES],
+    /// 2 zeta omega and omega^2 of each mode (0 for the rigid translation).
+    damping_rate: [f64; LANES],
+    omega_squared: [f64; LANES],
 }
 
 impl WheelsetStepper {
@@ -180,21 +192,30 @@ impl WheelsetStepper {
                     )
                 }))
                 .collect();
-        let column = |f: &dyn Fn(&ModeFilter) -> f64| filters.iter().map(f).collect::<Vec<_>>();
+        let blocks: Vec<ModeBlock> = filters
+            .chunks(LANES)
+            .map(|chunk| {
+                let mut b = ModeBlock::default();
+                for (k, f) in chunk.iter().enumerate() {
+                    b.phi_qq[k] = f.phi[(0, 0)];
+                    b.phi_qv[k] = f.phi[(0, 1)];
+                    b.phi_vq[k] = f.phi[(1, 0)];
+                    b.phi_vv[k] = f.phi[(1, 1)];
+                    b.g0_q[k] = f.g0[0];
+                    b.g0_v[k] = f.g0[1];
+                    b.g1_q[k] = f.g1[0];
+                    b.g1_v[k] = f.g1[1];
+                    b.axle_box_ratio[k] = f.axle_box_ratio;
+                    b.damping_rate[k] = 2.0 * f.zeta * f.omega;
+                    b.omega_squared[k] = f.omega * f.omega;
+                }
+                b
+            })
+            .collect();
         Self {
-            phi_qq: column(&|f| f.phi[(0, 0)]),
-            phi_qv: column(&|f| f.phi[(0, 1)]),
-            phi_vq: column(&|f| f.phi[(1, 0)]),
-            phi_vv: column(&|f| f.phi[(1, 1)]),
-            g0_q: column(&|f| f.g0[0]),
-            g0_v: column(&|f| f.g0[1]),
-            g1_q: column(&|f| f.g1[0]),
-            g1_v: column(&|f| f.g1[1]),
-            axle_box_ratio: column(&|f| f.axle_box_ratio),
-            damping_rate: column(&|f| 2.0 * f.zeta * f.omega),
-            omega_squared: column(&|f| f.omega * f.omega),
-            q: vec![0.0; filters.len()],
-            v: vec![0.0; filters.len()],
+            q: vec![[0.0; LANES]; blocks.len()],
+            v: vec![[0.0; LANES]; blocks.len()],
+            blocks,
             sums: StateSums::default(),
             weights: ForceWeights {
                 start: filters.iter().map(|f| f.g0[0]).sum(),
@@ -233,43 +254,105 @@ impl WheelsetStepper {
 
     /// Advances one step, the wheel force going linearly from the current value to
     /// `next_force`, and sums what the outputs and the next step read of the new state.
+    /// With AVX2 the mode blocks go one 256-bit vector at a time: the same products and sums in
+    /// the same order (no fused multiply-adds), so both give the same bits;
+    /// `WHEELRAIL_SIMD=scalar` keeps the portable code.
     pub fn advance(&mut self, next_force: f64) {
-        let (force, a) = (self.force, self.axle_box_force);
-        let n = self.q.len();
-        let (q, v) = (&mut self.q[..n], &mut self.v[..n]);
-        let (pqq, pqv, pvq, pvv) = (
-            &self.phi_qq[..n],
-            &self.phi_qv[..n],
-            &self.phi_vq[..n],
-            &self.phi_vv[..n],
-        );
-        let (g0q, g0v, g1q, g1v) = (
-            &self.g0_q[..n],
-            &self.g0_v[..n],
-            &self.g1_q[..n],
-            &self.g1_v[..n],
-        );
-        let (ratio, rate, omega2) = (
-            &self.axle_box_ratio[..n],
-            &self.damping_rate[..n],
-            &self.omega_squared[..n],
-        );
-        let mut sums = StateSums::default();
-        for i in 0..n {
-            let r = ratio[i] * a;
-            let (f0, f1) = (force + r, next_force + r);
-            let (qi, vi) = (q[i], v[i]);
-            let qn = pqq[i] * qi + pqv[i] * vi + g0q[i] * f0 + g1q[i] * f1;
-            let vn = pvq[i] * qi + pvv[i] * vi + g0v[i] * f0 + g1v[i] * f1;
-            q[i] = qn;
-            v[i] = vn;
-            sums.wheel += qn;
-            sums.axle_box += ratio[i] * qn;
-            sums.axle_box_velocity += ratio[i] * vn;
-            sums.axle_box_restoring += ratio[i] * (rate[i] * vn + omega2[i] * qn);
-            sums.free_state += pqq[i] * qn + pqv[i] * vn;
+        #[cfg(target_arch = "x86_64")]
+        if crate::kernel::selected() != crate::kernel::SimdPath::Scalar {
+            // SAFETY: a path other than scalar is selected only on a CPU with AVX2 and FMA.
+            unsafe { return self.advance_avx2(next_force) };
         }
-        self.sums = sums;
+        self.advance_lanes(next_force);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn advance_avx2(&mut self, next_force: f64) {
+        use std::arch::x86_64::*;
+        let (mul, add) = (_mm256_mul_pd, _mm256_add_pd);
+        let (force, next, a) = (
+            _mm256_set1_pd(self.force),
+            _mm256_set1_pd(next_force),
+            _mm256_set1_pd(self.axle_box_force),
+        );
+        let mut lanes = [_mm256_setzero_pd(); 5];
+        for (b, (q, v)) in self.blocks.iter().zip(self.q.iter_mut().zip(&mut self.v)) {
+            // SAFETY: every pointer is that of a [f64; 4] (LANES = 4).
+            let load = |x: &[f64; LANES]| unsafe { _mm256_loadu_pd(x.as_ptr()) };
+            let ratio = load(&b.axle_box_ratio);
+            let r = mul(ratio, a);
+            let (f0, f1) = (add(force, r), add(next, r));
+            let (qi, vi) = (load(q), load(v));
+            let (pqq, pqv) = (load(&b.phi_qq), load(&b.phi_qv));
+            let qn = add(
+                add(add(mul(pqq, qi), mul(pqv, vi)), mul(load(&b.g0_q), f0)),
+                mul(load(&b.g1_q), f1),
+            );
+            let vn = add(
+                add(
+                    add(mul(load(&b.phi_vq), qi), mul(load(&b.phi_vv), vi)),
+                    mul(load(&b.g0_v), f0),
+                ),
+                mul(load(&b.g1_v), f1),
+            );
+            unsafe {
+                _mm256_storeu_pd(q.as_mut_ptr(), qn);
+                _mm256_storeu_pd(v.as_mut_ptr(), vn);
+            }
+            lanes[0] = add(lanes[0], qn);
+            lanes[1] = add(lanes[1], mul(ratio, qn));
+            lanes[2] = add(lanes[2], mul(ratio, vn));
+            let restoring = add(
+                mul(load(&b.damping_rate), vn),
+                mul(load(&b.omega_squared), qn),
+            );
+            lanes[3] = add(lanes[3], mul(ratio, restoring));
+            lanes[4] = add(lanes[4], add(mul(pqq, qn), mul(pqv, vn)));
+        }
+        let mut sums = [[0.0; LANES]; 5];
+        for (s, l) in sums.iter_mut().zip(lanes) {
+            // SAFETY: s is a [f64; 4].
+            unsafe { _mm256_storeu_pd(s.as_mut_ptr(), l) };
+        }
+        self.finish_step(sums, next_force);
+    }
+
+    /// The step, mode blocks in [`LANES`] independent lanes.
+    fn advance_lanes(&mut self, next_force: f64) {
+        let (force, a) = (self.force, self.axle_box_force);
+        // wheel, axle box, axle-box velocity, axle-box restoring, free state (see StateSums).
+        let mut lanes = [[0.0; LANES]; 5];
+        for (b, (q, v)) in self.blocks.iter().zip(self.q.iter_mut().zip(&mut self.v)) {
+            for k in 0..LANES {
+                let r = b.axle_box_ratio[k] * a;
+                let (f0, f1) = (force + r, next_force + r);
+                let (qi, vi) = (q[k], v[k]);
+                let qn = b.phi_qq[k] * qi + b.phi_qv[k] * vi + b.g0_q[k] * f0 + b.g1_q[k] * f1;
+                let vn = b.phi_vq[k] * qi + b.phi_vv[k] * vi + b.g0_v[k] * f0 + b.g1_v[k] * f1;
+                q[k] = qn;
+                v[k] = vn;
+                lanes[0][k] += qn;
+                lanes[1][k] += b.axle_box_ratio[k] * qn;
+                lanes[2][k] += b.axle_box_ratio[k] * vn;
+                lanes[3][k] +=
+                    b.axle_box_ratio[k] * (b.damping_rate[k] * vn + b.omega_squared[k] * qn);
+                lanes[4][k] += b.phi_qq[k] * qn + b.phi_qv[k] * vn;
+            }
+        }
+        self.finish_step(lanes, next_force);
+    }
+
+    /// The state sums from their lanes, and the force carried to the next step.
+    fn finish_step(&mut self, lanes: [[f64; LANES]; 5], next_force: f64) {
+        let total = |l: [f64; LANES]| l.iter().sum::<f64>();
+        self.sums = StateSums {
+            wheel: total(lanes[0]),
+            axle_box: total(lanes[1]),
+            axle_box_velocity: total(lanes[2]),
+            axle_box_restoring: total(lanes[3]),
+            free_state: total(lanes[4]),
+        };
         self.force = next_force;
     }
 
@@ -374,6 +457,46 @@ mod tests {
         }
         let zs = stepper.wheel_displacement();
         assert!((zs - z).abs() < 1e-4 * z.abs(), "{zs} vs {z}");
+    }
+
+    /// The AVX2 step and the portable step give the same bits (same products, same order),
+    /// for a model whose modes do not fill the last block and one that does.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_step_equals_the_portable_step() {
+        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+            eprintln!("no AVX2 here: nothing to compare");
+            return;
+        }
+        let mut three = two_mode();
+        three.modes.push(SymmetricMode {
+            frequency_hz: 1500.0,
+            modal_mass: 300.0,
+            axle_box_ratio: 1.2,
+        });
+        for model in [two_mode(), three] {
+            let mut portable = WheelsetStepper::new(&model, 5e-5);
+            let mut vector = portable.clone();
+            for n in 1..=500 {
+                let force = 7e4 + 3e3 * (n as f64 * 0.37).sin();
+                portable.set_axle_box_force(-0.1 * force);
+                vector.set_axle_box_force(-0.1 * force);
+                portable.advance_lanes(force);
+                // SAFETY: the CPU has AVX2 and FMA (checked above).
+                unsafe { vector.advance_avx2(force) };
+                let outputs = |s: &WheelsetStepper| {
+                    [
+                        s.wheel_displacement(),
+                        s.axle_box_displacement(),
+                        s.axle_box_velocity(),
+                        s.axle_box_acceleration(),
+                        s.free_displacement(),
+                    ]
+                    .map(f64::to_bits)
+                };
+                assert_eq!(outputs(&portable), outputs(&vector), "step {n}");
+            }
+        }
     }
 
     /// Rigid wheelset: a constant force F for time t moves the wheel by F t^2 / (2 M).
