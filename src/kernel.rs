@@ -86,7 +86,30 @@ pub fn selected() -> SimdPath {
 /// `(sum a_i h_i, sum b_i h_i)` on the selected path; the slices have equal lengths.
 #[inline]
 pub fn dot2(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
-    dot2_on(selected(), a, b, h)
+    assert!(a.len() == h.len() && b.len() == h.len(), "equal lengths");
+    selected_dot2()(a, b, h)
+}
+
+/// A dot-product pair behind the length check.
+type Dot2 = fn(&[f32], &[f32], &[f32]) -> (f64, f64);
+
+/// The function of the selected path, resolved once (the hot loop calls it twice per wheel
+/// pair and step: no feature tests per call).
+fn selected_dot2() -> Dot2 {
+    static DOT2: OnceLock<Dot2> = OnceLock::new();
+    *DOT2.get_or_init(|| match selected() {
+        #[cfg(target_arch = "x86_64")]
+        SimdPath::Avx512 => |a, b, h| {
+            // SAFETY: the path is selected only where the CPU reports AVX-512F.
+            unsafe { x86::dot2_avx512(a, b, h) }
+        },
+        #[cfg(target_arch = "x86_64")]
+        SimdPath::Avx2 => |a, b, h| {
+            // SAFETY: the path is selected only where the CPU reports AVX2 and FMA.
+            unsafe { x86::dot2_avx2(a, b, h) }
+        },
+        _ => dot2_scalar,
+    })
 }
 
 /// `(sum a_i h_i, sum b_i h_i)` on a given path (falls back to scalar where the CPU lacks it).
