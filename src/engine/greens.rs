@@ -427,8 +427,10 @@ impl GreensMatrixSolver {
             self.roots[0] = [self.roots[0][1], s];
             return;
         }
-        // What each wheel's solve last saw: a wheel whose input did not change keeps its
-        // solution (uncoupled wheels come out exactly as they would alone).
+        // What each wheel's solve last saw: a wheel whose input moved so little that its
+        // force could not move by the sweeps' tolerance keeps its solution (dQ/d input is
+        // below 1 / compliance); uncoupled wheels come out exactly as they would alone.
+        let tolerance = 1e-9 * self.model.axles[0].static_load;
         self.seen.fill(f64::NAN);
         for (root, history) in self.sweep_roots.iter_mut().zip(&self.roots) {
             *root = predicted(history);
@@ -441,7 +443,8 @@ impl GreensMatrixSolver {
                     .map(|j| current[i * n + j] * forces[j])
                     .sum();
                 let input = free[i] - coupled;
-                if input == self.seen[i] {
+                let compliance = self.vehicle.steppers[i].compliance() + current[i * n + i];
+                if (input - self.seen[i]).abs() <= tolerance * compliance {
                     continue;
                 }
                 self.seen[i] = input;
@@ -451,7 +454,7 @@ impl GreensMatrixSolver {
                 self.deflections[i] = d;
                 self.sweep_roots[i] = s;
             }
-            if sweep > 0 && change <= 1e-9 * self.model.axles[0].static_load {
+            if sweep > 0 && change <= tolerance {
                 break;
             }
         }
