@@ -24,13 +24,21 @@ pub fn floor(x: f64) -> f64 {
 /// ulp off at worst, which the two corrections below absorb.
 #[inline]
 pub fn wrap(x: f64, period: f64) -> f64 {
-    let r = x - period * floor(x * (1.0 / period));
+    wrap_counted(x, period).0
+}
+
+/// [`wrap`] and the number of whole periods taken off: `x = count * period + remainder`
+/// (to rounding), the count consistent with the remainder's corrections.
+#[inline]
+pub fn wrap_counted(x: f64, period: f64) -> (f64, f64) {
+    let count = floor(x * (1.0 / period));
+    let r = x - period * count;
     if r >= period {
-        r - period
+        (r - period, count + 1.0)
     } else if r < 0.0 {
-        r + period
+        (r + period, count - 1.0)
     } else {
-        r
+        (r, count)
     }
 }
 
@@ -58,5 +66,25 @@ mod tests {
         // Just below a multiple of the period: still in [0, period).
         let w = wrap(-1e-18, 0.6);
         assert!((0.0..0.6).contains(&w), "{w}");
+    }
+
+    /// The count goes with the remainder: x = count * period + remainder, also where the
+    /// reciprocal's quotient was an ulp off and the remainder was corrected.
+    #[test]
+    fn wrap_counts_the_periods_it_takes_off() {
+        let period = std::f64::consts::TAU;
+        for k in -20_000i64..20_000 {
+            for x in [k as f64 * period, k as f64 * 0.01234567 + 1e-3 * (k as f64).sin()] {
+                let (r, count) = wrap_counted(x, period);
+                assert_eq!(r, wrap(x, period));
+                assert!((0.0..period).contains(&r), "{x}: {r}");
+                assert!(
+                    (count * period + r - x).abs() <= 4.0 * f64::EPSILON * x.abs().max(1.0),
+                    "{x}: {count} periods + {r}"
+                );
+            }
+        }
+        // -1e-18 + 0.6 rounds to 0.6: corrected to remainder 0, and so no period taken off.
+        assert_eq!(wrap_counted(-1e-18, 0.6), (0.0, 0.0));
     }
 }

@@ -361,18 +361,22 @@ impl GreensMatrixSolver {
                 let s = &self.vehicle.steppers[i];
                 let offset = self.wheel_offsets[i];
                 let acceleration = s.axle_box_acceleration();
-                for (value, what) in [
-                    (q, "the contact force"),
-                    (rail, "the rail displacement"),
-                    (acceleration, "the axle-box acceleration"),
-                ] {
-                    if !value.is_finite() {
-                        return Err(EngineError::NonFinite {
-                            time: (self.index + 1) as f64 * dt,
-                            wheelset: i + 1,
-                            what,
-                        });
-                    }
+                // One test per step: the sum of finite values is finite (a sum that overflows,
+                // values near 1e308 that no physical run reaches, is reported as the force).
+                if !(q + rail + acceleration).is_finite() {
+                    let (_, what) = [
+                        (q, "the contact force"),
+                        (rail, "the rail displacement"),
+                        (acceleration, "the axle-box acceleration"),
+                    ]
+                    .into_iter()
+                    .find(|(value, _)| !value.is_finite())
+                    .unwrap_or((q, "the contact force"));
+                    return Err(EngineError::NonFinite {
+                        time: (self.index + 1) as f64 * dt,
+                        wheelset: i + 1,
+                        what,
+                    });
                 }
                 chunk.push(Sample {
                     position: x0 - self.model.lag(i),

@@ -320,10 +320,9 @@ impl Chunk {
         self.axle_box_displacement.push(s.axle_box[0]);
         self.axle_box_velocity.push(s.axle_box[1]);
         self.axle_box_acceleration.push(s.axle_box[2]);
-        self.wheel_angle
-            .push(crate::wrap::wrap(s.rolled_angle, TAU));
-        self.revolution
-            .push(crate::wrap::floor(s.rolled_angle / TAU) as i64);
+        let (angle, revolutions) = crate::wrap::wrap_counted(s.rolled_angle, TAU);
+        self.wheel_angle.push(angle);
+        self.revolution.push(revolutions as i64);
         self.wheel_irregularity.push(s.input.wheel);
         self.rail_irregularity.push(s.input.rail);
         self.wheel_defect.push(s.input.wheel_defect);

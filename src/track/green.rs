@@ -811,7 +811,8 @@ impl GreensMatrix {
         let phase = crate::wrap::wrap(position, self.spacing) / self.spacing * self.points as f64;
         let a = (phase as usize).min(self.points - 1);
         let f = phase - a as f64;
-        let next = (a + 1) % self.points;
+        // The next phase, the bay's first after its last (no integer division per step).
+        let next = if a + 1 == self.points { 0 } else { a + 1 };
         let (dynamic_lower, dynamic_upper) = if self.multi_rate {
             let r = history.filled();
             let (window, blocks) = (self.layout.near_window(), self.layout.blocks);
