@@ -74,7 +74,10 @@ mod tests {
     fn wrap_counts_the_periods_it_takes_off() {
         let period = std::f64::consts::TAU;
         for k in -20_000i64..20_000 {
-            for x in [k as f64 * period, k as f64 * 0.01234567 + 1e-3 * (k as f64).sin()] {
+            for x in [
+                k as f64 * period,
+                k as f64 * 0.01234567 + 1e-3 * (k as f64).sin(),
+            ] {
                 let (r, count) = wrap_counted(x, period);
                 assert_eq!(r, wrap(x, period));
                 assert!((0.0..period).contains(&r), "{x}: {r}");

@@ -75,7 +75,11 @@ impl Ring {
         }
         self.values[self.head] = value;
         self.values[self.head + len] = value;
-        self.head = (self.head + 1) % len;
+        self.head = if self.head + 1 == len {
+            0
+        } else {
+            self.head + 1
+        };
     }
 
     /// All values, oldest first.
