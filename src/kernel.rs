@@ -187,40 +187,40 @@ fn finish(acc_a: &[f32], acc_b: &[f32], a: &[f32], b: &[f32], h: &[f32], n: usiz
 mod x86 {
     use std::arch::x86_64::*;
 
-    /// Two rows, four 8-lane accumulators each (32 taps per iteration: eight independent
-    /// chains keep both FMA units busy through the 4-cycle latency), then 8-tap steps; the
-    /// accumulators are merged in f32 and the 8 lanes summed in f64, the last < 8 taps added
-    /// in f64.
+    /// Two rows, two 8-lane accumulators each (16 taps per iteration), then one 8-tap step;
+    /// the accumulators are merged in f32 and the 8 lanes summed in f64, the last < 8 taps
+    /// added in f64.
     #[target_feature(enable = "avx2,fma")]
     pub unsafe fn dot2_avx2(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
         let len = h.len();
         let (pa, pb, ph) = (a.as_ptr(), b.as_ptr(), h.as_ptr());
-        let mut acc_a = [_mm256_setzero_ps(); 4];
-        let mut acc_b = [_mm256_setzero_ps(); 4];
+        let (mut a0, mut a1, mut b0, mut b1) = (
+            _mm256_setzero_ps(),
+            _mm256_setzero_ps(),
+            _mm256_setzero_ps(),
+            _mm256_setzero_ps(),
+        );
         let mut i = 0;
         // SAFETY (every load below): i + width <= len, the length of all three slices.
-        while i + 32 <= len {
-            for k in 0..4 {
-                unsafe {
-                    let hk = _mm256_loadu_ps(ph.add(i + 8 * k));
-                    acc_a[k] = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i + 8 * k)), hk, acc_a[k]);
-                    acc_b[k] = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(i + 8 * k)), hk, acc_b[k]);
-                }
-            }
-            i += 32;
-        }
-        let mut k = 0;
-        while i + 8 <= len {
+        while i + 16 <= len {
             unsafe {
-                let hk = _mm256_loadu_ps(ph.add(i));
-                acc_a[k] = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), hk, acc_a[k]);
-                acc_b[k] = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(i)), hk, acc_b[k]);
+                let h0 = _mm256_loadu_ps(ph.add(i));
+                let h1 = _mm256_loadu_ps(ph.add(i + 8));
+                a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), h0, a0);
+                a1 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i + 8)), h1, a1);
+                b0 = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(i)), h0, b0);
+                b1 = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(i + 8)), h1, b1);
+            }
+            i += 16;
+        }
+        if i + 8 <= len {
+            unsafe {
+                let h0 = _mm256_loadu_ps(ph.add(i));
+                a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), h0, a0);
+                b0 = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(i)), h0, b0);
             }
             i += 8;
-            k += 1;
         }
-        let merged =
-            |v: [__m256; 4]| _mm256_add_ps(_mm256_add_ps(v[0], v[1]), _mm256_add_ps(v[2], v[3]));
         let lanes_sum = |v: __m256| -> f64 {
             let wide = _mm256_add_pd(
                 _mm256_cvtps_pd(_mm256_castps256_ps128(v)),
@@ -229,7 +229,10 @@ mod x86 {
             let pair = _mm_add_pd(_mm256_castpd256_pd128(wide), _mm256_extractf128_pd(wide, 1));
             _mm_cvtsd_f64(_mm_add_sd(pair, _mm_unpackhi_pd(pair, pair)))
         };
-        let (mut sa, mut sb) = (lanes_sum(merged(acc_a)), lanes_sum(merged(acc_b)));
+        let (mut sa, mut sb) = (
+            lanes_sum(_mm256_add_ps(a0, a1)),
+            lanes_sum(_mm256_add_ps(b0, b1)),
+        );
         for k in i..len {
             sa += a[k] as f64 * h[k] as f64;
             sb += b[k] as f64 * h[k] as f64;
