@@ -48,7 +48,7 @@ pub fn available() -> Vec<SimdPath> {
     let mut paths = vec![SimdPath::Scalar];
     #[cfg(target_arch = "x86_64")]
     {
-        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+        if avx2_fma() {
             paths.push(SimdPath::Avx2);
         }
         if is_x86_feature_detected!("avx512f") {
@@ -97,41 +97,50 @@ type Dot2 = fn(&[f32], &[f32], &[f32]) -> (f64, f64);
 /// pair and step: no feature tests per call).
 fn selected_dot2() -> Dot2 {
     static DOT2: OnceLock<Dot2> = OnceLock::new();
-    *DOT2.get_or_init(|| match selected() {
-        #[cfg(target_arch = "x86_64")]
-        SimdPath::Avx512 => |a, b, h| {
-            // SAFETY: the path is selected only where the CPU reports AVX-512F.
-            unsafe { x86::dot2_avx512(a, b, h) }
-        },
-        #[cfg(target_arch = "x86_64")]
-        SimdPath::Avx2 => |a, b, h| {
-            // SAFETY: the path is selected only where the CPU reports AVX2 and FMA.
-            unsafe { x86::dot2_avx2(a, b, h) }
-        },
-        _ => dot2_scalar,
-    })
+    *DOT2.get_or_init(|| dot2_function(selected()))
 }
 
 /// `(sum a_i h_i, sum b_i h_i)` on a given path (falls back to scalar where the CPU lacks it).
 pub fn dot2_on(path: SimdPath, a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
     assert!(a.len() == h.len() && b.len() == h.len(), "equal lengths");
+    dot2_function(path)(a, b, h)
+}
+
+/// The function of `path`, or the scalar one where the CPU lacks the path's features.
+fn dot2_function(path: SimdPath) -> Dot2 {
     #[cfg(target_arch = "x86_64")]
     {
-        match path {
-            // SAFETY: each path is taken only when the CPU reports its features.
-            SimdPath::Avx512 if is_x86_feature_detected!("avx512f") => unsafe {
-                return x86::dot2_avx512(a, b, h);
-            },
-            SimdPath::Avx2
-                if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") =>
-            unsafe {
-                return x86::dot2_avx2(a, b, h);
-            },
-            _ => {}
+        if path == SimdPath::Avx512 && is_x86_feature_detected!("avx512f") {
+            return |a, b, h| {
+                // SAFETY: chosen only where the CPU reports AVX-512F.
+                unsafe { x86::dot2_avx512(a, b, h) }
+            };
+        }
+        if path == SimdPath::Avx2 && avx2_fma() {
+            return |a, b, h| {
+                // SAFETY: chosen only where the CPU reports AVX2 and FMA.
+                unsafe { x86::dot2_avx2(a, b, h) }
+            };
         }
     }
     let _ = path;
-    dot2_scalar(a, b, h)
+    dot2_scalar
+}
+
+/// Whether the selected path is not the scalar one and the CPU has AVX2 and FMA: what the
+/// other hand-vectorised parts of the hot loop (the modal stepper) need.
+pub fn avx2_selected() -> bool {
+    static AVX2: OnceLock<bool> = OnceLock::new();
+    *AVX2.get_or_init(|| selected() != SimdPath::Scalar && avx2_fma())
+}
+
+fn avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    false
 }
 
 /// The plain reference: every product in f64 (exact for f32 inputs), summed in order.

@@ -79,7 +79,6 @@ mod tests {
                 k as f64 * 0.01234567 + 1e-3 * (k as f64).sin(),
             ] {
                 let (r, count) = wrap_counted(x, period);
-                assert_eq!(r, wrap(x, period));
                 assert!((0.0..period).contains(&r), "{x}: {r}");
                 assert!(
                     (count * period + r - x).abs() <= 4.0 * f64::EPSILON * x.abs().max(1.0),

@@ -259,8 +259,8 @@ impl WheelsetStepper {
     /// `WHEELRAIL_SIMD=scalar` keeps the portable code.
     pub fn advance(&mut self, next_force: f64) {
         #[cfg(target_arch = "x86_64")]
-        if crate::kernel::selected() != crate::kernel::SimdPath::Scalar {
-            // SAFETY: a path other than scalar is selected only on a CPU with AVX2 and FMA.
+        if crate::kernel::avx2_selected() {
+            // SAFETY: true only on a CPU with AVX2 and FMA.
             unsafe { return self.advance_avx2(next_force) };
         }
         self.advance_lanes(next_force);
