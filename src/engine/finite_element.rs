@@ -15,7 +15,7 @@
 //!   deflections with the full Jacobian (per step: one band solve for the rail's load history
 //!   and one per contact point).
 
-use super::{check_speed, per_axle, Chunk, EngineError, Kinematics, Model, Sample};
+use super::{check_speed, per_axle, Chunk, ChunkWriter, EngineError, Kinematics, Model, Sample};
 use crate::banded::{BandLdl, SymmetricBand};
 use crate::excitation::{ContactInput, Excitation, RailIrregularity, WheelDefects};
 use crate::track::fe::{FiniteTrack, FiniteTrackError, RailPoint};
@@ -419,8 +419,8 @@ impl FiniteElementSolver {
     pub fn advance(&mut self, n: usize) -> Result<Vec<Chunk>, EngineError> {
         let nm = self.newmark;
         let axles = self.model.axles.len();
-        let mut chunks: Vec<Chunk> = (0..axles)
-            .map(|_| Chunk::with_capacity(self.index + 1, 1.0 / nm.dt, n))
+        let mut chunks: Vec<ChunkWriter> = (0..axles)
+            .map(|_| ChunkWriter::new(self.index + 1, 1.0 / nm.dt, n))
             .collect();
         let nv = self.vehicle.dofs();
         let static_loads =
@@ -487,7 +487,7 @@ impl FiniteElementSolver {
                 });
             }
         }
-        Ok(chunks)
+        Ok(chunks.into_iter().map(ChunkWriter::finish).collect())
     }
 
     /// Solves d = a - C Q(d), Q_i = C_H max(d_i, 0)^1.5, by Newton's method on the vector of

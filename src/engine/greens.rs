@@ -19,8 +19,8 @@
 //! grid in milliseconds, and the force histories carry over.
 
 use super::vehicle::Vehicle;
-use super::{check_speed, Chunk, EngineError, Kinematics, Model, Sample};
-use crate::excitation::{ContactInput, Excitation, RailIrregularity, WheelDefects};
+use super::{check_speed, Chunk, ChunkWriter, EngineError, Kinematics, Model, Sample};
+use crate::excitation::{ContactInput, ContactSample, Excitation, RailIrregularity, WheelDefects};
 use crate::track::green::{GreensMatrix, RailGreenGrid};
 use crate::track::ForceHistory;
 use std::collections::HashMap;
@@ -311,92 +311,172 @@ impl GreensMatrixSolver {
     pub fn advance(&mut self, n: usize) -> Result<Vec<Chunk>, EngineError> {
         let dt = self.model.time_step();
         let axles = self.model.axles.len();
-        let mut chunks: Vec<Chunk> = (0..axles)
-            .map(|_| Chunk::with_capacity(self.index + 1, 1.0 / dt, n))
+        let mut chunks: Vec<ChunkWriter> = (0..axles)
+            .map(|_| ChunkWriter::new(self.index + 1, 1.0 / dt, n))
             .collect();
-        let mut free = vec![0.0; axles];
-        let mut rail_past = vec![0.0; axles];
-        let mut current = vec![0.0; axles * axles];
-        let mut forces = vec![0.0; axles];
-        let mut wheel_forces = vec![0.0; axles];
-        let mut inputs = Vec::with_capacity(axles);
+        let mut buffers = StepBuffers::new(axles);
+        for done in 0..n {
+            // At constant speed the speed stays (only `set_target_speed` moves the target).
+            if axles == 1 && self.kinematics.target == self.kinematics.speed {
+                self.update_matrices()?;
+                self.advance_one_wheelset(n - done, &mut chunks[0])?;
+                break;
+            }
+            self.step(&mut chunks, &mut buffers)?;
+        }
+        Ok(chunks.into_iter().map(ChunkWriter::finish).collect())
+    }
+
+    /// Every step through the general loop (the reference of the one-wheelset loop).
+    #[cfg(test)]
+    fn advance_general(&mut self, n: usize) -> Result<Vec<Chunk>, EngineError> {
+        let dt = self.model.time_step();
+        let axles = self.model.axles.len();
+        let mut chunks: Vec<ChunkWriter> = (0..axles)
+            .map(|_| ChunkWriter::new(self.index + 1, 1.0 / dt, n))
+            .collect();
+        let mut buffers = StepBuffers::new(axles);
         for _ in 0..n {
-            let ds = self.kinematics.step();
-            self.update_matrices()?;
-            let x0 = self.kinematics.position;
-            inputs.clear();
-            for (i, input) in self.inputs.iter_mut().enumerate() {
-                inputs.push(input.advance(ds, x0 - self.model.lag(i)));
+            self.step(&mut chunks, &mut buffers)?;
+        }
+        Ok(chunks.into_iter().map(ChunkWriter::finish).collect())
+    }
+
+    /// One step of any number of wheelsets, at any speed (steps 1-5 of the module's list).
+    fn step(&mut self, chunks: &mut [ChunkWriter], b: &mut StepBuffers) -> Result<(), EngineError> {
+        let axles = self.model.axles.len();
+        let ds = self.kinematics.step();
+        self.update_matrices()?;
+        let x0 = self.kinematics.position;
+        b.inputs.clear();
+        for (i, input) in self.inputs.iter_mut().enumerate() {
+            b.inputs.push(input.advance(ds, x0 - self.model.lag(i)));
+        }
+        for i in 0..axles {
+            let x = x0 - self.model.lag(i);
+            let mut past = 0.0;
+            for j in 0..axles {
+                let (p, c) = self.response(i, j, x);
+                past += p;
+                b.current[i * axles + j] = c;
             }
-            for i in 0..axles {
-                let x = x0 - self.model.lag(i);
-                let mut past = 0.0;
-                for j in 0..axles {
-                    let (p, c) = self.response(i, j, x);
-                    past += p;
-                    current[i * axles + j] = c;
-                }
-                rail_past[i] = past;
-                let stepper = &self.vehicle.steppers[i];
-                let alpha = stepper.compliance();
-                let q0 = self.model.axles[i].static_load;
-                let z_free = self.wheel_offsets[i] + stepper.free_displacement() + alpha * q0;
-                free[i] = z_free - past + inputs[i].wheel + inputs[i].rail;
-            }
-            self.solve_contacts(&free, &current, &mut forces);
-            for (w, (a, q)) in wheel_forces
-                .iter_mut()
-                .zip(self.model.axles.iter().zip(&forces))
-            {
-                *w = a.static_load - q;
-            }
-            self.vehicle.advance(&wheel_forces);
-            for (i, chunk) in chunks.iter_mut().enumerate() {
-                let q = forces[i];
-                self.histories[i].push(q - self.model.axles[i].static_load);
-                let rail = rail_past[i]
-                    + (0..axles)
-                        .map(|j| current[i * axles + j] * forces[j])
-                        .sum::<f64>();
-                let s = &self.vehicle.steppers[i];
-                let offset = self.wheel_offsets[i];
-                let acceleration = s.axle_box_acceleration();
-                // One test per step: the sum of finite values is finite (a sum that overflows,
-                // values near 1e308 that no physical run reaches, is reported as the force).
-                if !(q + rail + acceleration).is_finite() {
-                    let (_, what) = [
-                        (q, "the contact force"),
-                        (rail, "the rail displacement"),
-                        (acceleration, "the axle-box acceleration"),
-                    ]
-                    .into_iter()
-                    .find(|(value, _)| !value.is_finite())
-                    .unwrap_or((q, "the contact force"));
-                    return Err(EngineError::NonFinite {
-                        time: (self.index + 1) as f64 * dt,
-                        wheelset: i + 1,
-                        what,
-                    });
-                }
-                chunk.push(Sample {
-                    position: x0 - self.model.lag(i),
-                    speed: self.kinematics.speed,
-                    force: q,
-                    wheel: offset + s.wheel_displacement(),
-                    rail,
-                    deflection: self.deflections[i],
-                    axle_box: [
-                        offset + s.axle_box_displacement(),
-                        s.axle_box_velocity(),
-                        acceleration,
-                    ],
-                    rolled_angle: self.inputs[i].rolled_angle(),
-                    input: inputs[i],
-                });
-            }
+            b.rail_past[i] = past;
+            let stepper = &self.vehicle.steppers[i];
+            let alpha = stepper.compliance();
+            let q0 = self.model.axles[i].static_load;
+            let z_free = self.wheel_offsets[i] + stepper.free_displacement() + alpha * q0;
+            b.free[i] = z_free - past + b.inputs[i].wheel + b.inputs[i].rail;
+        }
+        self.solve_contacts(&b.free, &b.current, &mut b.forces);
+        for (w, (a, q)) in b
+            .wheel_forces
+            .iter_mut()
+            .zip(self.model.axles.iter().zip(&b.forces))
+        {
+            *w = a.static_load - q;
+        }
+        self.vehicle.advance(&b.wheel_forces);
+        for (i, chunk) in chunks.iter_mut().enumerate() {
+            let q = b.forces[i];
+            self.histories[i].push(q - self.model.axles[i].static_load);
+            let rail = b.rail_past[i]
+                + (0..axles)
+                    .map(|j| b.current[i * axles + j] * b.forces[j])
+                    .sum::<f64>();
+            self.record(chunk, i, x0 - self.model.lag(i), q, rail, b.inputs[i])?;
+        }
+        self.index += 1;
+        Ok(())
+    }
+
+    /// The step loop of one wheelset at constant speed (the default case, a dataset's
+    /// samples, the node between speed commands): [`Self::step`] without the loops over
+    /// wheelsets and matrices, the speed ramp and the Gauss-Seidel sweeps. The same
+    /// arithmetic in the same order, so the same bits (unit test
+    /// `one_wheelset_loop_equals_the_general_step`).
+    fn advance_one_wheelset(
+        &mut self,
+        n: usize,
+        chunk: &mut ChunkWriter,
+    ) -> Result<(), EngineError> {
+        let matrices = Arc::clone(&self.matrices);
+        let matrix = &matrices[0];
+        let q0 = self.model.axles[0].static_load;
+        let offset = self.wheel_offsets[0];
+        let contact = self.model.contact;
+        // Kinematics::step at its target speed.
+        let v = self.kinematics.speed;
+        let ds = 0.5 * (v + v) * self.kinematics.dt;
+        for _ in 0..n {
+            self.kinematics.position += ds;
+            let x = self.kinematics.position;
+            let input = self.inputs[0].advance(ds, x);
+            let (past, current) = matrix.response(x, &self.histories[0], q0);
+            let stepper = &self.vehicle.steppers[0];
+            let alpha = stepper.compliance();
+            let z_free = offset + stepper.free_displacement() + alpha * q0;
+            let free = z_free - past + input.wheel + input.rail;
+            let roots = self.roots[0];
+            let (q, d, s) =
+                contact.solve_step_from_root(free, alpha + current, predicted_root(&roots));
+            self.deflections[0] = d;
+            self.roots[0] = [roots[1], s];
+            self.vehicle.advance(&[q0 - q]);
+            self.histories[0].push(q - q0);
+            self.record(chunk, 0, x, q, past + current * q, input)?;
             self.index += 1;
         }
-        Ok(chunks)
+        Ok(())
+    }
+
+    /// Appends wheelset `i`'s sample of the step just solved to its chunk, or stops the run
+    /// if the force, the rail displacement or the axle-box acceleration is not finite.
+    #[inline(always)]
+    fn record(
+        &self,
+        chunk: &mut ChunkWriter,
+        i: usize,
+        position: f64,
+        force: f64,
+        rail: f64,
+        input: ContactSample,
+    ) -> Result<(), EngineError> {
+        let s = &self.vehicle.steppers[i];
+        let offset = self.wheel_offsets[i];
+        let acceleration = s.axle_box_acceleration();
+        // One test per step: the sum of finite values is finite (a sum that overflows,
+        // values near 1e308 that no physical run reaches, is reported as the force).
+        if !(force + rail + acceleration).is_finite() {
+            let (_, what) = [
+                (force, "the contact force"),
+                (rail, "the rail displacement"),
+                (acceleration, "the axle-box acceleration"),
+            ]
+            .into_iter()
+            .find(|(value, _)| !value.is_finite())
+            .unwrap_or((force, "the contact force"));
+            return Err(EngineError::NonFinite {
+                time: (self.index + 1) as f64 * self.model.time_step(),
+                wheelset: i + 1,
+                what,
+            });
+        }
+        chunk.push(Sample {
+            position,
+            speed: self.kinematics.speed,
+            force,
+            wheel: offset + s.wheel_displacement(),
+            rail,
+            deflection: self.deflections[i],
+            axle_box: [
+                offset + s.axle_box_displacement(),
+                s.axle_box_velocity(),
+                acceleration,
+            ],
+            rolled_angle: self.inputs[i].rolled_angle(),
+            input,
+        });
+        Ok(())
     }
 
     /// The contact forces of the step: each wheel's deflection is `free_i - sum_j C_ij Q_j`
@@ -410,20 +490,11 @@ impl GreensMatrixSolver {
                      steppers: &[crate::wheelset::WheelsetStepper]| {
             contact.solve_step_from_root(f, steppers[i].compliance() + current[i * n + i], guess)
         };
-        // Each wheel's first guess: its root extrapolated linearly from the last two steps
-        // (1.18 Halley steps per solve on average at 62 m/s, see `solve_step_from_root`).
-        let predicted = |&[older, last]: &[f64; 2]| {
-            if older > 0.0 && last > 0.0 {
-                2.0 * last - older
-            } else {
-                last
-            }
-        };
         if n == 1 {
             let (q, d, s) = solve(
                 0,
                 free[0],
-                predicted(&self.roots[0]),
+                predicted_root(&self.roots[0]),
                 &self.vehicle.steppers,
             );
             forces[0] = q;
@@ -437,7 +508,7 @@ impl GreensMatrixSolver {
         let tolerance = 1e-9 * self.model.axles[0].static_load;
         self.seen.fill(f64::NAN);
         for (root, history) in self.sweep_roots.iter_mut().zip(&self.roots) {
-            *root = predicted(history);
+            *root = predicted_root(history);
         }
         for sweep in 0..MAX_SWEEPS {
             let mut change: f64 = 0.0;
@@ -468,6 +539,40 @@ impl GreensMatrixSolver {
     }
 }
 
+/// A wheel's first guess of the contact solve: its root extrapolated linearly from the last
+/// two steps (1.18 Halley steps per solve on average at 62 m/s, see
+/// `HertzContact::solve_step_from_root`).
+fn predicted_root(&[older, last]: &[f64; 2]) -> f64 {
+    if older > 0.0 && last > 0.0 {
+        2.0 * last - older
+    } else {
+        last
+    }
+}
+
+/// Scratch of the general step, one entry per wheelset (`current`: one per pair).
+struct StepBuffers {
+    free: Vec<f64>,
+    rail_past: Vec<f64>,
+    current: Vec<f64>,
+    forces: Vec<f64>,
+    wheel_forces: Vec<f64>,
+    inputs: Vec<ContactSample>,
+}
+
+impl StepBuffers {
+    fn new(axles: usize) -> Self {
+        Self {
+            free: vec![0.0; axles],
+            rail_past: vec![0.0; axles],
+            current: vec![0.0; axles * axles],
+            forces: vec![0.0; axles],
+            wheel_forces: vec![0.0; axles],
+            inputs: Vec::with_capacity(axles),
+        }
+    }
+}
+
 /// The matrices of one speed for every distance between two of the model's wheels.
 fn build_set(grid: &RailGreenGrid, model: &Model, speed: f64) -> Result<MatrixSet, EngineError> {
     let n = model.axles.len() as i64;
@@ -478,4 +583,70 @@ fn build_set(grid: &RailGreenGrid, model: &Model, speed: f64) -> Result<MatrixSe
 
 fn speed_key(speed: f64) -> i64 {
     (speed / SPEED_QUANTUM).round() as i64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{excitation_from_config, Config};
+    use crate::excitation::{Flat, FlatShape, RailDefect, RailDefectKind};
+
+    /// The one-wheelset loop takes the general step's arithmetic in the same order, so every
+    /// channel of every sample has the same bits: a polygon with a flat and a dipped joint
+    /// where the loop runs (every table of the contact input in use), elastic and rigid, advanced in chunks of
+    /// uneven length (the channels are gathered in blocks of 64), after a speed ramp.
+    #[test]
+    fn one_wheelset_loop_equals_the_general_step() {
+        let config = Config::paper_default();
+        let mut excitation = excitation_from_config(&config, None, None).unwrap();
+        excitation.wheel.flats.push(Flat {
+            length: 0.04,
+            depth: 0.5e-3,
+            start: 0.3,
+            shape: FlatShape::Rounded,
+        });
+        excitation.rail.defects.push(RailDefect {
+            kind: RailDefectKind::Joint,
+            position: 7.0,
+            depth: 1e-3,
+            length: 0.4,
+        });
+        let elastic = Model::from_config(&config);
+        let grid = Arc::new(RailGreenGrid::build(&elastic.track, elastic.numerics).unwrap());
+        for model in [elastic.clone(), elastic.with_rigid_wheelset()] {
+            let solver = || {
+                GreensMatrixSolver::with_grid(
+                    model.clone(),
+                    grid.clone(),
+                    std::slice::from_ref(&excitation),
+                    55.0,
+                )
+                .unwrap()
+            };
+            let (mut fast, mut general) = (solver(), solver());
+            // 0.1 s of ramp at 1 m/s^2 (config/default.toml), then constant speed.
+            fast.set_target_speed(55.1).unwrap();
+            general.set_target_speed(55.1).unwrap();
+            for n in [1, 63, 64, 1000, 130, 2500] {
+                let (a, b) = (
+                    fast.advance(n).unwrap(),
+                    general.advance_general(n).unwrap(),
+                );
+                assert_eq!(a[0].len(), n);
+                for name in Chunk::CHANNELS {
+                    let (x, y) = (a[0].channel(name).unwrap(), b[0].channel(name).unwrap());
+                    let differs = x
+                        .iter()
+                        .zip(&y)
+                        .position(|(p, q)| p.to_bits() != q.to_bits());
+                    assert_eq!(
+                        differs, None,
+                        "{name}, chunk of {n}: first sample that differs"
+                    );
+                }
+            }
+            // The last chunk ran at the target speed, through the one-wheelset loop.
+            assert_eq!(fast.kinematics.speed, fast.kinematics.target);
+        }
+    }
 }

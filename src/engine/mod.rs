@@ -308,25 +308,120 @@ struct Sample {
     input: ContactSample,
 }
 
-impl Chunk {
+/// Samples gathered [`BLOCK`] at a time, channel by channel, then appended to a chunk's
+/// vectors: one copy per channel and block instead of 17 capacity checks per sample (the
+/// channels were an eighth of a step's instructions when pushed one by one).
+struct ChunkWriter {
+    chunk: Chunk,
+    block: Box<SampleBlock>,
+    /// Samples in `block`.
+    filled: usize,
+}
+
+/// Samples a [`ChunkWriter`] gathers before it appends them.
+const BLOCK: usize = 64;
+
+/// [`BLOCK`] samples of every channel.
+struct SampleBlock {
+    position: [f64; BLOCK],
+    speed: [f64; BLOCK],
+    force: [f64; BLOCK],
+    wheel: [f64; BLOCK],
+    rail: [f64; BLOCK],
+    deflection: [f64; BLOCK],
+    in_contact: [bool; BLOCK],
+    axle_box: [[f64; BLOCK]; 3],
+    wheel_angle: [f64; BLOCK],
+    revolution: [i64; BLOCK],
+    wheel_irregularity: [f64; BLOCK],
+    rail_irregularity: [f64; BLOCK],
+    wheel_defect: [u16; BLOCK],
+    rail_defect: [u16; BLOCK],
+}
+
+impl ChunkWriter {
+    /// A writer of up to `n` samples from sample `first_index` on.
+    fn new(first_index: u64, sample_rate: f64, n: usize) -> Self {
+        let zeros = [0.0; BLOCK];
+        Self {
+            chunk: Chunk::with_capacity(first_index, sample_rate, n),
+            block: Box::new(SampleBlock {
+                position: zeros,
+                speed: zeros,
+                force: zeros,
+                wheel: zeros,
+                rail: zeros,
+                deflection: zeros,
+                in_contact: [false; BLOCK],
+                axle_box: [zeros; 3],
+                wheel_angle: zeros,
+                revolution: [0; BLOCK],
+                wheel_irregularity: zeros,
+                rail_irregularity: zeros,
+                wheel_defect: [0; BLOCK],
+                rail_defect: [0; BLOCK],
+            }),
+            filled: 0,
+        }
+    }
+
+    #[inline(always)]
     fn push(&mut self, s: Sample) {
-        self.position.push(s.position);
-        self.speed.push(s.speed);
-        self.force.push(s.force);
-        self.wheel_displacement.push(s.wheel);
-        self.rail_displacement.push(s.rail);
-        self.deflection.push(s.deflection);
-        self.in_contact.push(s.force > 0.0);
-        self.axle_box_displacement.push(s.axle_box[0]);
-        self.axle_box_velocity.push(s.axle_box[1]);
-        self.axle_box_acceleration.push(s.axle_box[2]);
+        let k = self.filled % BLOCK;
+        let b = &mut *self.block;
+        b.position[k] = s.position;
+        b.speed[k] = s.speed;
+        b.force[k] = s.force;
+        b.wheel[k] = s.wheel;
+        b.rail[k] = s.rail;
+        b.deflection[k] = s.deflection;
+        b.in_contact[k] = s.force > 0.0;
+        for (channel, value) in b.axle_box.iter_mut().zip(s.axle_box) {
+            channel[k] = value;
+        }
         let (angle, revolutions) = crate::wrap::wrap_counted(s.rolled_angle, TAU);
-        self.wheel_angle.push(angle);
-        self.revolution.push(revolutions as i64);
-        self.wheel_irregularity.push(s.input.wheel);
-        self.rail_irregularity.push(s.input.rail);
-        self.wheel_defect.push(s.input.wheel_defect);
-        self.rail_defect.push(s.input.rail_defect);
+        b.wheel_angle[k] = angle;
+        b.revolution[k] = revolutions as i64;
+        b.wheel_irregularity[k] = s.input.wheel;
+        b.rail_irregularity[k] = s.input.rail;
+        b.wheel_defect[k] = s.input.wheel_defect;
+        b.rail_defect[k] = s.input.rail_defect;
+        self.filled = k + 1;
+        if self.filled == BLOCK {
+            self.append();
+        }
+    }
+
+    /// Appends the gathered samples to the chunk.
+    fn append(&mut self) {
+        let (c, b, k) = (&mut self.chunk, &*self.block, self.filled);
+        c.position.extend_from_slice(&b.position[..k]);
+        c.speed.extend_from_slice(&b.speed[..k]);
+        c.force.extend_from_slice(&b.force[..k]);
+        c.wheel_displacement.extend_from_slice(&b.wheel[..k]);
+        c.rail_displacement.extend_from_slice(&b.rail[..k]);
+        c.deflection.extend_from_slice(&b.deflection[..k]);
+        c.in_contact.extend_from_slice(&b.in_contact[..k]);
+        c.axle_box_displacement
+            .extend_from_slice(&b.axle_box[0][..k]);
+        c.axle_box_velocity.extend_from_slice(&b.axle_box[1][..k]);
+        c.axle_box_acceleration
+            .extend_from_slice(&b.axle_box[2][..k]);
+        c.wheel_angle.extend_from_slice(&b.wheel_angle[..k]);
+        c.revolution.extend_from_slice(&b.revolution[..k]);
+        c.wheel_irregularity
+            .extend_from_slice(&b.wheel_irregularity[..k]);
+        c.rail_irregularity
+            .extend_from_slice(&b.rail_irregularity[..k]);
+        c.wheel_defect.extend_from_slice(&b.wheel_defect[..k]);
+        c.rail_defect.extend_from_slice(&b.rail_defect[..k]);
+        self.filled = 0;
+    }
+
+    /// The chunk of every sample pushed.
+    fn finish(mut self) -> Chunk {
+        self.append();
+        self.chunk
     }
 }
 
