@@ -233,8 +233,11 @@ impl RailTable {
     }
 
     fn eval(&mut self, x: f64) -> (f64, u16) {
-        let mut h: f64 = self.tables.continuous.iter().map(|t| t.value_at(x)).sum();
         let d = &self.tables.discrete;
+        if self.tables.continuous.is_empty() && d.is_empty() {
+            return (0.0, 0);
+        }
+        let mut h: f64 = self.tables.continuous.iter().map(|t| t.value_at(x)).sum();
         while self.cursor < d.len() && d[self.cursor].end() < x {
             self.cursor += 1;
         }

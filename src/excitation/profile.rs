@@ -59,7 +59,8 @@ impl SampledProfile {
         } else if !(0.0..=(n - 1) as f64).contains(&u) {
             return 0.0;
         }
-        let i = (u as usize).min(n - 1);
+        // Through i64: one conversion instruction (u >= 0 here; a NaN gives 0 either way).
+        let i = (u as i64 as usize).min(n - 1);
         let f = u - i as f64;
         let j = if i + 1 == n {
             if self.periodic {

@@ -809,7 +809,8 @@ impl GreensMatrix {
     pub fn response(&self, position: f64, history: &ForceHistory, static_load: f64) -> (f64, f64) {
         debug_assert_eq!(history.layout(), self.layout);
         let phase = crate::wrap::wrap(position, self.spacing) / self.spacing * self.points as f64;
-        let a = (phase as usize).min(self.points - 1);
+        // Through i64: one conversion instruction (phase >= 0; a NaN gives 0 either way).
+        let a = (phase as i64 as usize).min(self.points - 1);
         let f = phase - a as f64;
         // The next phase, the bay's first after its last (no integer division per step).
         let next = if a + 1 == self.points { 0 } else { a + 1 };
