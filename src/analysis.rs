@@ -121,6 +121,10 @@ const FFT_FRIENDLY_FROM: usize = 1 << 16;
 /// Largest prime factor the FFT length may have in a long window.
 const FFT_LARGEST_PRIME: usize = 1000;
 
+/// Largest prime factor of the lengths that rustfft transforms with its butterflies alone
+/// (no Rader or Bluestein stage for a factor like 439): preferred when one is in reach.
+const FFT_SMOOTH_PRIME: usize = 13;
+
 fn largest_prime_factor(mut n: usize) -> usize {
     let mut largest = 1;
     let mut p = 2;
@@ -135,17 +139,22 @@ fn largest_prime_factor(mut n: usize) -> usize {
 }
 
 /// How many periods (or samples) the analysis window drops: the first k = 0, 1, .. `max_drop`
-/// for which `length(k)` has no prime factor above [`FFT_LARGEST_PRIME`] (0 when none has). A prime
-/// length sends rustfft to Bluestein's algorithm with FFTs of twice the length and their
-/// twiddles (measured: 0.5 s of the 0.85 s of analysis of a 100 s run, whose 2 034 581-sample
-/// window is prime; three periods fewer, 2 029 936 = 2^4 ... 439, take 0.05 s). Short windows
-/// are left alone: their FFT is fast whatever the length.
+/// for which `length(k)` has no prime factor above [`FFT_SMOOTH_PRIME`], else the first with
+/// none above [`FFT_LARGEST_PRIME`], else 0. A prime length sends rustfft to Bluestein's
+/// algorithm with FFTs of twice the length and their twiddles (measured: 0.5 s of the 0.85 s
+/// of analysis of a 100 s run, whose 2 034 581-sample window is prime; three periods fewer,
+/// 2 029 936 = 2^4 ... 439, 0.05 s); a large prime factor sends its pieces there (that length
+/// still spent half the analysis's instructions in Bluestein stages and a third in planning,
+/// against twelve periods fewer, 2 016 000 = 2^8 3^2 5^3 7). Short windows are left alone:
+/// their FFT is fast whatever the length.
 fn fft_friendly_drop(length: impl Fn(usize) -> usize, max_drop: usize) -> usize {
     if length(0) < FFT_FRIENDLY_FROM {
         return 0;
     }
-    (0..=max_drop)
-        .find(|&k| largest_prime_factor(length(k)) <= FFT_LARGEST_PRIME)
+    let first_within =
+        |largest: usize| (0..=max_drop).find(|&k| largest_prime_factor(length(k)) <= largest);
+    first_within(FFT_SMOOTH_PRIME)
+        .or_else(|| first_within(FFT_LARGEST_PRIME))
         .unwrap_or(0)
 }
 
@@ -431,10 +440,13 @@ mod tests {
         assert_eq!(largest_prime_factor(2_034_581), 2_034_581);
         assert_eq!(largest_prime_factor(1), 1);
         assert_eq!(largest_prime_factor(1 << 20), 2);
-        // The 100 s window of the default case (a prime length): three periods fewer.
+        // The 100 s window of the default case (a prime length): twelve periods fewer give a
+        // 7-smooth length; when that is out of reach, three fewer one without a factor > 1000.
         let period = 2_034_581.0 / 1314.0;
         let samples = |k: usize| ((1314 - k) as f64 * period).round() as usize;
-        assert_eq!(samples(fft_friendly_drop(samples, 13)), 2_029_936);
+        assert_eq!(samples(fft_friendly_drop(samples, 13)), 2_016_000);
+        assert_eq!(largest_prime_factor(2_016_000), 7);
+        assert_eq!(samples(fft_friendly_drop(samples, 11)), 2_029_936);
         // Short windows and windows with no friendly length near them stay as they are.
         assert_eq!(fft_friendly_drop(|k| 20_011 - k, 200), 0);
         assert_eq!(fft_friendly_drop(|_| 2_034_581, 5), 0);
