@@ -238,7 +238,8 @@ impl WheelDefects {
                 r += m(theta);
             }
             for f in &self.flats {
-                let u = (s - f.start).rem_euclid(circumference);
+                // `wrap`, not `rem_euclid` (a software fmod loop per table point).
+                let u = crate::wrap::wrap(s - f.start, circumference);
                 if u < f.length {
                     r += f.deviation(u, radius);
                 }
