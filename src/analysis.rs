@@ -5,9 +5,11 @@
 
 use crate::engine::Chunk;
 use crate::excitation::WheelDefects;
+use realfft::RealToComplex;
 use rustfft::num_complex::Complex64;
 use serde::Serialize;
 use std::f64::consts::PI;
+use std::sync::{Arc, Mutex};
 
 /// One spectral line.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -164,9 +166,89 @@ fn rms_about_mean(x: &[f64]) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
-/// The figures of a constant-speed run: over the last whole periods of the common wavelength
-/// after `settle_s` when the excitation is `periodic`, otherwise over everything after
-/// `settle_s` (the lines then sit at the same frequencies, with some leakage).
+/// Where a chunk's analysis window lies, from what the chunk is before it is solved.
+#[derive(Debug, Clone, Copy)]
+pub struct WindowSpec {
+    /// Samples in the chunk and the index of its first since the start.
+    pub len: usize,
+    pub first_index: u64,
+    pub sample_rate: f64,
+    /// The (last) speed of the run [m/s].
+    pub speed: f64,
+    pub settle_s: f64,
+    pub common_wavelength_m: f64,
+    pub periodic: bool,
+}
+
+impl WindowSpec {
+    /// The window's length in samples and the whole periods it holds: the last whole periods
+    /// of the common wavelength after `settle_s` when the excitation is `periodic`,
+    /// otherwise everything after `settle_s`, less what [`fft_friendly_drop`] drops.
+    fn window(&self) -> Result<(usize, usize), AnalysisError> {
+        let (fs, speed) = (self.sample_rate, self.speed);
+        if speed <= 0.0 {
+            return Err(AnalysisError::Standstill(speed));
+        }
+        let period_s = self.common_wavelength_m / speed;
+        let first =
+            ((self.settle_s * fs).ceil() as usize).saturating_sub(self.first_index as usize);
+        let available = self.len.saturating_sub(first);
+        let available_s = available as f64 / fs;
+        let periods = (available_s / period_s + 1e-9).floor() as usize;
+        if periods == 0 && (self.periodic || available == 0) {
+            return Err(AnalysisError::TooShort {
+                available_s,
+                period_s,
+                speed,
+            });
+        }
+        // Long windows drop up to 1 % of their periods (or samples) at their start for a fast FFT.
+        Ok(if self.periodic {
+            let samples =
+                |k: usize| (((periods - k) as f64 * period_s * fs).round() as usize).min(available);
+            let drop = fft_friendly_drop(samples, periods / 100);
+            (samples(drop), periods - drop)
+        } else {
+            let drop = fft_friendly_drop(|k| available - k, available / 100);
+            (available - drop, periods)
+        })
+    }
+
+    /// Plans the window's FFT ahead (see [`forward_plan`]), e.g. on another core while the
+    /// run is solved; nothing for a window [`summarize`] would refuse.
+    pub fn plan_ahead(&self) {
+        if let Ok((n, _)) = self.window() {
+            forward_plan(n);
+        }
+    }
+}
+
+/// Plans kept by [`forward_plan`].
+const PLANS_KEPT: usize = 8;
+
+/// The forward real FFT of length `n`, planned once per length in this process (planning a
+/// 2-million-point transform costs more instructions than transforming a signal with it); the
+/// last [`PLANS_KEPT`] lengths are kept.
+fn forward_plan(n: usize) -> Arc<dyn RealToComplex<f64>> {
+    type Plan = (usize, Arc<dyn RealToComplex<f64>>);
+    static PLANS: Mutex<Vec<Plan>> = Mutex::new(Vec::new());
+    let kept = |plans: &[Plan]| plans.iter().find(|(m, _)| *m == n).map(|(_, p)| p.clone());
+    if let Some(plan) = kept(&PLANS.lock().unwrap_or_else(|e| e.into_inner())) {
+        return plan;
+    }
+    let plan = realfft::RealFftPlanner::<f64>::new().plan_fft_forward(n);
+    let mut plans = PLANS.lock().unwrap_or_else(|e| e.into_inner());
+    if kept(&plans).is_none() {
+        if plans.len() >= PLANS_KEPT {
+            plans.remove(0);
+        }
+        plans.push((n, plan.clone()));
+    }
+    plan
+}
+
+/// The figures of a constant-speed run over its analysis window (see [`WindowSpec`]; the
+/// lines then sit at the same frequencies, with some leakage when not `periodic`).
 pub fn summarize(
     chunk: &Chunk,
     settle_s: f64,
@@ -176,31 +258,16 @@ pub fn summarize(
 ) -> Result<Summary, AnalysisError> {
     let fs = chunk.sample_rate;
     let speed = *chunk.speed.last().unwrap_or(&0.0);
-    if speed <= 0.0 {
-        return Err(AnalysisError::Standstill(speed));
+    let (n, periods) = WindowSpec {
+        len: chunk.len(),
+        first_index: chunk.first_index,
+        sample_rate: fs,
+        speed,
+        settle_s,
+        common_wavelength_m,
+        periodic,
     }
-    let period_s = common_wavelength_m / speed;
-    let first = ((settle_s * fs).ceil() as usize).saturating_sub(chunk.first_index as usize);
-    let available = chunk.len().saturating_sub(first);
-    let available_s = available as f64 / fs;
-    let periods = (available_s / period_s + 1e-9).floor() as usize;
-    if periods == 0 && (periodic || available == 0) {
-        return Err(AnalysisError::TooShort {
-            available_s,
-            period_s,
-            speed,
-        });
-    }
-    // Long windows drop up to 1 % of their periods (or samples) at their start for a fast FFT.
-    let (n, periods) = if periodic {
-        let samples =
-            |k: usize| (((periods - k) as f64 * period_s * fs).round() as usize).min(available);
-        let drop = fft_friendly_drop(samples, periods / 100);
-        (samples(drop), periods - drop)
-    } else {
-        let drop = fft_friendly_drop(|k| available - k, available / 100);
-        (available - drop, periods)
-    };
+    .window()?;
     let start = chunk.len() - n;
     let q = &chunk.force[start..];
     let acc = &chunk.axle_box_acceleration[start..];
@@ -209,10 +276,15 @@ pub fn summarize(
     let modulation = speed / common_wavelength_m;
     let count = (line_max_hz / modulation).floor() as usize;
     let frequencies: Vec<f64> = (1..=count).map(|k| k as f64 * modulation).collect();
-    let fft = realfft::RealFftPlanner::<f64>::new().plan_fft_forward(n);
+    let fft = forward_plan(n);
+    // The two signals' transforms side by side (a second core takes one when it is free).
+    let (force_lines, acc_lines) = rayon::join(
+        || line_amplitudes(fft.as_ref(), q, mean, &frequencies, fs),
+        || line_amplitudes(fft.as_ref(), acc, acc_mean, &frequencies, fs),
+    );
     let lines: Vec<Line> = frequencies
         .iter()
-        .zip(line_amplitudes(fft.as_ref(), q, mean, &frequencies, fs))
+        .zip(force_lines)
         .map(|(&frequency_hz, amplitude_n)| Line {
             frequency_hz,
             amplitude_n,
@@ -220,13 +292,7 @@ pub fn summarize(
         .collect();
     let acc_lines = frequencies
         .iter()
-        .zip(line_amplitudes(
-            fft.as_ref(),
-            acc,
-            acc_mean,
-            &frequencies,
-            fs,
-        ))
+        .zip(acc_lines)
         .map(|(&frequency_hz, amplitude_m_per_s2)| AxleBoxLine {
             frequency_hz,
             amplitude_m_per_s2,
@@ -450,6 +516,46 @@ mod tests {
         // Short windows and windows with no friendly length near them stay as they are.
         assert_eq!(fft_friendly_drop(|k| 20_011 - k, 200), 0);
         assert_eq!(fft_friendly_drop(|_| 2_034_581, 5), 0);
+    }
+
+    /// The window planned ahead from a case (what `simulate` plans while it solves) is the
+    /// one `summarize` analyses, for short windows and for long ones (65 536 samples or more,
+    /// where periods may be dropped for the FFT), and the plan is kept for its length.
+    #[test]
+    fn the_window_planned_ahead_is_the_one_analysed() {
+        let (fs, speed) = (20_000.0, 62.0);
+        for (seconds, periodic) in [(1.0, true), (12.0, true), (12.0, false)] {
+            let n = (seconds * fs) as usize;
+            let mut chunk = Chunk {
+                first_index: 1,
+                sample_rate: fs,
+                ..Default::default()
+            };
+            for i in 0..n {
+                let t = (i + 1) as f64 / fs;
+                chunk.force.push(70e3 + 1e3 * (2.0 * PI * 64.58 * t).cos());
+                chunk.speed.push(speed);
+                chunk.in_contact.push(true);
+                chunk
+                    .axle_box_acceleration
+                    .push((2.0 * PI * 103.3 * t).sin());
+            }
+            let spec = WindowSpec {
+                len: n,
+                first_index: 1,
+                sample_rate: fs,
+                speed,
+                settle_s: 0.5,
+                common_wavelength_m: 4.8,
+                periodic,
+            };
+            let (samples, periods) = spec.window().unwrap();
+            let s = summarize(&chunk, 0.5, 4.8, periodic, 500.0).unwrap();
+            assert_eq!(s.window_s, samples as f64 / fs, "{seconds} s");
+            assert_eq!(s.periods, periods, "{seconds} s");
+            spec.plan_ahead();
+            assert!(Arc::ptr_eq(&forward_plan(samples), &forward_plan(samples)));
+        }
     }
 
     /// The paper's case: 0.6 m bays and a 3rd-order polygon on a 2.88 m circumference have a

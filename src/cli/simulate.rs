@@ -459,15 +459,27 @@ pub fn run_case(
     case: &Case,
     grid: Option<std::sync::Arc<wheelrail::track::RailGreenGrid>>,
 ) -> Result<CaseRun> {
-    let started = std::time::Instant::now();
-    let chunks = run_signals(case, grid)?;
-    let seconds = started.elapsed().as_secs_f64();
     // Every wheel is round or has the given defects: one common wavelength for all.
     let lc = common_wavelength(
         case.model.track.spacing,
         case.model.leading().wheel_radius,
         &case.excitation.wheel,
     );
+    // The analysis FFT is planned while the run is solved (a long window's plan costs more
+    // than its transforms); its chunks start at sample 1 and keep the case's speed.
+    let window = wheelrail::analysis::WindowSpec {
+        len: (case.duration * case.model.numerics.sample_rate).round() as usize,
+        first_index: 1,
+        sample_rate: case.model.numerics.sample_rate,
+        speed: case.speed,
+        settle_s: case.settle,
+        common_wavelength_m: lc,
+        periodic: case.excitation.is_periodic(),
+    };
+    let started = std::time::Instant::now();
+    let (chunks, ()) = rayon::join(|| run_signals(case, grid), || window.plan_ahead());
+    let chunks = chunks?;
+    let seconds = started.elapsed().as_secs_f64();
     let summaries = chunks
         .iter()
         .map(|c| {
