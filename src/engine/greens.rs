@@ -309,6 +309,22 @@ impl GreensMatrixSolver {
 
     /// Advances `n` samples and returns them, one chunk per wheelset (leading first).
     pub fn advance(&mut self, n: usize) -> Result<Vec<Chunk>, EngineError> {
+        self.advance_steps(n, true)
+    }
+
+    /// Every step through the general loop (the reference of the one-wheelset loop).
+    #[cfg(test)]
+    fn advance_general(&mut self, n: usize) -> Result<Vec<Chunk>, EngineError> {
+        self.advance_steps(n, false)
+    }
+
+    /// `n` steps; with `one_wheelset_loop`, a single wheelset at constant speed goes through
+    /// [`Self::advance_one_wheelset`].
+    fn advance_steps(
+        &mut self,
+        n: usize,
+        one_wheelset_loop: bool,
+    ) -> Result<Vec<Chunk>, EngineError> {
         let dt = self.model.time_step();
         let axles = self.model.axles.len();
         let mut chunks: Vec<ChunkWriter> = (0..axles)
@@ -317,26 +333,11 @@ impl GreensMatrixSolver {
         let mut buffers = StepBuffers::new(axles);
         for done in 0..n {
             // At constant speed the speed stays (only `set_target_speed` moves the target).
-            if axles == 1 && self.kinematics.target == self.kinematics.speed {
+            if one_wheelset_loop && axles == 1 && self.kinematics.target == self.kinematics.speed {
                 self.update_matrices()?;
                 self.advance_one_wheelset(n - done, &mut chunks[0])?;
                 break;
             }
-            self.step(&mut chunks, &mut buffers)?;
-        }
-        Ok(chunks.into_iter().map(ChunkWriter::finish).collect())
-    }
-
-    /// Every step through the general loop (the reference of the one-wheelset loop).
-    #[cfg(test)]
-    fn advance_general(&mut self, n: usize) -> Result<Vec<Chunk>, EngineError> {
-        let dt = self.model.time_step();
-        let axles = self.model.axles.len();
-        let mut chunks: Vec<ChunkWriter> = (0..axles)
-            .map(|_| ChunkWriter::new(self.index + 1, 1.0 / dt, n))
-            .collect();
-        let mut buffers = StepBuffers::new(axles);
-        for _ in 0..n {
             self.step(&mut chunks, &mut buffers)?;
         }
         Ok(chunks.into_iter().map(ChunkWriter::finish).collect())
