@@ -518,6 +518,30 @@ mod tests {
         assert_eq!(fft_friendly_drop(|_| 2_034_581, 5), 0);
     }
 
+    /// `n` samples from sample 1 on at constant `speed`, always in contact, with the given
+    /// contact force and axle-box acceleration as functions of time.
+    fn synthetic_chunk(
+        fs: f64,
+        speed: f64,
+        n: usize,
+        force: impl Fn(f64) -> f64,
+        acceleration: impl Fn(f64) -> f64,
+    ) -> Chunk {
+        let mut chunk = Chunk {
+            first_index: 1,
+            sample_rate: fs,
+            ..Default::default()
+        };
+        for i in 0..n {
+            let t = (i + 1) as f64 / fs;
+            chunk.force.push(force(t));
+            chunk.speed.push(speed);
+            chunk.in_contact.push(true);
+            chunk.axle_box_acceleration.push(acceleration(t));
+        }
+        chunk
+    }
+
     /// The window planned ahead from a case (what `simulate` plans while it solves) is the
     /// one `summarize` analyses, for short windows and for long ones (65 536 samples or more,
     /// where periods may be dropped for the FFT), and the plan is kept for its length.
@@ -526,20 +550,13 @@ mod tests {
         let (fs, speed) = (20_000.0, 62.0);
         for (seconds, periodic) in [(1.0, true), (12.0, true), (12.0, false)] {
             let n = (seconds * fs) as usize;
-            let mut chunk = Chunk {
-                first_index: 1,
-                sample_rate: fs,
-                ..Default::default()
-            };
-            for i in 0..n {
-                let t = (i + 1) as f64 / fs;
-                chunk.force.push(70e3 + 1e3 * (2.0 * PI * 64.58 * t).cos());
-                chunk.speed.push(speed);
-                chunk.in_contact.push(true);
-                chunk
-                    .axle_box_acceleration
-                    .push((2.0 * PI * 103.3 * t).sin());
-            }
+            let chunk = synthetic_chunk(
+                fs,
+                speed,
+                n,
+                |t| 70e3 + 1e3 * (2.0 * PI * 64.58 * t).cos(),
+                |t| (2.0 * PI * 103.3 * t).sin(),
+            );
             let spec = WindowSpec {
                 len: n,
                 first_index: 1,
@@ -581,20 +598,13 @@ mod tests {
         let f1 = speed / 0.96; // 64.58 Hz
         let f2 = speed / 0.6; // 103.33 Hz
         let n = 30_000;
-        let mut chunk = Chunk {
-            first_index: 1,
-            sample_rate: fs,
-            ..Default::default()
-        };
-        for i in 0..n {
-            let t = (i + 1) as f64 / fs;
-            chunk
-                .force
-                .push(70e3 + 28e3 * (2.0 * PI * f1 * t).cos() + 2.5e3 * (2.0 * PI * f2 * t).sin());
-            chunk.speed.push(speed);
-            chunk.in_contact.push(true);
-            chunk.axle_box_acceleration.push(0.0);
-        }
+        let chunk = synthetic_chunk(
+            fs,
+            speed,
+            n,
+            |t| 70e3 + 28e3 * (2.0 * PI * f1 * t).cos() + 2.5e3 * (2.0 * PI * f2 * t).sin(),
+            |_| 0.0,
+        );
         let s = summarize(&chunk, 0.2, 4.8, true, 500.0).unwrap();
         assert!((s.modulation_frequency_hz - 12.9166).abs() < 1e-3);
         let a1 = s.line_near(f1).unwrap();

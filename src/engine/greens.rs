@@ -594,8 +594,9 @@ mod tests {
 
     /// The one-wheelset loop takes the general step's arithmetic in the same order, so every
     /// channel of every sample has the same bits: a polygon with a flat and a dipped joint
-    /// where the loop runs (every table of the contact input in use), elastic and rigid, advanced in chunks of
-    /// uneven length (the channels are gathered in blocks of 64), after a speed ramp.
+    /// where the loop runs (every table of the contact input in use), elastic and rigid,
+    /// advanced in chunks of uneven length (the channels are gathered in blocks of 64), after
+    /// a speed ramp.
     #[test]
     fn one_wheelset_loop_equals_the_general_step() {
         let config = Config::paper_default();

@@ -367,6 +367,8 @@ impl ChunkWriter {
 
     #[inline(always)]
     fn push(&mut self, s: Sample) {
+        // `filled` is below BLOCK (a full block is appended at once); the remainder says so to
+        // the compiler, which then checks no index below.
         let k = self.filled % BLOCK;
         let b = &mut *self.block;
         b.position[k] = s.position;
