@@ -9,7 +9,7 @@ use wheelrail::analysis::{common_wavelength, summarize, Summary};
 use wheelrail::config::Config;
 use wheelrail::engine::finite_element::FiniteElementSettings;
 use wheelrail::engine::{GreensMatrixSolver, Model, SolverKind};
-use wheelrail::excitation::{Excitation, Harmonic};
+use wheelrail::excitation::{Excitation, Flat, FlatShape, Harmonic};
 use wheelrail::track::{PeriodicTrack, RailGreenGrid};
 
 fn polygon(amplitude: f64) -> Excitation {
@@ -210,6 +210,66 @@ fn multi_rate_history_matches_every_tap_at_full_rate() {
             );
         }
     }
+}
+
+/// The multi-rate history under a wheel flat's impacts (50 mm long, 0.3 mm deep, 80 m/s)
+/// against every tap: the extremes and effective force within 0.1 %. The lines at 0.9-1 kHz
+/// (below the rail's pinned-pinned frequency, 1072 Hz; a block of 4 samples is a fifth of
+/// their period) are where it shows most: measured 2.82 % on the force lines of at least
+/// 5 % of the largest (the 922 Hz line, a fifth of the largest) and 0.38 % on the axle-box
+/// lines; held to 4 % and 0.6 %, so that a coarser default fails here (measured with the
+/// CLI: blocks of 5 beyond 10 ms 5.1 % and 1.3 %, blocks of 4 beyond 8 ms 4.0 % and 0.55 %).
+#[test]
+fn multi_rate_history_under_flat_impacts() {
+    let model = Model::from_config(&Config::paper_default());
+    let mut full_rate = model.clone();
+    full_rate.numerics.tail_block = 1;
+    let mut flat = Excitation::new(Vec::new()).unwrap();
+    flat.wheel.flats.push(Flat {
+        length: 0.05,
+        depth: 0.3e-3,
+        start: 0.0,
+        shape: FlatShape::Rounded,
+    });
+    let summary = |model: &Model| {
+        let chunk = run_one(SolverKind::GreensMatrix, model, &flat, 80.0, 1.0, None);
+        let lc = common_wavelength(
+            model.track.spacing,
+            model.leading().wheel_radius,
+            &flat.wheel,
+        );
+        summarize(&chunk, 0.25, lc, true, 1000.0).unwrap()
+    };
+    let (s, r) = (summary(&model), summary(&full_rate));
+    close(s.max_force_n, r.max_force_n, 1e-3, "max");
+    close(s.effective_force_n, r.effective_force_n, 1e-3, "effective");
+    assert_eq!(s.lines.len(), r.lines.len());
+    let largest = r.lines.iter().map(|l| l.amplitude_n).fold(0.0, f64::max);
+    let worst_force = s
+        .lines
+        .iter()
+        .zip(&r.lines)
+        .filter(|(_, b)| b.amplitude_n >= 0.05 * largest)
+        .map(|(a, b)| (a.amplitude_n / b.amplitude_n - 1.0).abs())
+        .fold(0.0, f64::max);
+    let (sa, ra) = (&s.axle_box.lines, &r.axle_box.lines);
+    let largest = ra.iter().map(|l| l.amplitude_m_per_s2).fold(0.0, f64::max);
+    let worst_axle_box = sa
+        .iter()
+        .zip(ra)
+        .filter(|(_, b)| b.amplitude_m_per_s2 >= 0.05 * largest)
+        .map(|(a, b)| (a.amplitude_m_per_s2 / b.amplitude_m_per_s2 - 1.0).abs())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "flat at 80 m/s, blocks against every tap: force lines {:.2} %, axle-box lines {:.2} %",
+        100.0 * worst_force,
+        100.0 * worst_axle_box
+    );
+    assert!(
+        worst_force > 0.0 && worst_force <= 0.04,
+        "force lines {worst_force}"
+    );
+    assert!(worst_axle_box <= 0.006, "axle-box lines {worst_axle_box}");
 }
 
 /// Linear limit: for small defects the dynamic force scales with the amplitude and matches
