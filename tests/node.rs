@@ -318,20 +318,29 @@ fn rclpy_peer_receives_outputs_and_commands_take_effect() {
         .sum();
     assert!(pulses > 20, "{pulses} once-per-revolution pulses");
     assert!(u(&counts["/wheel_rail/defect_events"]) >= events.len() as u64);
+    // 1 kHz: consecutive stamps 1 ms apart. What the peer reports first tells, on a failure,
+    // a late match (first samples per topic) from a peer too slow for its queue (lag near 1 s).
     let imu = peer["imu"].as_array().unwrap();
+    let gaps = imu
+        .windows(2)
+        .filter(|w| u(&w[1][0]) - u(&w[0][0]) != 1_000_000)
+        .count();
+    eprintln!(
+        "rclpy: {} IMU samples, {gaps} gaps, lagged up to {} s, {} s CPU in {} s; first sample \
+         per topic at {} s",
+        imu.len(),
+        peer["imu_lag_max"],
+        peer["cpu_time"],
+        peer["wall_time"],
+        peer["first_wall"]
+    );
     let expected_imu = (end - first as f64 * 0.05) * 1000.0;
     assert!(
         imu.len() as f64 > 0.97 * expected_imu,
         "rclpy got {} IMU samples of about {expected_imu}",
         imu.len()
     );
-    for w in imu.windows(2) {
-        assert_eq!(
-            u(&w[1][0]) - u(&w[0][0]),
-            1_000_000,
-            "rclpy missed an IMU sample"
-        );
-    }
+    assert_eq!(gaps, 0, "rclpy missed IMU samples");
     assert_eq!(
         f(&imu[0][2]),
         -1.0,

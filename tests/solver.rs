@@ -244,22 +244,13 @@ fn multi_rate_history_under_flat_impacts() {
     close(s.max_force_n, r.max_force_n, 1e-3, "max");
     close(s.effective_force_n, r.effective_force_n, 1e-3, "effective");
     assert_eq!(s.lines.len(), r.lines.len());
-    let largest = r.lines.iter().map(|l| l.amplitude_n).fold(0.0, f64::max);
-    let worst_force = s
-        .lines
-        .iter()
-        .zip(&r.lines)
-        .filter(|(_, b)| b.amplitude_n >= 0.05 * largest)
-        .map(|(a, b)| (a.amplitude_n / b.amplitude_n - 1.0).abs())
-        .fold(0.0, f64::max);
-    let (sa, ra) = (&s.axle_box.lines, &r.axle_box.lines);
-    let largest = ra.iter().map(|l| l.amplitude_m_per_s2).fold(0.0, f64::max);
-    let worst_axle_box = sa
-        .iter()
-        .zip(ra)
-        .filter(|(_, b)| b.amplitude_m_per_s2 >= 0.05 * largest)
-        .map(|(a, b)| (a.amplitude_m_per_s2 / b.amplitude_m_per_s2 - 1.0).abs())
-        .fold(0.0, f64::max);
+    let force = |s: &Summary| s.lines.iter().map(|l| l.amplitude_n).collect::<Vec<_>>();
+    let axle_box = |s: &Summary| {
+        let lines = s.axle_box.lines.iter();
+        lines.map(|l| l.amplitude_m_per_s2).collect::<Vec<_>>()
+    };
+    let worst_force = worst_line_change(&force(&s), &force(&r));
+    let worst_axle_box = worst_line_change(&axle_box(&s), &axle_box(&r));
     eprintln!(
         "flat at 80 m/s, blocks against every tap: force lines {:.2} %, axle-box lines {:.2} %",
         100.0 * worst_force,
@@ -270,6 +261,17 @@ fn multi_rate_history_under_flat_impacts() {
         "force lines {worst_force}"
     );
     assert!(worst_axle_box <= 0.006, "axle-box lines {worst_axle_box}");
+}
+
+/// The largest relative change of the lines of `reference` that reach 5 % of its largest line.
+fn worst_line_change(lines: &[f64], reference: &[f64]) -> f64 {
+    let largest = reference.iter().copied().fold(0.0, f64::max);
+    lines
+        .iter()
+        .zip(reference)
+        .filter(|(_, &b)| b >= 0.05 * largest)
+        .map(|(a, b)| (a / b - 1.0).abs())
+        .fold(0.0, f64::max)
 }
 
 /// Linear limit: for small defects the dynamic force scales with the amplitude and matches

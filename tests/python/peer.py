@@ -20,6 +20,7 @@ import time
 import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import Log
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
@@ -48,9 +49,16 @@ def main():
     rclpy.init()
     node = Node("wheelrail_test_peer")
     got = {"signals": [], "imu": [], "contact_force": [], "speed": [], "status": [], "rosout": [],
-           "events": []}
+           "events": [], "first_wall": {}}
+    t0 = time.monotonic()
+
+    def first(topic):
+        # Wall time [s] since start-up at which each topic's first sample arrived: tells a late
+        # match (discovery) from samples lost later.
+        got["first_wall"].setdefault(topic, time.monotonic() - t0)
 
     def on_signals(m):
+        first("signals")
         got["signals"].append({
             "chunk_index": m.chunk_index,
             "first_sample_index": m.first_sample_index,
@@ -67,16 +75,23 @@ def main():
         })
 
     def on_imu(m):
+        first("imu")
+        # How far this process lags behind the node (the stamps are wall-clock based): near
+        # the deep queue's 1 s, samples start to be dropped.
+        lag = time.time() - stamp_ns(m.header) * 1e-9
+        got["imu_lag_max"] = max(got.get("imu_lag_max", 0.0), lag)
         got["imu"].append([stamp_ns(m.header), m.linear_acceleration.z,
                            m.orientation_covariance[0], m.header.frame_id])
 
     def on_wrench(m):
+        first("contact_force")
         got["contact_force"].append([stamp_ns(m.header), m.wrench.force.z])
 
     def on_speed(m):
         got["speed"].append(m.data)
 
     def on_status(m):
+        first("status")
         got["status"].append({
             "chunk_index": m.chunk_index, "sim_time": m.sim_time, "speed": m.speed,
             "target_speed": m.target_speed, "accepted": m.accepted_inputs,
@@ -94,9 +109,9 @@ def main():
 
     default = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
-    # The 1 kHz topics get a deeper queue (1 s): this loop takes one message per spin_once, and
-    # a Python process starved of CPU for more than 10 ms would otherwise lose samples from a
-    # keep-last-10 queue (keep-last readers drop the oldest unread samples, reliable or not).
+    # The 1 kHz topics get a deeper queue (1 s): a Python process starved of CPU for more than
+    # 10 ms would otherwise lose samples from a keep-last-10 queue (keep-last readers drop the
+    # oldest unread samples, reliable or not).
     deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
     node.create_subscription(SignalChunk, f"{ns}/signals", on_signals, deep)
@@ -112,10 +127,15 @@ def main():
     defect_default = node.create_publisher(PolygonalDefect, f"{ns}/defect", default)
     wheel_default = node.create_publisher(WheelDefect, f"{ns}/wheel_defect", default)
 
+    # rclpy's events executor: with `rclpy.spin_once` (a wait set rebuilt per message) this
+    # process took a whole core for the ~2100 messages/s and lagged up to 1 s behind; on two
+    # loaded cores it then dropped 20-45 % of the IMU samples. This one takes ~0.4 of a core.
+    executor = EventsExecutor()
+    executor.add_node(node)
     sent = {}
     start = time.monotonic()
     while time.monotonic() - start < a.timeout:
-        rclpy.spin_once(node, timeout_sec=0.01)
+        executor.spin_once(timeout_sec=0.01)
         sim = got["status"][-1]["sim_time"] if got["status"] else -1.0
         if sim >= a.command_at and "valid" not in sent:
             oneshot = subprocess.Popen(
@@ -137,12 +157,14 @@ def main():
     # Drain what is still in flight.
     drain = time.monotonic()
     while time.monotonic() - drain < 1.0:
-        rclpy.spin_once(node, timeout_sec=0.01)
+        executor.spin_once(timeout_sec=0.01)
     got["oneshot"] = oneshot.communicate(timeout=10)[0].strip() if "valid" in sent else None
     got["sent"] = sent
     got["wall_time"] = time.monotonic() - start
+    got["cpu_time"] = time.process_time()
     with open(a.out, "w") as f:
         json.dump(got, f)
+    executor.shutdown()
     node.destroy_node()
     rclpy.shutdown()
 
