@@ -6,9 +6,13 @@ mod common;
 use common::run_one;
 use std::sync::Arc;
 use wheelrail::config::Config;
+use wheelrail::contact::ContactFilter;
 use wheelrail::engine::finite_element::FiniteElementSettings;
 use wheelrail::engine::{Chunk, Model, SolverKind};
-use wheelrail::excitation::roughness::{realise, third_octave_levels, ISO3095_LIMIT};
+use wheelrail::excitation::profile::filter_response;
+use wheelrail::excitation::roughness::{
+    realise, third_octave_levels, ISO3095_LIMIT, REALISATION_SPACING,
+};
 use wheelrail::excitation::{
     sagitta, Excitation, Flat, FlatShape, RailDefect, RailDefectKind, RoughnessSpec, Spectrum,
     WheelDefects,
@@ -210,11 +214,14 @@ fn flat_impact_grows_with_depth_and_speed() {
 /// read back through the solver's lookup (linear interpolation) at a spacing of its own.
 #[test]
 fn roughness_realisation_reproduces_its_spectrum() {
-    let iso = realise(&[RoughnessSpec {
-        spectrum: Spectrum::Iso3095,
-        seed: 3,
-        offset_db: 0.0,
-    }]);
+    let iso = realise(
+        &[RoughnessSpec {
+            spectrum: Spectrum::Iso3095,
+            seed: 3,
+            offset_db: 0.0,
+        }],
+        &[1.0],
+    );
     let spacing = 0.2e-3;
     let samples: Vec<f64> = (0..(200.0 / spacing) as usize)
         .map(|i| iso.value_at(13.7 + i as f64 * spacing))
@@ -230,11 +237,14 @@ fn roughness_realisation_reproduces_its_spectrum() {
         );
     }
     // German low-disturbance spectrum: its band levels follow from integrating the PSD.
-    let german = realise(&[RoughnessSpec {
-        spectrum: Spectrum::GermanLow,
-        seed: 5,
-        offset_db: 0.0,
-    }]);
+    let german = realise(
+        &[RoughnessSpec {
+            spectrum: Spectrum::GermanLow,
+            seed: 5,
+            offset_db: 0.0,
+        }],
+        &[1.0],
+    );
     // One whole period (262.144 m in 2^15 samples): no window needed.
     let spacing = 262.144 / 32768.0;
     let samples: Vec<f64> = (0..32768)
@@ -260,13 +270,66 @@ fn roughness_realisation_reproduces_its_spectrum() {
     }
     // The same seed gives the same rail; another seed another one.
     assert_eq!(
-        realise(&[RoughnessSpec {
-            spectrum: Spectrum::Iso3095,
-            seed: 3,
-            offset_db: 0.0
-        }])
+        realise(
+            &[RoughnessSpec {
+                spectrum: Spectrum::Iso3095,
+                seed: 3,
+                offset_db: 0.0
+            }],
+            &[1.0]
+        )
         .values[..100],
         iso.values[..100]
+    );
+}
+
+/// The contact filter acts on a roughness realisation line by line, before its inverse FFT
+/// (`realise` given the filter's weights): the same table as filtering the realised rail
+/// (`SampledProfile::filtered`, the pressure-weighted sum over the patch) to 1e-12 of its
+/// RMS; and the discrete filter keeps Remington's analytic response 2 J1(ka)/(ka) (J. Acoust.
+/// Soc. Am. 81 (1987)) at its -3 dB point, ka = 1.616, to 0.5 % (measured 0.11 %).
+#[test]
+fn contact_filter_on_the_lines_equals_the_filter_on_the_table() {
+    let model = Model::from_config(&Config::paper_default());
+    let filter = model.leading().filter;
+    let weights = filter.weights(REALISATION_SPACING);
+    // The default patch (half-length about 6.6 mm) spans some 53 samples of 0.25 mm.
+    assert!(weights.len() > 40, "{} weights", weights.len());
+    let spec = [RoughnessSpec {
+        spectrum: Spectrum::Iso3095,
+        seed: 11,
+        offset_db: 0.0,
+    }];
+    let on_lines = realise(&spec, &weights);
+    let on_table = realise(&spec, &[1.0]).filtered(&weights);
+    assert_eq!(on_lines.values.len(), on_table.values.len());
+    let n = on_table.values.len() as f64;
+    let rms = (on_table.values.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
+    let worst = on_lines
+        .values
+        .iter()
+        .zip(&on_table.values)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "filter on the lines vs on the table: {:.2e} of the RMS",
+        worst / rms
+    );
+    assert!(worst <= 1e-12 * rms, "{worst} m, RMS {rms} m");
+    let ContactFilter::Hertz { half_length } = filter else {
+        panic!("the default contact filter is Hertz");
+    };
+    let k = 1.616 / half_length;
+    let discrete = filter_response(&weights, k * REALISATION_SPACING);
+    let analytic = filter.attenuation(k);
+    eprintln!("response at ka = 1.616: discrete {discrete:.4}, analytic {analytic:.4}");
+    assert!(
+        (analytic - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-3,
+        "{analytic}"
+    );
+    assert!(
+        (discrete / analytic - 1.0).abs() < 5e-3,
+        "{discrete} vs {analytic}"
     );
 }
 

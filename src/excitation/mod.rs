@@ -210,23 +210,9 @@ struct RailTable {
 
 impl RailTable {
     fn new(rail: &RailIrregularity, filter: &ContactFilter) -> Self {
-        let (tables, order) = rail.tables();
-        let weights = filter.weights(rail::RAIL_TABLE_SPACING);
-        let filter_all = |v: Vec<SampledProfile>| -> Vec<SampledProfile> {
-            v.into_iter()
-                .map(|t| t.filtered(&filter.weights(t.spacing)))
-                .collect()
-        };
-        let discrete = tables
-            .discrete
-            .into_iter()
-            .map(|t| t.filtered(&weights))
-            .collect();
+        let (tables, order) = rail.tables(filter);
         Self {
-            tables: RailTables {
-                continuous: filter_all(tables.continuous),
-                discrete,
-            },
+            tables,
             labels: order.iter().map(|&i| i as u16 + 1).collect(),
             cursor: 0,
         }

@@ -127,6 +127,43 @@ impl SampledProfile {
     }
 }
 
+/// What [`SampledProfile::filtered`] with symmetric `weights` does to a cosine of `theta`
+/// radians per sample (wavenumber times spacing): it scales it by
+/// `w_h + 2 sum_m w_(h+m) cos(m theta)` (h the centre; real, the weights being symmetric),
+/// summed by Clenshaw's recurrence (one cosine, three flops per weight).
+pub fn filter_response(weights: &[f64], theta: f64) -> f64 {
+    let mut response = [0.0];
+    filter_responses(weights, &[theta], &mut response);
+    response[0]
+}
+
+/// [`filter_response`] at every angle of `thetas`, into `responses`: eight at a time, so
+/// that eight independent recurrences fill the pipeline (one alone waits on its own
+/// latency at every weight); the same arithmetic per angle, so the same bits.
+pub fn filter_responses(weights: &[f64], thetas: &[f64], responses: &mut [f64]) {
+    const LANES: usize = 8;
+    let half = weights.len() / 2;
+    let tail = &weights[half + 1..];
+    let one_group = |thetas: &[f64], out: &mut [f64]| {
+        let mut x = [0.0; LANES];
+        for (x, theta) in x.iter_mut().zip(thetas) {
+            *x = theta.cos();
+        }
+        let (mut b1, mut b2) = ([0.0; LANES], [0.0; LANES]);
+        for &w in tail.iter().rev() {
+            for lane in 0..LANES {
+                (b1[lane], b2[lane]) = (2.0 * w + 2.0 * x[lane] * b1[lane] - b2[lane], b1[lane]);
+            }
+        }
+        for (lane, out) in out.iter_mut().enumerate() {
+            *out = weights[half] + x[lane] * b1[lane] - b2[lane];
+        }
+    };
+    for (thetas, out) in thetas.chunks(LANES).zip(responses.chunks_mut(LANES)) {
+        one_group(thetas, out);
+    }
+}
+
 /// `out[i] = sum over k of weights[k] * input[i + k]` for every full window, each sum taken
 /// in the order of k from -0.0 (as `Iterator::sum` does: the same bits), eight outputs at a
 /// time so that the products vectorise across outputs: with AVX or AVX-512 where the CPU has
@@ -252,6 +289,25 @@ mod tests {
         assert_eq!(q.length(), 1.5);
         assert_eq!(q.value_at(2.25), 1.5); // between the last sample and the first again
         assert_eq!(q.value_at(1.25 - 1.5), 0.5);
+    }
+
+    /// The three-point filter's response is 0.5 + 0.5 cos(theta) (its transform), and a
+    /// sampled cosine through `filtered` comes out scaled by exactly that.
+    #[test]
+    fn filter_response_is_the_weights_transform() {
+        let weights = [0.25, 0.5, 0.25];
+        for theta in [1e-4, 0.3, 1.0, 2.5] {
+            let want = 0.5 + 0.5 * f64::cos(theta);
+            assert!((filter_response(&weights, theta) - want).abs() < 1e-15);
+        }
+        let n = 64;
+        let theta = 2.0 * std::f64::consts::PI * 5.0 / n as f64;
+        let p = SampledProfile::sample(0.0, 1.0, n, true, |x| (theta * x).cos());
+        let f = p.filtered(&weights);
+        let h = filter_response(&weights, theta);
+        for (a, b) in f.values.iter().zip(&p.values) {
+            assert!((a - h * b).abs() < 1e-15);
+        }
     }
 
     #[test]

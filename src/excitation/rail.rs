@@ -8,6 +8,7 @@
 
 use super::roughness::RoughnessSpec;
 use super::{check_finite_range, ExcitationError, SampledProfile};
+use crate::contact::ContactFilter;
 
 /// What a discrete rail defect is; each has a shape of its own.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -153,15 +154,17 @@ impl RailIrregularity {
         Ok(())
     }
 
-    /// The tables (defects sorted by position); `defect_order[k]` is the index in
-    /// `self.defects` of the k-th table.
-    pub fn tables(&self) -> (RailTables, Vec<usize>) {
+    /// The tables as the contact sees them, through `filter` (defects sorted by position);
+    /// `defect_order[k]` is the index in `self.defects` of the k-th table.
+    pub fn tables(&self, filter: &ContactFilter) -> (RailTables, Vec<usize>) {
+        let through = |t: SampledProfile| t.filtered(&filter.weights(t.spacing));
         let mut continuous = Vec::new();
         if let Some(m) = &self.measured {
-            continuous.push(measured_table(m));
+            continuous.push(through(measured_table(m)));
         }
         if !self.roughness.is_empty() {
-            continuous.push(super::roughness::realise(&self.roughness));
+            let weights = filter.weights(super::roughness::REALISATION_SPACING);
+            continuous.push(super::roughness::realise(&self.roughness, &weights));
         }
         let mut order: Vec<usize> = (0..self.defects.len()).collect();
         order.sort_by(|&a, &b| {
@@ -171,7 +174,7 @@ impl RailIrregularity {
         });
         let discrete = order
             .iter()
-            .map(|&i| self.defects[i].table(RAIL_TABLE_SPACING))
+            .map(|&i| through(self.defects[i].table(RAIL_TABLE_SPACING)))
             .collect();
         (
             RailTables {

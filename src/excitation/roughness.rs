@@ -14,6 +14,7 @@
 //!   W_r = 0.0206 rad/m, A = 4.032e-7 / 1.080e-6 m rad (as given by Zhai, Vehicle-Track
 //!   Coupled Dynamics, Springer 2020, ch. 3), used here for wavelengths 1 m to 100 m.
 
+use super::profile::filter_responses;
 use super::{check_finite_range, ExcitationError, SampledProfile};
 use rand::{rngs::StdRng, RngExt, SeedableRng};
 use rustfft::num_complex::Complex64;
@@ -153,8 +154,12 @@ impl RoughnessSpec {
 pub const REALISATION_POINTS: usize = 1 << 20;
 pub const REALISATION_SPACING: f64 = 0.25e-3;
 
-/// The sum of the components' realisations, a periodic table starting at x = 0.
-pub fn realise(specs: &[RoughnessSpec]) -> SampledProfile {
+/// The sum of the components' realisations, a periodic table starting at x = 0, through
+/// the contact filter's `weights` (for tables of [`REALISATION_SPACING`]; `[1.0]`: the rail
+/// itself). The filter scales each line by its response ([`super::profile::filter_response`]) before the
+/// inverse FFT: the table `SampledProfile::filtered` would make of the unfiltered one, to
+/// rounding, without its 2^20 x 53 products (half the cost of a roughness case's set-up).
+pub fn realise(specs: &[RoughnessSpec], weights: &[f64]) -> SampledProfile {
     let n = REALISATION_POINTS;
     let dk = 2.0 * PI / (n as f64 * REALISATION_SPACING);
     // Lines 0 ..= n/2 of a real signal (0 Hz and the Nyquist line stay empty).
@@ -174,6 +179,20 @@ pub fn realise(specs: &[RoughnessSpec]) -> SampledProfile {
             // a cos(k x + phase) = Re(a e^{i phase} e^{i k x}); the inverse FFT sums
             // c_k e^{+i k x} over the bins: put a/2 e^{i phase} at k and its conjugate at -k.
             *bin += Complex64::from_polar(0.5 * amplitude, phase);
+        }
+    }
+    if weights.len() > 1 {
+        let lines: Vec<usize> = (0..spectrum.len())
+            .filter(|&line| spectrum[line] != Complex64::new(0.0, 0.0))
+            .collect();
+        let thetas: Vec<f64> = lines
+            .iter()
+            .map(|&line| line as f64 * dk * REALISATION_SPACING)
+            .collect();
+        let mut responses = vec![0.0; lines.len()];
+        filter_responses(weights, &thetas, &mut responses);
+        for (&line, response) in lines.iter().zip(responses) {
+            spectrum[line] *= response;
         }
     }
     // The inverse transform of a real signal from its half spectrum (the lines -k are the
