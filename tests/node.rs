@@ -635,8 +635,9 @@ fn two_wheelsets_have_topics_of_their_own() {
     }
 }
 
-/// `--ros-args` remaps and parameters, the parameter services, `/clock` and sim time,
-/// `~/pause`, `~/reset` and `/diagnostics`, all through rclpy.
+/// `--ros-args` remaps (of topics and services) and parameters, the parameter services,
+/// `/clock` and sim time, `~/pause`, `~/reset` (remapped to `~/restart`) and `/diagnostics`,
+/// all through rclpy.
 #[test]
 fn behaves_like_a_ros2_node_for_rclpy() {
     let _serial = one_at_a_time();
@@ -648,7 +649,7 @@ fn behaves_like_a_ros2_node_for_rclpy() {
     in_netns(&format!(
         "{BIN} --config {cfg} node --duration 300 --localhost-only --quiet --no-record \
            --ros-args -r __ns:=/train1 -r __node:=sim1 -r status:=health \
-           --params-file {params} -p speed:=55.0 -- &\nnode=$!\n\
+           -r '~/reset:=~/restart' --params-file {params} -p speed:=55.0 -- &\nnode=$!\n\
          python {ROOT}/tests/python/conventions.py --out {out}\n\
          kill -INT $node; wait $node",
         cfg = config.display(),
@@ -741,7 +742,9 @@ fn behaves_like_a_ros2_node_for_rclpy() {
     assert!(b("diagnostics_paused"), "{text}");
     // 1.5 s passed paused; /clock goes on from where it stopped (100 Hz clock, 1x).
     assert!(f(&r["clock_step_over_pause_s"]) < 0.2, "{text}");
-    // Reset: the chunk index and time go on.
+    // Reset, at its remapped name only: the chunk index and time go on.
+    assert!(!b("reset_at_unmapped_name"), "{text}");
+    assert!(b("reset_service"), "{text}");
     assert!(r["reset"]["success"].as_bool().unwrap());
     let chunks = &r["chunks_over_reset"];
     assert!(u(&chunks[1]) > u(&chunks[0]), "{text}");

@@ -6,7 +6,7 @@
 //! |-----------------------------------|------------------------------------------------------|
 //! | `-r/--remap __ns:=/ns`            | namespace of the node and its relative topics        |
 //! | `-r __node:=name` (`__name`)      | node name                                            |
-//! | `-r from:=to`                     | topic remap (`from`/`to` relative, absolute or `~/`) |
+//! | `-r from:=to`                     | topic or service remap (relative, absolute or `~/`)  |
 //! | `-r node:from:=to`                | the same, only for a node of that name               |
 //! | `-p/--param name:=value`          | parameter override, value read as YAML               |
 //! | `--params-file FILE`              | `node: {ros__parameters: {...}}`, `/**` for any node |
@@ -241,9 +241,9 @@ impl RosArgs {
         Ok(())
     }
 
-    /// The topic a node named `node` in `namespace` uses for `name` (absolute, e.g.
+    /// The topic or service a node named `node` in `namespace` uses for `name` (absolute, e.g.
     /// `/wheel_rail/speed_cmd`): the last matching remap wins, as in rcl.
-    pub fn resolve_topic(&self, name: &str, namespace: &str, node: &str) -> String {
+    pub fn resolve_name(&self, name: &str, namespace: &str, node: &str) -> String {
         let expand = |s: &str| expand_name(s, namespace, node);
         let expanded = expand(name);
         self.remaps
@@ -477,23 +477,23 @@ mod tests {
         .unwrap();
         assert_eq!(ros.node_name.as_deref(), Some("sim2"));
         assert_eq!(
-            ros.resolve_topic("speed_cmd", "/wheel_rail", "sim2"),
+            ros.resolve_name("speed_cmd", "/wheel_rail", "sim2"),
             "/cmd/v"
         );
         // The rule for a node called `other` does not apply.
         assert_eq!(
-            ros.resolve_topic("speed", "/wheel_rail", "sim2"),
+            ros.resolve_name("speed", "/wheel_rail", "sim2"),
             "/wheel_rail/speed"
         );
         assert_eq!(
-            ros.resolve_topic("~/status", "/wheel_rail", "sim2"),
+            ros.resolve_name("~/status", "/wheel_rail", "sim2"),
             "/wheel_rail/diag"
         );
         assert_eq!(
-            ros.resolve_topic("signals", "/wheel_rail", "sim2"),
+            ros.resolve_name("signals", "/wheel_rail", "sim2"),
             "/wheel_rail/sig"
         );
-        assert_eq!(ros.resolve_topic("/clock", "/wheel_rail", "sim2"), "/clock");
+        assert_eq!(ros.resolve_name("/clock", "/wheel_rail", "sim2"), "/clock");
     }
 
     #[test]

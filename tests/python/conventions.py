@@ -4,8 +4,8 @@ graph, its parameters through rclpy's parameter client (list, get, describe, set
 /parameter_events), /clock and sim time, ~/pause, ~/reset and /diagnostics.
 
 The node runs paced at 1x under `--ros-args -r __ns:=/train1 -r __node:=sim1 -r status:=health
--p speed:=55.0 --params-file` (the file turns the sensor model on). Writes what it saw as JSON;
-the Rust test (tests/node.rs) makes the assertions.
+-r ~/reset:=~/restart -p speed:=55.0 --params-file` (the file turns the sensor model on).
+Writes what it saw as JSON; the Rust test (tests/node.rs) makes the assertions.
 """
 
 import argparse
@@ -152,9 +152,12 @@ def main():
     out["clock_step_over_pause_s"] = (got["clock"][n_clock][1] - last_clock_before) / 1e9 if len(
         got["clock"]) > n_clock else None
 
-    # 5. Reset: time and chunk index go on.
-    reset = peer.create_client(Trigger, "/train1/sim1/reset")
+    # 5. Reset, remapped to ~/restart: time and chunk index go on.
+    unmapped = peer.create_client(Trigger, "/train1/sim1/reset")
+    reset = peer.create_client(Trigger, "/train1/sim1/restart")
     out["reset_service"] = reset.wait_for_service(timeout_sec=10.0)
+    # The pause service was found long ago: discovery is done, so 1 s settles it.
+    out["reset_at_unmapped_name"] = unmapped.wait_for_service(timeout_sec=1.0)
     before = got["status"][-1]
     r = wait(reset.call_async(Trigger.Request()))
     out["reset"] = {"success": r.success, "message": r.message}

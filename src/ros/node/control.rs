@@ -101,9 +101,11 @@ pub struct Control {
     reported_refused: u64,
 }
 
+/// The server of the service `~/name` at the name `resolve` gives it (remaps apply to
+/// services as in rcl).
 fn server<Req: Message + Clone + 'static, Resp: Message + 'static>(
     node: &mut Node,
-    fqn: &str,
+    resolve: &dyn Fn(&str) -> String,
     name: &str,
     package: &str,
     type_name: &str,
@@ -112,7 +114,7 @@ fn server<Req: Message + Clone + 'static, Resp: Message + 'static>(
     let qos = Qos::publisher_default().history(History::KeepLast { depth: 1 });
     node.create_server(
         ServiceMapping::Enhanced,
-        &Name::new(fqn, name).map_err(ros_err)?,
+        &Name::parse(&resolve(&format!("~/{name}"))).map_err(ros_err)?,
         &ServiceTypeName::new(package, type_name),
         qos.clone(),
         qos,
@@ -121,31 +123,39 @@ fn server<Req: Message + Clone + 'static, Resp: Message + 'static>(
 }
 
 impl Control {
-    /// Creates the services of `node` (named `fqn`, e.g. `/wheel_rail/wheel_rail_sim`).
+    /// Creates the services of `node` (named `fqn`, e.g. `/wheel_rail/wheel_rail_sim`), each
+    /// `~/name` at the name `resolve` gives it.
     pub fn new(
         node: &mut Node,
         context: &ros2_client::Context,
         fqn: &str,
+        resolve: &dyn Fn(&str) -> String,
         parameters: NodeParameters,
         diagnostics_topic: &str,
         depth: u32,
     ) -> Result<Self, NodeError> {
         let p = "rcl_interfaces";
         let servers = Servers {
-            get: server(node, fqn, "get_parameters", p, "GetParameters")?,
-            get_types: server(node, fqn, "get_parameter_types", p, "GetParameterTypes")?,
-            set: server(node, fqn, "set_parameters", p, "SetParameters")?,
+            get: server(node, resolve, "get_parameters", p, "GetParameters")?,
+            get_types: server(node, resolve, "get_parameter_types", p, "GetParameterTypes")?,
+            set: server(node, resolve, "set_parameters", p, "SetParameters")?,
             set_atomically: server(
                 node,
-                fqn,
+                resolve,
                 "set_parameters_atomically",
                 p,
                 "SetParametersAtomically",
             )?,
-            list: server(node, fqn, "list_parameters", p, "ListParameters")?,
-            describe: server(node, fqn, "describe_parameters", p, "DescribeParameters")?,
-            pause: server(node, fqn, "pause", "std_srvs", "SetBool")?,
-            reset: server(node, fqn, "reset", "std_srvs", "Trigger")?,
+            list: server(node, resolve, "list_parameters", p, "ListParameters")?,
+            describe: server(
+                node,
+                resolve,
+                "describe_parameters",
+                p,
+                "DescribeParameters",
+            )?,
+            pause: server(node, resolve, "pause", "std_srvs", "SetBool")?,
+            reset: server(node, resolve, "reset", "std_srvs", "Trigger")?,
         };
         let parameter_events = node
             .create_publisher(&context.get_parameter_events_topic(), None)

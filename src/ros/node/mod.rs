@@ -22,7 +22,7 @@
 //!
 //! Services under the node's name: `~/pause` (std_srvs/srv/SetBool), `~/reset`
 //! (std_srvs/srv/Trigger) and the six parameter services ([`control`]). `--ros-args` remaps
-//! apply to every topic name above.
+//! apply to every topic name above and to the services (as in rcl: `-r ~/reset:=~/restart`).
 //!
 //! With several wheelsets (`vehicle.wheelsets`): `axle_box_<k>/imu` and `contact_force_<k>`
 //! for k = 1 (leading) .. N, `signals` carry the wheelset in `wheelset`, and `defect_<k>` /
@@ -210,7 +210,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
     let full = |relative: &str| {
         options
             .ros_args
-            .resolve_topic(relative, &node_cfg.namespace, &node_cfg.name)
+            .resolve_name(relative, &node_cfg.namespace, &node_cfg.name)
     };
     let mut record_topic = |name: &str, type_name: &str, qos: QosProfile| -> Option<TopicId> {
         bag.as_mut().map(|b| {
@@ -332,6 +332,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
         &mut node,
         &context,
         &fqn,
+        &full,
         NodeParameters::new(config),
         &diagnostics_topic,
         depth,
