@@ -15,6 +15,7 @@ import argparse
 import importlib
 
 import rclpy
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -72,6 +73,8 @@ def main():
     seen = [0]
 
     def show(msg):
+        if a.count and seen[0] >= a.count:
+            return
         if a.field:
             for part in a.field.split("."):
                 msg = getattr(msg, part)
@@ -84,11 +87,16 @@ def main():
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
     node.create_subscription(message_class(type_name), a.topic, show, qos)
+    # The events executor keeps up with the 1 kHz topics (`rclpy.spin_once` rebuilds a wait
+    # set per message: a whole core at ~2000 messages/s, and it falls behind).
+    executor = EventsExecutor()
+    executor.add_node(node)
     try:
         while a.count == 0 or seen[0] < a.count:
-            rclpy.spin_once(node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
     except KeyboardInterrupt:
         pass
+    executor.shutdown()
     node.destroy_node()
     rclpy.shutdown()
 

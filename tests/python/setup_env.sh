@@ -9,14 +9,14 @@ root="$(cd "$here/../.." && pwd)"
 env_dir="${1:-$root/target/pyenv}"
 ws="$env_dir/msg_ws"
 stamp="$env_dir/.stamp"
-want="$(cat "$here/requirements.txt" "$here/setup_env.sh" "$root"/msg/package.xml "$root"/msg/CMakeLists.txt "$root"/msg/msg/*.msg | sha256sum | cut -c1-16)"
+want="$(cat "$here/requirements.txt" "$here/constraints.txt" "$here/setup_env.sh" "$root"/msg/package.xml "$root"/msg/CMakeLists.txt "$root"/msg/msg/*.msg | sha256sum | cut -c1-16)"
 if [[ -f "$stamp" && "$(cat "$stamp")" == "$want" ]]; then
   exit 0
 fi
 python3 -c 'import sys; assert sys.version_info[:2] == (3, 11), "CPython 3.11 is needed (ROS 2 wheels are cp311)"'
 python3 -m venv "$env_dir"
 "$env_dir/bin/pip" install --quiet --upgrade pip
-"$env_dir/bin/pip" install --quiet -r "$here/requirements.txt"
+"$env_dir/bin/pip" install --quiet -r "$here/requirements.txt" -c "$here/constraints.txt"
 # The wheels' exported CMake files bake in the build machine's Python include dirs.
 py_inc="$("$env_dir/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
 np_inc="$("$env_dir/bin/python" -c 'import numpy; print(numpy.get_include())')"
