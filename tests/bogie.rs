@@ -3,6 +3,8 @@
 //! and integrates the wheelsets and the frame itself), the coupling where physics says it is
 //! and is not, reciprocity, and one wheelset reproduced exactly.
 
+mod common;
+use common::max_abs_difference;
 use std::sync::Arc;
 use wheelrail::analysis::{common_wavelength, summarize, Summary};
 use wheelrail::config::Config;
@@ -198,12 +200,6 @@ fn the_rail_couples_the_wheelsets_where_physics_says_so() {
             run_constant_speed(SolverKind::GreensMatrix, &m, &[flat()], speed, 0.5, None).unwrap();
         c[0].force.clone()
     };
-    let worst = |a: &[f64], b: &[f64]| {
-        a.iter()
-            .zip(b)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f64::max)
-    };
     let mut spread = Vec::new();
     for spacing in [2.5, 30.0] {
         let pair = m.clone().with_wheelsets(2, spacing);
@@ -216,8 +212,8 @@ fn the_rail_couples_the_wheelsets_where_physics_says_so() {
             None,
         )
         .unwrap();
-        let trailing = worst(&c[1].force, &lone_round);
-        let leading = worst(&c[0].force, &lone_flat);
+        let trailing = max_abs_difference(&c[1].force, &lone_round);
+        let leading = max_abs_difference(&c[0].force, &lone_flat);
         eprintln!(
             "spacing {spacing} m: trailing differs by {trailing:.1} N, leading by {leading:.1} N"
         );

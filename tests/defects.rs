@@ -3,7 +3,7 @@
 //! say, and the start without an artificial impact.
 
 mod common;
-use common::run_one;
+use common::{max_abs_difference, run_one};
 use std::sync::Arc;
 use wheelrail::config::Config;
 use wheelrail::contact::ContactFilter;
@@ -305,12 +305,7 @@ fn contact_filter_on_the_lines_equals_the_filter_on_the_table() {
     assert_eq!(on_lines.values.len(), on_table.values.len());
     let n = on_table.values.len() as f64;
     let rms = (on_table.values.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
-    let worst = on_lines
-        .values
-        .iter()
-        .zip(&on_table.values)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f64::max);
+    let worst = max_abs_difference(&on_lines.values, &on_table.values);
     eprintln!(
         "filter on the lines vs on the table: {:.2e} of the RMS",
         worst / rms

@@ -2,7 +2,7 @@
 //! oracle, convergence, the linear limit, contact loss, speed changes.
 
 mod common;
-use common::run_one;
+use common::{largest_jump, max_abs_difference, run_one};
 use std::f64::consts::PI;
 use std::sync::Arc;
 use wheelrail::analysis::{common_wavelength, summarize, Summary};
@@ -358,13 +358,8 @@ fn speed_change_has_no_spike() {
     let steady = s.advance(10_000).unwrap().remove(0);
     s.set_target_speed(62.5).unwrap();
     let ramp = s.advance(12_000).unwrap().remove(0);
-    let jump = |q: &[f64]| {
-        q.windows(2)
-            .map(|w| (w[1] - w[0]).abs())
-            .fold(0.0, f64::max)
-    };
-    let before = jump(&steady.force[5000..]);
-    let during = jump(&ramp.force);
+    let before = largest_jump(&steady.force[5000..]);
+    let during = largest_jump(&ramp.force);
     assert!(
         during <= 1.1 * before,
         "ramp {during} N/step vs steady {before} N/step"
@@ -396,27 +391,18 @@ fn blended_ramp_matches_exact_matrices() {
     let (_, exact) = run(0.0);
     let range = blended.force.iter().copied().fold(f64::MIN, f64::max)
         - blended.force.iter().copied().fold(f64::MAX, f64::min);
-    let worst = blended
-        .force
-        .iter()
-        .zip(&exact.force)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f64::max);
+    let worst = max_abs_difference(&blended.force, &exact.force);
     eprintln!("blended vs exact ramp: worst {worst:.1} N of a range {range:.0} N");
     assert!(worst < 1e-3 * range, "worst {worst} N of a range {range} N");
-    let jump = |q: &[f64]| {
-        q.windows(2)
-            .map(|w| (w[1] - w[0]).abs())
-            .fold(0.0, f64::max)
-    };
     // The ramp lasts 0.138 s = 2760 samples; look around its end.
     let end = &blended.force[2600..3000];
     let exact_end = &exact.force[2600..3000];
     assert!(
-        jump(end) <= 1.05 * jump(exact_end).max(jump(&steady.force[2000..])),
+        largest_jump(end)
+            <= 1.05 * largest_jump(exact_end).max(largest_jump(&steady.force[2000..])),
         "{} vs {}",
-        jump(end),
-        jump(exact_end)
+        largest_jump(end),
+        largest_jump(exact_end)
     );
 }
 
@@ -457,11 +443,7 @@ fn reset_returns_to_the_steady_state_and_time_goes_on() {
     let range = reference.force.iter().copied().fold(f64::MIN, f64::max)
         - reference.force.iter().copied().fold(f64::MAX, f64::min);
     let worst = |from: usize, to: usize| {
-        after.force[from..to]
-            .iter()
-            .zip(&reference.force[from..to])
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max)
+        max_abs_difference(&after.force[from..to], &reference.force[from..to])
     };
     let (first, last) = (worst(0, 1000), worst(3000, 4000));
     eprintln!("reset vs never reset: worst {first:.1} N in the first 50 ms, {last:.1} N 150 ms later, of a range {range:.0} N");
