@@ -325,7 +325,7 @@ impl CaseArgs {
         if !defects.is_empty() {
             e.rail.defects = defects;
         }
-        e.rail.validate("rail defects")?;
+        e.rail.validate("rail defects", "--roughness")?;
         Ok(())
     }
 }

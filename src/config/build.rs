@@ -231,6 +231,6 @@ pub fn excitation_from_config(
             .collect::<Result<_, _>>()?,
         defects: e.rail.defects.iter().map(|d| d.to_defect()).collect(),
     };
-    rail.validate("excitation.rail.defects")?;
+    rail.validate("excitation.rail.defects", "excitation.rail.roughness")?;
     Ok(Excitation { wheel, rail })
 }

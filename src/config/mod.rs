@@ -784,7 +784,7 @@ impl Config {
         };
         flats
             .validate(self.wheel.radius, "excitation.flats")
-            .and_then(|()| rail.validate("excitation.rail.defects"))
+            .and_then(|()| rail.validate("excitation.rail.defects", "excitation.rail.roughness"))
             .map_err(|e| ConfigError::Invalid {
                 key: "excitation".into(),
                 reason: e.to_string(),

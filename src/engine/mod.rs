@@ -532,7 +532,7 @@ fn change_wheel(
 
 /// A new rail irregularity, checked and cross-faded into every contact input.
 fn change_rail(inputs: &mut [ContactInput], rail: &RailIrregularity) -> Result<(), EngineError> {
-    rail.validate("rail.defects")?;
+    rail.validate("rail.defects", "rail.roughness")?;
     inputs.iter_mut().for_each(|i| i.set_rail(rail));
     Ok(())
 }

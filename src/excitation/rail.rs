@@ -124,13 +124,14 @@ impl RailIrregularity {
         self.measured.is_none() && self.roughness.is_empty() && self.defects.is_empty()
     }
 
-    /// Checks every part; defect keys are `{key}[i]`.
-    pub fn validate(&self, key: &str) -> Result<(), ExcitationError> {
+    /// Checks every part; the keys in errors are `{defects_key}[i]` and
+    /// `{roughness_key}[i]`, as the input names them.
+    pub fn validate(&self, defects_key: &str, roughness_key: &str) -> Result<(), ExcitationError> {
         for (i, d) in self.defects.iter().enumerate() {
-            d.check(&format!("{key}[{i}]"))?;
+            d.check(&format!("{defects_key}[{i}]"))?;
         }
         for (i, r) in self.roughness.iter().enumerate() {
-            r.validate(&format!("roughness[{i}]"))?;
+            r.validate(&format!("{roughness_key}[{i}]"))?;
         }
         if let Some(m) = &self.measured {
             check_measured(&m.samples)?;

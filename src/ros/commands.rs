@@ -345,7 +345,7 @@ pub fn check_rail(msg: &RailMsg) -> Result<RailIrregularity, InputError> {
         roughness,
         defects,
     };
-    rail.validate("rail_irregularity.defects")
+    rail.validate("rail_irregularity.defects", "rail_irregularity.roughness")
         .map_err(|e| excitation_error("rail_irregularity", e))?;
     Ok(rail)
 }
