@@ -302,7 +302,7 @@ fn bad_defect_input_names_the_field() {
         ),
         (
             vec!["--roughness", "iso3095", "--roughness-offset", "90"],
-            "offset_db = 90",
+            "--roughness-offset = 90 is out of range: allowed [-60, 40]",
         ),
     ] {
         let mut full = vec!["simulate", "--json", "--duration", "0.5"];

@@ -289,6 +289,8 @@ impl CaseArgs {
         }
         e.wheel.validate(radius, "--flat")?;
         if let Some(list) = &self.roughness {
+            let (min, max) = RoughnessSpec::OFFSET_DB_RANGE;
+            check_range("--roughness-offset", self.roughness_offset, min, max)?;
             e.rail.roughness = list
                 .split(',')
                 .map(|name| {

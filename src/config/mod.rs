@@ -789,12 +789,13 @@ impl Config {
                 key: "excitation".into(),
                 reason: e.to_string(),
             })?;
+        let (min, max) = crate::excitation::RoughnessSpec::OFFSET_DB_RANGE;
         for (i, r) in self.excitation.rail.roughness.iter().enumerate() {
             check_range(
                 &format!("excitation.rail.roughness[{i}].offset_db"),
                 r.offset_db,
-                -60.0,
-                40.0,
+                min,
+                max,
             )?;
         }
         check_range(

@@ -139,14 +139,12 @@ pub struct RoughnessSpec {
 }
 
 impl RoughnessSpec {
+    /// The level offsets accepted [dB].
+    pub const OFFSET_DB_RANGE: (f64, f64) = (-60.0, 40.0);
+
     pub fn validate(&self, key: &str) -> Result<(), ExcitationError> {
-        check_finite_range(
-            &format!("{key}.offset_db"),
-            self.offset_db,
-            -60.0,
-            40.0,
-            "dB",
-        )
+        let (min, max) = Self::OFFSET_DB_RANGE;
+        check_finite_range(&format!("{key}.offset_db"), self.offset_db, min, max, "dB")
     }
 }
 
