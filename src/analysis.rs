@@ -256,11 +256,49 @@ pub fn summarize(
     periodic: bool,
     line_max_hz: f64,
 ) -> Result<Summary, AnalysisError> {
-    let fs = chunk.sample_rate;
-    let speed = *chunk.speed.last().unwrap_or(&0.0);
+    summarize_signals(
+        AnalysedSignals {
+            first_index: chunk.first_index,
+            sample_rate: chunk.sample_rate,
+            speed: *chunk.speed.last().unwrap_or(&0.0),
+            force: &chunk.force,
+            axle_box_acceleration: &chunk.axle_box_acceleration,
+            in_contact: &chunk.in_contact,
+        },
+        settle_s,
+        common_wavelength_m,
+        periodic,
+        line_max_hz,
+    )
+}
+
+/// What [`summarize`] reads of a run: its sample indices, its final speed and three of its
+/// channels.
+#[derive(Debug, Clone, Copy)]
+pub struct AnalysedSignals<'a> {
+    pub first_index: u64,
+    pub sample_rate: f64,
+    /// Speed at the last sample [m/s].
+    pub speed: f64,
+    pub force: &'a [f64],
+    pub axle_box_acceleration: &'a [f64],
+    pub in_contact: &'a [bool],
+}
+
+/// [`summarize`] of the channels it reads.
+pub fn summarize_signals(
+    signals: AnalysedSignals,
+    settle_s: f64,
+    common_wavelength_m: f64,
+    periodic: bool,
+    line_max_hz: f64,
+) -> Result<Summary, AnalysisError> {
+    let fs = signals.sample_rate;
+    let speed = signals.speed;
+    let len = signals.force.len();
     let (n, periods) = WindowSpec {
-        len: chunk.len(),
-        first_index: chunk.first_index,
+        len,
+        first_index: signals.first_index,
         sample_rate: fs,
         speed,
         settle_s,
@@ -268,9 +306,9 @@ pub fn summarize(
         periodic,
     }
     .window()?;
-    let start = chunk.len() - n;
-    let q = &chunk.force[start..];
-    let acc = &chunk.axle_box_acceleration[start..];
+    let start = len - n;
+    let q = &signals.force[start..];
+    let acc = &signals.axle_box_acceleration[start..];
     let (mean, effective) = rms_about_mean(q);
     let (acc_mean, acc_rms) = rms_about_mean(acc);
     let modulation = speed / common_wavelength_m;
@@ -298,7 +336,7 @@ pub fn summarize(
             amplitude_m_per_s2,
         })
         .collect();
-    let lost = chunk.in_contact[start..].iter().filter(|c| !**c).count();
+    let lost = signals.in_contact[start..].iter().filter(|c| !**c).count();
     Ok(Summary {
         speed_m_per_s: speed,
         max_force_n: q.iter().copied().fold(f64::NEG_INFINITY, f64::max),
@@ -384,6 +422,81 @@ pub fn defect_events(
         }
     }
     events
+}
+
+/// One wheelset's run gathered chunk by chunk for [`summarize`] and [`defect_events`]: the
+/// three channels the figures read (17 bytes a sample instead of every channel's ~120) and
+/// the defects' entries as they come.
+#[derive(Debug, Clone)]
+pub struct RunAnalysis {
+    wheelset: usize,
+    first_index: Option<u64>,
+    sample_rate: f64,
+    speed: f64,
+    force: Vec<f64>,
+    axle_box_acceleration: Vec<f64>,
+    in_contact: Vec<bool>,
+    /// The (wheel, rail) defect labels of the last sample so far.
+    labels: Option<(u16, u16)>,
+    pub events: Vec<DefectEvent>,
+}
+
+impl RunAnalysis {
+    /// For wheelset `wheelset` (1 = the leading one) of a run of about `samples` samples.
+    pub fn new(wheelset: usize, samples: usize) -> Self {
+        Self {
+            wheelset,
+            first_index: None,
+            sample_rate: 0.0,
+            speed: 0.0,
+            force: Vec::with_capacity(samples),
+            axle_box_acceleration: Vec::with_capacity(samples),
+            in_contact: Vec::with_capacity(samples),
+            labels: None,
+            events: Vec::new(),
+        }
+    }
+
+    /// The next chunk of the run (each starting where the last one ended).
+    pub fn append(&mut self, chunk: &Chunk, excitation: &crate::excitation::Excitation) {
+        let Some(last) = chunk.len().checked_sub(1) else {
+            return;
+        };
+        self.first_index.get_or_insert(chunk.first_index);
+        self.sample_rate = chunk.sample_rate;
+        self.speed = chunk.speed[last];
+        self.force.extend_from_slice(&chunk.force);
+        self.axle_box_acceleration
+            .extend_from_slice(&chunk.axle_box_acceleration);
+        self.in_contact.extend_from_slice(&chunk.in_contact);
+        self.events
+            .extend(defect_events(chunk, excitation, self.wheelset, self.labels));
+        self.labels = Some((chunk.wheel_defect[last], chunk.rail_defect[last]));
+    }
+
+    /// [`summarize`] of the run gathered so far.
+    pub fn summarize(
+        &self,
+        settle_s: f64,
+        common_wavelength_m: f64,
+        periodic: bool,
+        line_max_hz: f64,
+    ) -> Result<Summary, AnalysisError> {
+        summarize_signals(
+            AnalysedSignals {
+                first_index: self.first_index.unwrap_or(0),
+                sample_rate: self.sample_rate,
+                speed: self.speed,
+                force: &self.force,
+                axle_box_acceleration: &self.axle_box_acceleration,
+                in_contact: &self.in_contact,
+            },
+            settle_s,
+            common_wavelength_m,
+            periodic,
+            line_max_hz,
+        )
+    }
 }
 
 impl Summary {

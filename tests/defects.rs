@@ -362,3 +362,66 @@ fn the_run_starts_without_an_artificial_impact() {
     let c = run_one(SolverKind::GreensMatrix, &abrupt, &e, 62.0, 0.1, Some(grid));
     assert!(c.force[0] > 2.5 * m.leading().static_load, "{}", c.force[0]);
 }
+
+/// A run streamed in blocks (what `simulate --json` does: only the channels the figures read
+/// are kept) gives the figures and the defects' entries of the whole run, to the bit: a flat
+/// on the leading wheelset of two and a joint, in blocks that split revolutions and impacts.
+#[test]
+fn a_streamed_run_has_the_figures_and_events_of_the_whole_run() {
+    use wheelrail::analysis::{defect_events, summarize, RunAnalysis};
+    use wheelrail::engine::{run_constant_speed, stream_constant_speed, EngineError};
+    let model = Model::from_config(&Config::paper_default()).with_wheelsets(2, 2.5);
+    let mut excitation = flat(0.05, 0.3e-3, FlatShape::Rounded);
+    excitation.rail.defects.push(RailDefect {
+        kind: RailDefectKind::Joint,
+        position: 3.0,
+        depth: 1e-3,
+        length: 0.4,
+    });
+    // The flat on the leading wheelset only, the joint in the rail under both.
+    let excitations = wheelrail::engine::excitations_for(2, &excitation, Some(0));
+    let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics).unwrap());
+    let (speed, duration) = (40.0, 0.8);
+    let run = |grid| {
+        run_constant_speed(
+            SolverKind::GreensMatrix,
+            &model,
+            &excitations,
+            speed,
+            duration,
+            Some(grid),
+        )
+        .unwrap()
+    };
+    let whole = run(grid.clone());
+    let mut streamed: Vec<RunAnalysis> = (1..=2).map(|k| RunAnalysis::new(k, 0)).collect();
+    stream_constant_speed(
+        SolverKind::GreensMatrix,
+        &model,
+        &excitations,
+        speed,
+        duration,
+        Some(grid),
+        777,
+        |chunks| -> Result<(), EngineError> {
+            for ((a, c), e) in streamed.iter_mut().zip(&chunks).zip(&excitations) {
+                assert!(c.len() <= 777);
+                a.append(c, e);
+            }
+            Ok(())
+        },
+    )
+    .unwrap();
+    for (k, (c, a)) in whole.iter().zip(&streamed).enumerate() {
+        let events = defect_events(c, &excitations[k], k + 1, None);
+        // The flat (0.3 m into the 2.88 m circumference) meets the rail at 0.3 + 2.88 k m,
+        // k = 0..=11 within the 32 m of 0.8 s at 40 m/s; the joint at 3 m meets both wheels.
+        assert_eq!(events.len(), if k == 0 { 13 } else { 1 }, "{events:?}");
+        assert_eq!(a.events, events, "wheelset {}", k + 1);
+        let (s, t) = (
+            summarize(c, 0.2, 4.8, false, 500.0).unwrap(),
+            a.summarize(0.2, 4.8, false, 500.0).unwrap(),
+        );
+        assert_eq!(s, t, "wheelset {}", k + 1);
+    }
+}

@@ -11,7 +11,7 @@ use pyo3::types::PyBytes;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
 use wheelrail::cli::dataset::{spec_from_toml, Dataset, PartEntry};
-use wheelrail::cli::simulate::{case_json, run_case, run_signals, Case, CaseArgs};
+use wheelrail::cli::simulate::{case_json, run_case, run_signals, Case, CaseArgs, Keep};
 use wheelrail::config::Config;
 use wheelrail::engine::{Chunk, SolverKind};
 use wheelrail::track::RailGreenGrid;
@@ -122,7 +122,12 @@ fn run(
     let case = keywords.case.resolve(&config)?;
     let grid = grid_for(&case)?;
     let (summary, chunks) = if summarize {
-        let run = run_case(&case, grid)?;
+        let keep = if signals {
+            Keep::Signals
+        } else {
+            Keep::Figures
+        };
+        let run = run_case(&case, grid, keep)?;
         (
             serde_json::to_string(&case_json(&case, &run, true))?,
             run.chunks,

@@ -1,6 +1,6 @@
 //! `wheelrail bench`: the speed figures the issues ask for, measured in one run.
 
-use super::simulate::{run_case, CaseArgs, SolverChoice};
+use super::simulate::{run_case, CaseArgs, Keep, SolverChoice};
 use super::sweep::{sweep, Parameter};
 use anyhow::Result;
 use clap::Args;
@@ -468,7 +468,7 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
         }
         .resolve(config)?;
         let t = Instant::now();
-        let run = run_case(&case, Some(grid.clone()))?;
+        let run = run_case(&case, Some(grid.clone()), Keep::Figures)?;
         let json = serde_json::to_string(&super::simulate::case_json(&case, &run, false))?;
         std::hint::black_box(json);
         Ok(t.elapsed().as_secs_f64())
@@ -511,13 +511,13 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
             ..CaseArgs::default()
         };
         let gm = base.resolve(config)?;
-        let (_, sg, tg) = run_case(&gm, Some(grid.clone()))?.leading();
+        let (_, sg, tg) = run_case(&gm, Some(grid.clone()), Keep::Signals)?.leading();
         let fe = CaseArgs {
             solver: SolverChoice::Fe,
             ..base
         }
         .resolve(config)?;
-        let (_, sf, tf) = run_case(&fe, None)?.leading();
+        let (_, sf, tf) = run_case(&fe, None, Keep::Signals)?.leading();
         println!(
             "  0.6 s at 62 m/s: Green's matrix {:.3} s, FE oracle ({} elements/bay) {:.2} s: {:.0} x faster; \
              max force {:.2} / {:.2} kN, effective {:.3} / {:.3} kN",

@@ -2,7 +2,7 @@
 //! on a round trailing wheel when the leading wheel has a flat (beside a lone round
 //! wheelset's), and of the effective force against speed for one wheelset and for a bogie.
 
-use super::simulate::{run_case, CaseArgs};
+use super::simulate::{run_case, CaseArgs, Keep};
 use super::sweep::{sweep, Parameter};
 use anyhow::Result;
 use clap::Args;
@@ -41,7 +41,7 @@ pub fn run(config: &Config, args: &BogieArgs) -> Result<()> {
         ..CaseArgs::default()
     };
     eprintln!("flat on the leading wheel of a bogie, and a lone round wheelset...");
-    let bogie = run_case(&flat_case(2).resolve(config)?, None)?;
+    let bogie = run_case(&flat_case(2).resolve(config)?, None, Keep::Signals)?;
     let lone = run_case(
         &CaseArgs {
             flat: Vec::new(),
@@ -51,6 +51,7 @@ pub fn run(config: &Config, args: &BogieArgs) -> Result<()> {
         }
         .resolve(config)?,
         None,
+        Keep::Signals,
     )?;
     let trace = |c: &wheelrail::engine::Chunk| -> Vec<(f64, f64)> {
         let from = (0.3 * c.sample_rate) as usize;

@@ -1,7 +1,7 @@
 //! `wheelrail paper`: the section-4 cases of the paper, our figures beside the paper's, the
 //! sensitivity of the 62 m/s case to the wheelset model, and the paper's five figures.
 
-use super::simulate::{plot_case, run_case, CaseArgs};
+use super::simulate::{plot_case, run_case, CaseArgs, Keep};
 use super::sweep::{plot_sweep, sweep, Parameter};
 use anyhow::{Context, Result};
 use clap::Args;
@@ -57,8 +57,8 @@ pub fn run(config: &Config, args: &PaperArgs) -> Result<()> {
         &elastic.model.track,
         elastic.model.numerics,
     )?));
-    let (chunk, s, _) = run_case(&elastic, grid.clone())?.leading();
-    let (_, r, _) = run_case(&rigid, grid.clone())?.leading();
+    let (chunk, s, _) = run_case(&elastic, grid.clone(), Keep::Signals)?.leading();
+    let (_, r, _) = run_case(&rigid, grid.clone(), Keep::Signals)?.leading();
     plot_case(&fig("fig3_fig4_62ms_100um.png"), &chunk, &s)?;
     let line = |x: &wheelrail::analysis::Summary, f: f64| {
         x.line_near(f).map_or(f64::NAN, |l| l.amplitude_n / 1e3)
@@ -138,7 +138,7 @@ pub fn run(config: &Config, args: &PaperArgs) -> Result<()> {
             ..base.clone()
         }
         .resolve(config)?;
-        let (_, x, _) = run_case(&case, grid.clone())?.leading();
+        let (_, x, _) = run_case(&case, grid.clone(), Keep::Signals)?.leading();
         println!(
             "{:<34} {:>10.2} {:>10.2} {:>10.3} {:>12.2}",
             format!("elastic, zeta = {zeta}"),
@@ -163,7 +163,7 @@ pub fn run(config: &Config, args: &PaperArgs) -> Result<()> {
         ..base.clone()
     }
     .resolve(config)?;
-    let (chunk6, s6, _) = run_case(&big, grid)?.leading();
+    let (chunk6, s6, _) = run_case(&big, grid, Keep::Signals)?.leading();
     plot_case(&fig("fig6_62ms_260um.png"), &chunk6, &s6)?;
     println!("\n62 m/s, 260 um (Fig. 6): paper: periodic shocks, maximum about twice the static load (140 kN)");
     println!(

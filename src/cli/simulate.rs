@@ -6,12 +6,13 @@ use serde::Serialize;
 use std::io::Write;
 use std::path::PathBuf;
 use wheelrail::analysis::{
-    amplitude_spectrum, common_wavelength, defect_events, summarize, DefectEvent, Summary,
+    amplitude_spectrum, common_wavelength, defect_events, summarize, DefectEvent, RunAnalysis,
+    Summary,
 };
 use wheelrail::config::excitation_from_config;
 use wheelrail::config::{check_harmonic, check_range, Config, FilterKind};
 use wheelrail::engine::finite_element::FiniteElementSettings;
-use wheelrail::engine::{run_constant_speed, Chunk, Model, SolverKind};
+use wheelrail::engine::{run_constant_speed, stream_constant_speed, Chunk, Model, SolverKind};
 use wheelrail::excitation::{
     Excitation, Flat, FlatShape, Harmonic, RailDefect, RailDefectKind, RoughnessSpec, Spectrum,
 };
@@ -422,16 +423,20 @@ impl Case {
     }
 }
 
-/// A case's result: one chunk and one summary per wheelset (leading first), and the
-/// compute time [s].
+/// A case's result: one summary per wheelset (leading first), the defects' entries into
+/// the contacts in time order, the compute time [s], and with [`Keep::Signals`] one chunk
+/// per wheelset.
 pub struct CaseRun {
+    /// Empty unless the run kept its signals.
     pub chunks: Vec<Chunk>,
     pub summaries: Vec<Summary>,
+    pub events: Vec<DefectEvent>,
     pub seconds: f64,
 }
 
 impl CaseRun {
-    /// The leading wheelset's chunk and summary, and the compute time.
+    /// The leading wheelset's chunk and summary, and the compute time (a run that kept its
+    /// signals).
     pub fn leading(mut self) -> (Chunk, Summary, f64) {
         (
             self.chunks.swap_remove(0),
@@ -440,6 +445,22 @@ impl CaseRun {
         )
     }
 }
+
+/// What a run keeps beside its figures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Keep {
+    /// Every channel of every sample (plots, CSV, Python's signals).
+    Signals,
+    /// What the figures and the defects' entries read (force, axle-box acceleration,
+    /// contact), the run solved [`STREAM_BLOCK`] samples at a time and the rest of each
+    /// block dropped: 17 bytes a sample and wheelset instead of ~120 (a 100 s run holds
+    /// ~35 MB instead of ~250 MB, and its pages are not all new).
+    Figures,
+}
+
+/// Samples per wheelset solved at a time by a run that keeps only its figures (~0.5 MB of
+/// channels: the block's memory is reused while it is in the caches).
+pub const STREAM_BLOCK: usize = 4096;
 
 /// The signals of a case, one chunk per wheelset (leading first), without the analysis.
 pub fn run_signals(
@@ -456,10 +477,48 @@ pub fn run_signals(
     )?)
 }
 
-/// Runs a case.
+/// A case's run as `keep` says: its signals, or only what its figures read.
+enum Solved {
+    Signals(Vec<Chunk>),
+    Figures(Vec<RunAnalysis>),
+}
+
+fn solve(
+    case: &Case,
+    grid: Option<std::sync::Arc<wheelrail::track::RailGreenGrid>>,
+    keep: Keep,
+) -> Result<Solved> {
+    if keep == Keep::Signals {
+        return Ok(Solved::Signals(run_signals(case, grid)?));
+    }
+    let excitations = case.excitations();
+    let samples = (case.duration * case.model.numerics.sample_rate).round() as usize;
+    let mut analyses: Vec<RunAnalysis> = (1..=excitations.len())
+        .map(|k| RunAnalysis::new(k, samples))
+        .collect();
+    stream_constant_speed(
+        case.solver,
+        &case.model,
+        &excitations,
+        case.speed,
+        case.duration,
+        grid,
+        STREAM_BLOCK,
+        |chunks| -> Result<()> {
+            for ((a, c), e) in analyses.iter_mut().zip(&chunks).zip(&excitations) {
+                a.append(c, e);
+            }
+            Ok(())
+        },
+    )?;
+    Ok(Solved::Figures(analyses))
+}
+
+/// Runs a case, keeping what `keep` says.
 pub fn run_case(
     case: &Case,
     grid: Option<std::sync::Arc<wheelrail::track::RailGreenGrid>>,
+    keep: Keep,
 ) -> Result<CaseRun> {
     // Every wheel is round or has the given defects: one common wavelength for all.
     let lc = common_wavelength(
@@ -479,24 +538,38 @@ pub fn run_case(
         periodic: case.excitation.is_periodic(),
     };
     let started = std::time::Instant::now();
-    let (chunks, ()) = rayon::join(|| run_signals(case, grid), || window.plan_ahead());
-    let chunks = chunks?;
+    let (solved, ()) = rayon::join(|| solve(case, grid, keep), || window.plan_ahead());
     let seconds = started.elapsed().as_secs_f64();
-    let summaries = chunks
-        .iter()
-        .map(|c| {
-            summarize(
-                c,
-                case.settle,
-                lc,
-                case.excitation.is_periodic(),
-                case.lines_up_to,
-            )
-        })
-        .collect::<Result<_, _>>()?;
+    let periodic = case.excitation.is_periodic();
+    let (settle, max_hz) = (case.settle, case.lines_up_to);
+    let (chunks, summaries, mut events) = match solved? {
+        Solved::Signals(chunks) => {
+            let summaries = chunks
+                .iter()
+                .map(|c| summarize(c, settle, lc, periodic, max_hz))
+                .collect::<Result<_, _>>()?;
+            let events: Vec<DefectEvent> = chunks
+                .iter()
+                .zip(&case.excitations())
+                .enumerate()
+                .flat_map(|(k, (c, e))| defect_events(c, e, k + 1, None))
+                .collect();
+            (chunks, summaries, events)
+        }
+        Solved::Figures(analyses) => {
+            let summaries = analyses
+                .iter()
+                .map(|a| a.summarize(settle, lc, periodic, max_hz))
+                .collect::<Result<_, _>>()?;
+            let events = analyses.into_iter().flat_map(|a| a.events).collect();
+            (Vec::new(), summaries, events)
+        }
+    };
+    events.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
     Ok(CaseRun {
         chunks,
         summaries,
+        events,
         seconds,
     })
 }
@@ -552,15 +625,7 @@ pub fn case_json(case: &Case, run: &CaseRun, events: bool) -> CaseJson {
         contact_filter: case.model.leading().filter.name(),
         periodic: e.is_periodic(),
         events: if events {
-            let mut all: Vec<DefectEvent> = run
-                .chunks
-                .iter()
-                .zip(&excitations)
-                .enumerate()
-                .flat_map(|(k, (c, e))| defect_events(c, e, k + 1, None))
-                .collect();
-            all.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
-            all
+            run.events.clone()
         } else {
             Vec::new()
         },
@@ -589,22 +654,32 @@ pub fn run(config: &Config, args: &SimulateArgs) -> Result<()> {
             case.duration, case.speed, case.solver_name
         );
     }
-    let run = run_case(&case, None)?;
-    let chunk = &run.chunks[0];
+    // Only the outputs that draw or write samples need every channel.
+    let keep = if args.csv.is_some()
+        || args.plot.is_some()
+        || args.monitor_plot.is_some()
+        || args.rail_profile_out.is_some()
+    {
+        Keep::Signals
+    } else {
+        Keep::Figures
+    };
+    let run = run_case(&case, None, keep)?;
     if let Some(path) = &args.csv {
         write_csv(path, &run.chunks, &case.excitations())?;
         eprintln!("wrote {}", path.display());
     }
     if let Some(path) = &args.plot {
-        plot_case(path, chunk, &run.summaries[0])?;
+        plot_case(path, &run.chunks[0], &run.summaries[0])?;
         eprintln!("wrote {}", path.display());
     }
     if let Some(path) = &args.monitor_plot {
-        plot_monitoring(path, &case, chunk, args.case.settle.unwrap_or(case.settle))?;
+        let settle = args.case.settle.unwrap_or(case.settle);
+        plot_monitoring(path, &case, &run.chunks[0], settle)?;
         eprintln!("wrote {}", path.display());
     }
     if let Some(path) = &args.rail_profile_out {
-        write_rail_profile(path, chunk)?;
+        write_rail_profile(path, &run.chunks[0])?;
         eprintln!("wrote {}", path.display());
     }
     if args.json {

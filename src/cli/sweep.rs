@@ -1,6 +1,6 @@
 //! `wheelrail sweep speed A:B:STEP` and `wheelrail sweep amplitude A:B:STEP`
 
-use super::simulate::{case_json, run_case, CaseArgs, CaseJson};
+use super::simulate::{case_json, run_case, CaseArgs, CaseJson, Keep};
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -86,7 +86,7 @@ pub fn sweep(
             let point = args
                 .resolve(config)
                 .with_context(|| format!("sweep point {v}"))?;
-            let run = run_case(&point, grid.clone())?;
+            let run = run_case(&point, grid.clone(), Keep::Figures)?;
             bar.inc(1);
             Ok(case_json(&point, &run, false))
         })

@@ -21,7 +21,7 @@
 use super::vehicle::Vehicle;
 use super::{check_speed, Chunk, ChunkWriter, EngineError, Kinematics, Model, Sample};
 use crate::excitation::{ContactInput, ContactSample, Excitation, RailIrregularity, WheelDefects};
-use crate::track::green::{GreensMatrix, RailGreenGrid};
+use crate::track::green::{BayPhase, GreensMatrix, RailGreenGrid};
 use crate::track::ForceHistory;
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -65,6 +65,7 @@ pub struct GreensMatrixSolver {
     sweep_roots: Vec<f64>,
     /// What each wheel's contact solve last saw within a step (see `solve_contacts`).
     seen: Vec<f64>,
+    buffers: StepBuffers,
     index: u64,
     /// Time spent building Green's matrices [s].
     pub build_seconds: f64,
@@ -111,6 +112,7 @@ impl GreensMatrixSolver {
             wheel_offsets: vec![0.0; n],
             histories,
             seen: vec![f64::NAN; n],
+            buffers: StepBuffers::new(n),
             deflections: vec![0.0; n],
             roots: vec![[0.0; 2]; n],
             sweep_roots: vec![0.0; n],
@@ -139,6 +141,9 @@ impl GreensMatrixSolver {
         self.vehicle = Vehicle::new(model);
         self.seen.fill(f64::NAN);
         self.blend = None;
+        for (force, axle) in self.buffers.forces.iter_mut().zip(&model.axles) {
+            *force = axle.static_load;
+        }
         for (i, axle) in model.axles.iter().enumerate() {
             let x = self.kinematics.position - model.lag(i);
             let rail = |j: usize| {
@@ -292,16 +297,18 @@ impl GreensMatrixSolver {
         Ok(m)
     }
 
-    /// The rail under wheel i from the history of wheel j: (past forces, current weight).
-    fn response(&self, i: usize, j: usize, x: f64) -> (f64, f64) {
+    /// The rail under wheel i, at `phase` in its bay, from the history of wheel j:
+    /// (past forces, current weight).
+    #[inline(always)]
+    fn response(&self, i: usize, j: usize, phase: BayPhase) -> (f64, f64) {
         let m = j + self.model.axles.len() - 1 - i;
         let q0 = self.model.axles[j].static_load;
         let history = &self.histories[j];
         match &self.blend {
-            None => self.matrices[m].response(x, history, q0),
+            None => self.matrices[m].response_at(phase, history, q0),
             Some((low, high, weight)) => {
-                let (pl, cl) = low[m].response(x, history, q0);
-                let (ph, ch) = high[m].response(x, history, q0);
+                let (pl, cl) = low[m].response_at(phase, history, q0);
+                let (ph, ch) = high[m].response_at(phase, history, q0);
                 (pl + weight * (ph - pl), cl + weight * (ch - cl))
             }
         }
@@ -312,52 +319,101 @@ impl GreensMatrixSolver {
         self.advance_steps(n, true)
     }
 
-    /// Every step through the general loop (the reference of the one-wheelset loop).
+    /// Every step through the general loop (the reference of the constant-speed loops).
     #[cfg(test)]
     fn advance_general(&mut self, n: usize) -> Result<Vec<Chunk>, EngineError> {
         self.advance_steps(n, false)
     }
 
-    /// `n` steps; with `one_wheelset_loop`, a single wheelset at constant speed goes through
-    /// [`Self::advance_one_wheelset`].
+    /// `n` steps; with `constant_speed_loops`, the steps at constant speed go through
+    /// [`Self::advance_one_wheelset`] or [`Self::advance_wheelsets`].
     fn advance_steps(
         &mut self,
         n: usize,
-        one_wheelset_loop: bool,
+        constant_speed_loops: bool,
     ) -> Result<Vec<Chunk>, EngineError> {
         let dt = self.model.time_step();
         let axles = self.model.axles.len();
         let mut chunks: Vec<ChunkWriter> = (0..axles)
             .map(|_| ChunkWriter::new(self.index + 1, 1.0 / dt, n))
             .collect();
-        let mut buffers = StepBuffers::new(axles);
+        let mut buffers = std::mem::replace(&mut self.buffers, StepBuffers::new(0));
+        let steps = self.advance_steps_with(n, constant_speed_loops, &mut chunks, &mut buffers);
+        self.buffers = buffers;
+        steps?;
+        Ok(chunks.into_iter().map(ChunkWriter::finish).collect())
+    }
+
+    fn advance_steps_with(
+        &mut self,
+        n: usize,
+        constant_speed_loops: bool,
+        chunks: &mut [ChunkWriter],
+        buffers: &mut StepBuffers,
+    ) -> Result<(), EngineError> {
         for done in 0..n {
             // At constant speed the speed stays (only `set_target_speed` moves the target).
-            if one_wheelset_loop && axles == 1 && self.kinematics.target == self.kinematics.speed {
+            if constant_speed_loops && self.kinematics.target == self.kinematics.speed {
                 self.update_matrices()?;
-                self.advance_one_wheelset(n - done, &mut chunks[0])?;
+                if chunks.len() == 1 {
+                    self.advance_one_wheelset(n - done, &mut chunks[0])?;
+                } else {
+                    self.advance_wheelsets(n - done, chunks, buffers)?;
+                }
                 break;
             }
-            self.step(&mut chunks, &mut buffers)?;
+            self.step(chunks, buffers)?;
         }
-        Ok(chunks.into_iter().map(ChunkWriter::finish).collect())
+        Ok(())
     }
 
     /// One step of any number of wheelsets, at any speed (steps 1-5 of the module's list).
     fn step(&mut self, chunks: &mut [ChunkWriter], b: &mut StepBuffers) -> Result<(), EngineError> {
-        let axles = self.model.axles.len();
         let ds = self.kinematics.step();
         self.update_matrices()?;
+        self.solve_step(ds, chunks, b)
+    }
+
+    /// The step loop of several wheelsets at constant speed (a bogie between speed
+    /// commands): [`Self::step`] without the speed ramp and the matrices' renewal, so the
+    /// same bits (unit test `constant_speed_loops_equal_the_general_step`).
+    fn advance_wheelsets(
+        &mut self,
+        n: usize,
+        chunks: &mut [ChunkWriter],
+        b: &mut StepBuffers,
+    ) -> Result<(), EngineError> {
+        // Kinematics::step at its target speed.
+        let v = self.kinematics.speed;
+        let ds = 0.5 * (v + v) * self.kinematics.dt;
+        for _ in 0..n {
+            self.kinematics.position += ds;
+            self.solve_step(ds, chunks, b)?;
+        }
+        Ok(())
+    }
+
+    /// Steps 2-5 of the module's list, the vehicle having rolled `ds` with the matrices of
+    /// its speed in place.
+    #[inline(always)]
+    fn solve_step(
+        &mut self,
+        ds: f64,
+        chunks: &mut [ChunkWriter],
+        b: &mut StepBuffers,
+    ) -> Result<(), EngineError> {
+        let axles = self.model.axles.len();
         let x0 = self.kinematics.position;
         b.inputs.clear();
         for (i, input) in self.inputs.iter_mut().enumerate() {
             b.inputs.push(input.advance(ds, x0 - self.model.lag(i)));
         }
         for i in 0..axles {
-            let x = x0 - self.model.lag(i);
+            // Every matrix of the grid resolves the bay the same way: once per wheel.
+            let phase = self.matrices[0].bay_phase(x0 - self.model.lag(i));
             let mut past = 0.0;
             for j in 0..axles {
-                let (p, c) = self.response(i, j, x);
+                let (p, c) = self.response(i, j, phase);
                 past += p;
                 b.current[i * axles + j] = c;
             }
@@ -551,7 +607,10 @@ fn predicted_root(&[older, last]: &[f64; 2]) -> f64 {
     }
 }
 
-/// Scratch of the general step, one entry per wheelset (`current`: one per pair).
+/// Scratch of the general step, one entry per wheelset (`current`: one per pair), kept by
+/// the solver: `forces` holds the last step's forces, where the next step's Gauss-Seidel
+/// sweeps start (the static loads at equilibrium), so that a run's samples do not depend on
+/// the chunks it is advanced in.
 struct StepBuffers {
     free: Vec<f64>,
     rail_past: Vec<f64>,
@@ -592,14 +651,15 @@ mod tests {
     use crate::config::{excitation_from_config, Config};
     use crate::excitation::{Flat, FlatShape, RailDefect, RailDefectKind};
 
-    /// The one-wheelset loop takes the general step's arithmetic in the same order, so every
+    /// The constant-speed loops take the general step's arithmetic in the same order, so every
     /// channel of every sample has the same bits: a polygon with a flat and a dipped joint
-    /// where the loop runs (every table of the contact input in use), elastic and rigid,
-    /// advanced in chunks of uneven length (the channels are gathered in blocks of 64), after
-    /// a speed ramp.
+    /// where the loops run (every table of the contact input in use); one wheelset elastic
+    /// and rigid, two on a bogie frame, three on the rail alone; advanced in chunks of uneven
+    /// length (the channels are gathered in blocks of 64), after a speed ramp.
     #[test]
-    fn one_wheelset_loop_equals_the_general_step() {
-        let config = Config::paper_default();
+    fn constant_speed_loops_equal_the_general_step() {
+        let mut config = Config::paper_default();
+        config.vehicle.bogie.enabled = true;
         let mut excitation = excitation_from_config(&config, None, None).unwrap();
         excitation.wheel.flats.push(Flat {
             length: 0.04,
@@ -613,9 +673,22 @@ mod tests {
             depth: 1e-3,
             length: 0.4,
         });
-        let elastic = Model::from_config(&config);
-        let grid = Arc::new(RailGreenGrid::build(&elastic.track, elastic.numerics).unwrap());
-        for model in [elastic.clone(), elastic.with_rigid_wheelset()] {
+        let framed = Model::from_config(&config);
+        assert!(framed.bogie.is_some());
+        let elastic = Model {
+            bogie: None,
+            ..framed.clone()
+        };
+        // One grid reaching the 5 m between the first and the third wheelset serves all.
+        let reach = elastic.clone().with_wheelsets(3, 2.5).numerics;
+        let grid = Arc::new(RailGreenGrid::build(&elastic.track, reach).unwrap());
+        for model in [
+            elastic.clone(),
+            elastic.clone().with_rigid_wheelset(),
+            framed.with_wheelsets(2, 2.5),
+            elastic.with_wheelsets(3, 2.5),
+        ] {
+            let axles = model.axles.len();
             let solver = || {
                 GreensMatrixSolver::with_grid(
                     model.clone(),
@@ -634,21 +707,76 @@ mod tests {
                     fast.advance(n).unwrap(),
                     general.advance_general(n).unwrap(),
                 );
+                assert_eq!(a.len(), axles);
                 assert_eq!(a[0].len(), n);
-                for name in Chunk::CHANNELS {
-                    let (x, y) = (a[0].channel(name).unwrap(), b[0].channel(name).unwrap());
-                    let differs = x
-                        .iter()
-                        .zip(&y)
-                        .position(|(p, q)| p.to_bits() != q.to_bits());
-                    assert_eq!(
-                        differs, None,
-                        "{name}, chunk of {n}: first sample that differs"
-                    );
-                }
+                assert_same_bits(&a, &b, &format!("{axles} wheelsets, chunk of {n}"));
             }
-            // The last chunk ran at the target speed, through the one-wheelset loop.
+            // The last chunk ran at the target speed, through a constant-speed loop.
             assert_eq!(fast.kinematics.speed, fast.kinematics.target);
+        }
+    }
+
+    /// A run's samples do not depend on the chunks it is advanced in (the node's chunks, a
+    /// stream's blocks): a bogie, whose Gauss-Seidel sweeps start from the last step's forces.
+    #[test]
+    fn samples_do_not_depend_on_the_chunks() {
+        let config = Config::paper_default();
+        let excitation = excitation_from_config(&config, None, None).unwrap();
+        let model = Model::from_config(&config).with_wheelsets(2, 2.5);
+        let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics).unwrap());
+        let solver = || {
+            GreensMatrixSolver::with_grid(
+                model.clone(),
+                grid.clone(),
+                std::slice::from_ref(&excitation),
+                62.0,
+            )
+            .unwrap()
+        };
+        let whole = solver().advance(3000).unwrap();
+        let mut chunked = solver();
+        let parts: Vec<Vec<Chunk>> = [1, 999, 2000]
+            .into_iter()
+            .map(|n| chunked.advance(n).unwrap())
+            .collect();
+        for (k, whole) in whole.iter().enumerate() {
+            let mut joined = Vec::new();
+            for name in Chunk::CHANNELS {
+                let all: Vec<f64> = parts
+                    .iter()
+                    .flat_map(|p| p[k].channel(name).unwrap())
+                    .collect();
+                joined.push((name, all));
+            }
+            for (name, all) in joined {
+                let one = whole.channel(name).unwrap();
+                assert_eq!(all.len(), one.len());
+                let differs = all
+                    .iter()
+                    .zip(&one)
+                    .position(|(p, q)| p.to_bits() != q.to_bits());
+                assert_eq!(
+                    differs, None,
+                    "wheelset {k}, {name}: first sample that differs"
+                );
+            }
+        }
+    }
+
+    /// Every channel of every wheelset's chunk the same, to the bit.
+    fn assert_same_bits(a: &[Chunk], b: &[Chunk], what: &str) {
+        for (k, (a, b)) in a.iter().zip(b).enumerate() {
+            for name in Chunk::CHANNELS {
+                let (x, y) = (a.channel(name).unwrap(), b.channel(name).unwrap());
+                let differs = x
+                    .iter()
+                    .zip(&y)
+                    .position(|(p, q)| p.to_bits() != q.to_bits());
+                assert_eq!(
+                    differs, None,
+                    "{what}, wheelset {k}, {name}: first sample that differs"
+                );
+            }
         }
     }
 }

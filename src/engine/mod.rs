@@ -646,9 +646,47 @@ pub fn run_constant_speed(
     duration: f64,
     grid: Option<std::sync::Arc<crate::track::RailGreenGrid>>,
 ) -> Result<Vec<Chunk>, EngineError> {
+    let (mut solver, samples) =
+        constant_speed_solver(kind, model, excitations, speed, duration, grid)?;
+    solver.advance(samples)
+}
+
+/// [`run_constant_speed`] handed to `sink` as it is solved, at most `block` samples per
+/// wheelset at a time (the same samples, to the bit): what a long run holds is up to `sink`.
+#[allow(clippy::too_many_arguments)]
+pub fn stream_constant_speed<E: From<EngineError>>(
+    kind: SolverKind,
+    model: &Model,
+    excitations: &[Excitation],
+    speed: f64,
+    duration: f64,
+    grid: Option<std::sync::Arc<crate::track::RailGreenGrid>>,
+    block: usize,
+    mut sink: impl FnMut(Vec<Chunk>) -> Result<(), E>,
+) -> Result<(), E> {
+    let (mut solver, samples) =
+        constant_speed_solver(kind, model, excitations, speed, duration, grid)?;
+    let mut done = 0;
+    while done < samples {
+        let n = block.max(1).min(samples - done);
+        sink(solver.advance(n)?)?;
+        done += n;
+    }
+    Ok(())
+}
+
+/// The solver of a constant-speed run of `duration` seconds and the run's sample count.
+fn constant_speed_solver(
+    kind: SolverKind,
+    model: &Model,
+    excitations: &[Excitation],
+    speed: f64,
+    duration: f64,
+    grid: Option<std::sync::Arc<crate::track::RailGreenGrid>>,
+) -> Result<(Solver, usize), EngineError> {
     let samples = (duration * model.numerics.sample_rate).round() as usize;
     let travel =
         speed * (duration + model.preroll) + model.lag(model.axles.len() - 1) + model.track.spacing;
-    let mut solver = Solver::new(kind, model.clone(), excitations, speed, travel, grid)?;
-    solver.advance(samples)
+    let solver = Solver::new(kind, model.clone(), excitations, speed, travel, grid)?;
+    Ok((solver, samples))
 }

@@ -803,17 +803,46 @@ impl GreensMatrix {
         self.layout
     }
 
+    /// Where a wheel at `position` stands in its sleeper bay, as this matrix's receiver phases
+    /// resolve it (the same for every matrix built from one grid).
+    #[inline]
+    pub fn bay_phase(&self, position: f64) -> BayPhase {
+        let phase = crate::wrap::wrap(position, self.spacing) / self.spacing * self.points as f64;
+        // Through i64: one conversion instruction (phase >= 0; a NaN gives 0 either way).
+        let lower = (phase as i64 as usize).min(self.points - 1);
+        BayPhase {
+            lower,
+            // The next phase, the bay's first after its last (no integer division per step).
+            upper: if lower + 1 == self.points {
+                0
+            } else {
+                lower + 1
+            },
+            weight: phase - lower as f64,
+        }
+    }
+
     /// Rail displacement at the wheel at `position` (eq 20) split as
     /// (response to the past forces, weight of the current force). The past forces are the
     /// static load plus the deviations in `history` (kept with this matrix's layout).
     pub fn response(&self, position: f64, history: &ForceHistory, static_load: f64) -> (f64, f64) {
+        self.response_at(self.bay_phase(position), history, static_load)
+    }
+
+    /// [`Self::response`] at a bay phase found before (by any matrix of the same grid).
+    #[inline]
+    pub fn response_at(
+        &self,
+        phase: BayPhase,
+        history: &ForceHistory,
+        static_load: f64,
+    ) -> (f64, f64) {
         debug_assert_eq!(history.layout(), self.layout);
-        let phase = crate::wrap::wrap(position, self.spacing) / self.spacing * self.points as f64;
-        // Through i64: one conversion instruction (phase >= 0; a NaN gives 0 either way).
-        let a = (phase as i64 as usize).min(self.points - 1);
-        let f = phase - a as f64;
-        // The next phase, the bay's first after its last (no integer division per step).
-        let next = if a + 1 == self.points { 0 } else { a + 1 };
+        let BayPhase {
+            lower: a,
+            upper: next,
+            weight: f,
+        } = phase;
         let (dynamic_lower, dynamic_upper) = if self.multi_rate {
             let r = history.filled();
             let (window, blocks) = (self.layout.near_window(), self.layout.blocks);
@@ -844,6 +873,15 @@ impl GreensMatrix {
         let current = (1.0 - f) * self.current[a] + f * self.current[next];
         (past, current)
     }
+}
+
+/// A wheel's place in its sleeper bay on a Green's matrix's receiver grid: the phases below
+/// and above it (the bay's first after its last) and the weight of the upper one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BayPhase {
+    lower: usize,
+    upper: usize,
+    weight: f64,
 }
 
 /// Sum with eight independent accumulators (a single running sum is a serial chain).
