@@ -111,7 +111,7 @@ impl GreensMatrixSolver {
             blend: None,
             wheel_offsets: vec![0.0; n],
             histories,
-            seen: vec![f64::NAN; n],
+            seen: vec![0.0; n],
             buffers: StepBuffers::new(n),
             deflections: vec![0.0; n],
             roots: vec![[0.0; 2]; n],
@@ -139,7 +139,6 @@ impl GreensMatrixSolver {
         let matrices = &self.matrices;
         self.histories.iter_mut().for_each(ForceHistory::clear);
         self.vehicle = Vehicle::new(model);
-        self.seen.fill(f64::NAN);
         self.blend = None;
         for (force, axle) in self.buffers.forces.iter_mut().zip(&model.axles) {
             *force = axle.static_load;
@@ -541,18 +540,11 @@ impl GreensMatrixSolver {
     fn solve_contacts(&mut self, free: &[f64], current: &[f64], forces: &mut [f64]) {
         let n = free.len();
         let contact = self.model.contact;
-        let solve = |i: usize,
-                     f: f64,
-                     guess: f64,
-                     steppers: &[crate::wheelset::WheelsetStepper]| {
-            contact.solve_step_from_root(f, steppers[i].compliance() + current[i * n + i], guess)
-        };
         if n == 1 {
-            let (q, d, s) = solve(
-                0,
+            let (q, d, s) = contact.solve_step_from_root(
                 free[0],
+                self.vehicle.steppers[0].compliance() + current[0],
                 predicted_root(&self.roots[0]),
-                &self.vehicle.steppers,
             );
             forces[0] = q;
             self.deflections[0] = d;
@@ -563,34 +555,40 @@ impl GreensMatrixSolver {
         // force could not move by the sweeps' tolerance keeps its solution (dQ/d input is
         // below 1 / compliance); uncoupled wheels come out exactly as they would alone.
         let tolerance = 1e-9 * self.model.axles[0].static_load;
-        self.seen.fill(f64::NAN);
-        for (root, history) in self.sweep_roots.iter_mut().zip(&self.roots) {
+        let steppers = &self.vehicle.steppers[..n];
+        let (seen, roots) = (&mut self.seen[..n], &mut self.sweep_roots[..n]);
+        let (deflections, forces) = (&mut self.deflections[..n], &mut forces[..n]);
+        let (free, current) = (&free[..n], &current[..n * n]);
+        for (root, history) in roots.iter_mut().zip(&self.roots) {
             *root = predicted_root(history);
         }
         for sweep in 0..MAX_SWEEPS {
             let mut change: f64 = 0.0;
             for i in 0..n {
-                let coupled: f64 = (0..n)
-                    .filter(|&j| j != i)
-                    .map(|j| current[i * n + j] * forces[j])
-                    .sum();
+                let row = &current[i * n..i * n + n];
+                // In the order and from the -0.0 of `Iterator::sum`.
+                let mut coupled = -0.0;
+                for j in (0..n).filter(|&j| j != i) {
+                    coupled += row[j] * forces[j];
+                }
                 let input = free[i] - coupled;
-                let compliance = self.vehicle.steppers[i].compliance() + current[i * n + i];
-                if (input - self.seen[i]).abs() <= tolerance * compliance {
+                let compliance = steppers[i].compliance() + row[i];
+                // The first sweep solves every wheel.
+                if sweep > 0 && (input - seen[i]).abs() <= tolerance * compliance {
                     continue;
                 }
-                self.seen[i] = input;
-                let (q, d, s) = solve(i, input, self.sweep_roots[i], &self.vehicle.steppers);
+                seen[i] = input;
+                let (q, d, s) = contact.solve_step_from_root(input, compliance, roots[i]);
                 change = change.max((q - forces[i]).abs());
                 forces[i] = q;
-                self.deflections[i] = d;
-                self.sweep_roots[i] = s;
+                deflections[i] = d;
+                roots[i] = s;
             }
             if sweep > 0 && change <= tolerance {
                 break;
             }
         }
-        for (history, &root) in self.roots.iter_mut().zip(&self.sweep_roots) {
+        for (history, &root) in self.roots.iter_mut().zip(roots.iter()) {
             *history = [history[1], root];
         }
     }
