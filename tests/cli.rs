@@ -304,6 +304,14 @@ fn bad_defect_input_names_the_field() {
             vec!["--roughness", "iso3095", "--roughness-offset", "90"],
             "--roughness-offset = 90 is out of range: allowed [-60, 40]",
         ),
+        (
+            vec!["--roughness-offset", "5"],
+            "--roughness-offset = 5 needs --roughness SPECTRA",
+        ),
+        (
+            vec!["--roughness-seed", "7"],
+            "--roughness-seed = 7 needs --roughness SPECTRA",
+        ),
     ] {
         let mut full = vec!["simulate", "--json", "--duration", "0.5"];
         full.extend(args.iter().copied());

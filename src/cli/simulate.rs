@@ -66,12 +66,13 @@ pub struct CaseArgs {
     /// config's.
     #[arg(long, value_name = "SPECTRA")]
     pub roughness: Option<String>,
-    /// Seed of the roughness realisation (the same seed, the same rail).
-    #[arg(long, default_value_t = 1)]
-    pub roughness_seed: u64,
-    /// Level offset of the roughness spectra [dB].
-    #[arg(long, default_value_t = 0.0)]
-    pub roughness_offset: f64,
+    /// Seed of the roughness realisation of --roughness (the same seed, the same rail;
+    /// default 1).
+    #[arg(long)]
+    pub roughness_seed: Option<u64>,
+    /// Level offset of the spectra of --roughness [dB] (default 0).
+    #[arg(long)]
+    pub roughness_offset: Option<f64>,
     /// A dipped joint (V-shaped dip) at X with depth D over length L [m] (repeatable).
     #[arg(long, value_name = "X,D,L")]
     pub joint: Vec<String>,
@@ -289,9 +290,28 @@ impl CaseArgs {
                 .collect::<Result<_>>()?;
         }
         e.wheel.validate(radius, "--flat")?;
+        if self.roughness.is_none() {
+            // They describe the spectra of --roughness; the config's roughness has its own.
+            let given = [
+                self.roughness_seed
+                    .map(|v| ("--roughness-seed", v.to_string())),
+                self.roughness_offset
+                    .map(|v| ("--roughness-offset", v.to_string())),
+            ];
+            if let Some((flag, value)) = given.into_iter().flatten().next() {
+                anyhow::bail!(
+                    "{flag} = {value} needs --roughness SPECTRA (it applies to those spectra; \
+                     the config's rail_irregularity.roughness keeps its own seed and offset_db)"
+                );
+            }
+        }
         if let Some(list) = &self.roughness {
+            let (seed, offset_db) = (
+                self.roughness_seed.unwrap_or(1),
+                self.roughness_offset.unwrap_or(0.0),
+            );
             let (min, max) = RoughnessSpec::OFFSET_DB_RANGE;
-            check_range("--roughness-offset", self.roughness_offset, min, max)?;
+            check_range("--roughness-offset", offset_db, min, max)?;
             e.rail.roughness = list
                 .split(',')
                 .map(|name| {
@@ -302,8 +322,8 @@ impl CaseArgs {
                     })?;
                     Ok(RoughnessSpec {
                         spectrum,
-                        seed: self.roughness_seed,
-                        offset_db: self.roughness_offset,
+                        seed,
+                        offset_db,
                     })
                 })
                 .collect::<Result<_>>()?;

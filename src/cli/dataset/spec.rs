@@ -608,7 +608,7 @@ impl DatasetSpec {
         if roughness != "none" {
             roughness_seed = rng.random_range(0..1u64 << 31);
             case.roughness = Some(roughness.clone());
-            case.roughness_seed = roughness_seed;
+            case.roughness_seed = Some(roughness_seed);
         }
         label("roughness", Label::Text(roughness));
         label("roughness_seed", Label::Int(roughness_seed as i64));
