@@ -343,6 +343,7 @@ impl GreensMatrixSolver {
         Ok(chunks.into_iter().map(ChunkWriter::finish).collect())
     }
 
+    /// The steps of [`Self::advance_steps`] into `chunks`, with the solver's scratch lent.
     fn advance_steps_with(
         &mut self,
         n: usize,
