@@ -219,13 +219,14 @@ pub fn run(config: &Config, args: &NodeArgs, ros: &RosArgs) -> Result<()> {
     let solver_share = report.solver_time / report.wall_time.max(1e-9) * 100.0;
     eprintln!(
         "stopped after {:.2} s simulated in {:.2} s ({:.1}x real time): {} chunks, {} overruns, \
-         {} messages published, inputs {} accepted / {} refused; solver {:.1} % and outputs {:.1} % of the wall time",
+         {} messages published ({} with no subscriber: recorded, not sent), inputs {} accepted / {} refused; solver {:.1} % and outputs {:.1} % of the wall time",
         report.sim_time,
         report.wall_time,
         report.sim_time / report.wall_time.max(1e-9),
         report.chunks,
         report.overruns,
         report.messages_published,
+        report.messages_unsubscribed,
         report.accepted_inputs,
         report.refused_inputs,
         solver_share,

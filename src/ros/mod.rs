@@ -4,6 +4,7 @@
 //! node itself ([`node`]). Only [`node`] talks to the network.
 
 pub mod args;
+pub mod cdr;
 pub mod commands;
 pub mod config;
 pub mod msgs;

@@ -398,11 +398,9 @@ interface! {
 /// CDR payload as it goes on the wire and into MCAP: the 4-byte encapsulation header
 /// (CDR little endian) followed by the message.
 pub fn to_cdr<M: Serialize>(message: &M) -> Vec<u8> {
-    let mut out = vec![0x00, 0x01, 0x00, 0x00];
-    out.extend(
-        cdr_encoding::to_vec::<M, byteorder::LittleEndian>(message)
-            .expect("plain message types always serialize"),
-    );
+    let mut out = Vec::with_capacity(256);
+    out.extend_from_slice(&[0x00, 0x01, 0x00, 0x00]);
+    super::cdr::write_body(&mut out, 4, message).expect("plain message types always serialize");
     out
 }
 
@@ -481,6 +479,90 @@ mod tests {
             "diagnostic_msgs/DiagnosticStatus",
             &serde_json::to_string(&DiagnosticStatus::default()).unwrap(),
         );
+    }
+
+    /// A JSON value of interface `name` with every field set, sequences of 1-3 elements and
+    /// strings of 0-4 bytes varying with `salt`, so that every alignment case comes up.
+    fn filled(name: &str, salt: usize) -> Value {
+        let package = name.split('/').next().unwrap();
+        let mut object = serde_json::Map::new();
+        for (k, f) in fields(package, definition(name).unwrap())
+            .iter()
+            .enumerate()
+        {
+            let salt = salt + k;
+            let element = |i: usize| -> Value {
+                let n = salt + i;
+                match f.element.as_str() {
+                    "string" => Value::from("abcd"[..n % 5].to_string()),
+                    "float64" | "float32" => Value::from(n as f64 * 1.25 - 3.0),
+                    "bool" => Value::from(n % 2 == 1),
+                    "int32" | "int64" | "int8" | "int16" => Value::from(n as i64 % 100 - 50),
+                    e if e.contains('/') => filled(e, n),
+                    _ => Value::from(n as u64 % 200),
+                }
+            };
+            let value = match f.array {
+                None => element(0),
+                Some(len) => Value::from(
+                    (0..len.unwrap_or(1 + salt % 3))
+                        .map(element)
+                        .collect::<Vec<_>>(),
+                ),
+            };
+            object.insert(f.name.clone(), value);
+        }
+        Value::Object(object)
+    }
+
+    /// The node's own CDR writer against `cdr_encoding` (what RustDDS puts on the wire).
+    fn same_bytes<M: Interface + Default + serde::de::DeserializeOwned>() {
+        for salt in 0..8 {
+            let message: M = serde_json::from_value(filled(M::NAME, salt)).unwrap();
+            for m in [&message, &M::default()] {
+                let mut reference = vec![0x00, 0x01, 0x00, 0x00];
+                reference.extend(cdr_encoding::to_vec::<M, byteorder::LittleEndian>(m).unwrap());
+                assert_eq!(to_cdr(m), reference, "{} (salt {salt})", M::NAME);
+            }
+        }
+    }
+
+    #[test]
+    fn the_same_bytes_as_cdr_encoding() {
+        same_bytes::<Float64>();
+        same_bytes::<Imu>();
+        same_bytes::<WrenchStamped>();
+        same_bytes::<PolygonalDefect>();
+        same_bytes::<SignalChunk>();
+        same_bytes::<SimulationStatus>();
+        same_bytes::<WheelDefect>();
+        same_bytes::<RailIrregularity>();
+        same_bytes::<DefectEvent>();
+        same_bytes::<Log>();
+        same_bytes::<Clock>();
+        same_bytes::<DiagnosticArray>();
+        // What the messages do not use: options, enums, chars, tuples, wide integers.
+        #[derive(Serialize)]
+        enum Kind {
+            Plain,
+            Wrapped(u16),
+            Pair(u8, f64),
+            Named { x: i8, y: f32 },
+        }
+        let others = (
+            Some(3u8),
+            None::<f64>,
+            [
+                Kind::Plain,
+                Kind::Wrapped(7),
+                Kind::Pair(1, 2.5),
+                Kind::Named { x: -1, y: 0.5 },
+            ],
+            ('é', true, -5i64, 9u128, "x"),
+        );
+        let mut reference = vec![0x00, 0x01, 0x00, 0x00];
+        reference.extend(cdr_encoding::to_vec::<_, byteorder::LittleEndian>(&others).unwrap());
+        assert_eq!(to_cdr(&others), reference);
     }
 
     #[test]

@@ -172,6 +172,7 @@ pub(super) async fn run(
         accepted_inputs: 0,
         refused_inputs: 0,
         messages_published: 0,
+        messages_unsubscribed: 0,
         cpu_time: 0.0,
         memory: vec![(0.0, resident_memory())],
         bag: None,
@@ -337,10 +338,10 @@ pub(super) async fn run(
         }
     }
     status_line.finish();
-    if sim.publish_errors > 0 {
+    if sim.counts.errors > 0 {
         eprintln!(
             "warning: {} messages could not be published",
-            sim.publish_errors
+            sim.counts.errors
         );
     }
     report.cpu_time = process_cpu_time() - cpu_start;
@@ -352,6 +353,7 @@ pub(super) async fn run(
     report.wall_time = start_wall.elapsed().as_secs_f64();
     report.accepted_inputs = sim.accepted;
     report.refused_inputs = sim.refused;
-    report.messages_published = sim.published;
+    report.messages_published = sim.counts.published;
+    report.messages_unsubscribed = sim.counts.unsubscribed;
     Ok(report)
 }

@@ -123,6 +123,9 @@ pub struct RunReport {
     pub accepted_inputs: u64,
     pub refused_inputs: u64,
     pub messages_published: u64,
+    /// Of them, those published while no subscription was matched to their topic: recorded,
+    /// not handed to DDS.
+    pub messages_unsubscribed: u64,
     /// CPU time of the whole process during the loop (user + system, all threads) [s].
     pub cpu_time: f64,
     /// Resident memory [bytes] against simulated time [s], sampled about once per wall second.
@@ -370,8 +373,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
             .ros_args
             .log_level
             .is_none_or(|l| l <= super::args::LogLevel::Warn),
-        published: 0,
-        publish_errors: 0,
+        counts: Default::default(),
         accepted: 0,
         refused: 0,
     };

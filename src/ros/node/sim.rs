@@ -43,27 +43,32 @@ pub(super) struct Sim<'a> {
     /// A bag was asked for (if `bag` is None all the same, a write failed and recording stopped).
     pub recording_wanted: bool,
     pub node: Node,
-    pub published: u64,
-    pub publish_errors: u64,
+    pub counts: PublishCounts,
     pub accepted: u64,
     pub refused: u64,
 }
 
 impl Sim<'_> {
+    /// Records `message` and hands it to DDS, unless no subscription is matched to the
+    /// topic: then DDS has nobody to deliver it to (the writers are volatile, so a reader
+    /// that matches later gets nothing written before either) and the serialisation and the
+    /// writer's bookkeeping are skipped, as rclcpp nodes do with `get_subscription_count`.
     fn emit<M: Interface + Clone + 'static>(
         bag: &mut Option<BagWriter>,
+        node: &Node,
         output: &Output<M>,
         message: M,
-        published: &mut u64,
-        errors: &mut u64,
+        counts: &mut PublishCounts,
     ) {
         if output.recorded.is_some() {
             let t = now_ns();
             record(bag, output.recorded, t, t, &to_cdr(&message));
         }
-        match output.publisher.publish(message) {
-            Ok(()) => *published += 1,
-            Err(_) => *errors += 1,
+        counts.published += 1;
+        if output.publisher.get_subscription_count(node) == 0 {
+            counts.unsubscribed += 1;
+        } else if output.publisher.publish(message).is_err() {
+            counts.errors += 1;
         }
     }
 
@@ -198,6 +203,17 @@ impl Sim<'_> {
     }
 }
 
+/// What the outputs did.
+#[derive(Debug, Default, Clone, Copy)]
+pub(super) struct PublishCounts {
+    /// Messages published (recorded, and sent where a subscription is matched).
+    pub published: u64,
+    /// Of them, those no subscription was matched to (recorded, not handed to DDS).
+    pub unsubscribed: u64,
+    /// Those DDS refused.
+    pub errors: u64,
+}
+
 /// A message waiting for its publication time.
 pub(super) enum Pending {
     Signals(SignalChunk),
@@ -233,19 +249,19 @@ impl Sim<'_> {
     }
 
     pub fn publish(&mut self, message: Pending) {
-        let (p, e) = (&mut self.published, &mut self.publish_errors);
+        let (bag, node, c) = (&mut self.bag, &self.node, &mut self.counts);
         match message {
-            Pending::Signals(m) => Self::emit(&mut self.bag, &self.signals, m, p, e),
+            Pending::Signals(m) => Self::emit(bag, node, &self.signals, m, c),
             Pending::Imu(k, imu, wrench) => {
-                Self::emit(&mut self.bag, &self.imu[k], imu, p, e);
-                Self::emit(&mut self.bag, &self.contact_force[k], wrench, p, e)
+                Self::emit(bag, node, &self.imu[k], imu, c);
+                Self::emit(bag, node, &self.contact_force[k], wrench, c)
             }
-            Pending::Speed(m) => Self::emit(&mut self.bag, &self.speed, m, p, e),
-            Pending::Status(m) => Self::emit(&mut self.bag, &self.status, m, p, e),
-            Pending::Event(m) => Self::emit(&mut self.bag, &self.defect_events, m, p, e),
+            Pending::Speed(m) => Self::emit(bag, node, &self.speed, m, c),
+            Pending::Status(m) => Self::emit(bag, node, &self.status, m, c),
+            Pending::Event(m) => Self::emit(bag, node, &self.defect_events, m, c),
             Pending::Clock(m) => {
                 if let Some(clock) = &self.clock {
-                    Self::emit(&mut self.bag, clock, m, p, e)
+                    Self::emit(bag, node, clock, m, c)
                 }
             }
         }
