@@ -67,7 +67,8 @@ impl Decimator {
         for &x in input {
             self.ring[self.head] = x;
             self.ring[self.head + n] = x;
-            self.head = (self.head + 1) % n;
+            // No integer division per input sample (two per sample and wheelset).
+            self.head = if self.head + 1 == n { 0 } else { self.head + 1 };
             if self.countdown == 0 {
                 // ring[head .. head + n] holds the last n inputs, oldest first.
                 let window = &self.ring[self.head..self.head + n];

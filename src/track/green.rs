@@ -186,6 +186,25 @@ pub enum GreenError {
     SpeedOutOfRange { speed: f64, max: f64 },
 }
 
+/// Adds the spectrum value `value` at frequency `k df` (k >= 0) and its mirror image at
+/// `-k df` to the one-sided spectrum `buffer` (bins 0 ..= n / 2) of a real signal of `n`
+/// samples. The weights are samples of a continuous-time function, so every frequency lands
+/// on bin `k mod n` and its mirror on `-k mod n` (aliasing); within the baseband (0 < k <
+/// n / 2) that is `buffer[k] += value`, as an inverse FFT of the baseband alone takes it.
+fn fold_into(buffer: &mut [Complex64], n: usize, k: usize, value: Complex64) {
+    let r = k % n;
+    if k == 0 {
+        buffer[0] += value;
+    } else if r == 0 || 2 * r == n {
+        // The frequency and its mirror on the same bin.
+        buffer[r] += 2.0 * value.re;
+    } else if 2 * r < n {
+        buffer[r] += value;
+    } else {
+        buffer[n - r] += value.conj();
+    }
+}
+
 /// Decay rate of the regularised asymptote exp(-eps t)/Z_s [1/s]; any value with
 /// exp(-eps T_fft) negligible works, since the asymptote is removed and added back exactly.
 const ASYMPTOTE_DECAY: f64 = 100.0;
@@ -287,6 +306,9 @@ impl RailGreenGrid {
         };
         let df = settings.sample_rate / fft_len as f64;
         let bins = fft_len / 2 + 1;
+        // Receptance frequencies k df up to the band limit, which may lie above the solver's
+        // Nyquist frequency: those fold into the baseband (`fold_into`).
+        let band_bins = (settings.band_limit / df + 1e-9).floor() as usize + 1;
         let rail = track.rail;
 
         // Stage 1: per frequency, the waves and the field transfers T(a h), a = 0..=P.
@@ -296,14 +318,10 @@ impl RailGreenGrid {
             /// e1^T T(a h) J Psi_R for a = 0..P.
             right_rows: Vec<nalgebra::Vector2<Complex64>>,
         }
-        let per_bin: Vec<Option<Bin>> = (0..bins)
+        let per_bin: Vec<Bin> = (0..band_bins)
             .into_par_iter()
             .map(|k| {
-                let f = k as f64 * df;
-                if f > settings.band_limit + 1e-9 {
-                    return Ok(None);
-                }
-                let omega = 2.0 * PI * f;
+                let omega = 2.0 * PI * k as f64 * df;
                 let waves = FloquetWaves::new(track, omega)?;
                 let transfers: Vec<Matrix4<f64>> = (0..=p)
                     .map(|a| rail.field_transfer(omega, a as f64 * h))
@@ -312,11 +330,11 @@ impl RailGreenGrid {
                     .iter()
                     .map(|t| waves.right_wave_row(t))
                     .collect();
-                Ok(Some(Bin {
+                Ok(Bin {
                     waves,
                     transfers,
                     right_rows,
-                }))
+                })
             })
             .collect::<Result<_, GreenError>>()?;
 
@@ -326,23 +344,19 @@ impl RailGreenGrid {
         let period = 1.0 / df;
         let fft = realfft::RealFftPlanner::<f64>::new().plan_fft_inverse(fft_len);
         let asymptote = Asymptote::new(dt, z_s, period);
-        // Per bin, independent of the pair: the hat function's spectrum dt sinc^2(w dt / 2),
-        // and the asymptote's spectrum (without its delay) within the band.
-        let hat: Vec<f64> = (0..bins)
+        // Per frequency of the band, independent of the pair: the hat function's spectrum
+        // dt sinc^2(w dt / 2), and the asymptote's spectrum (without its delay).
+        let hat: Vec<f64> = (0..band_bins)
             .map(|k| {
                 let half = 0.5 * 2.0 * PI * k as f64 * df * dt;
                 let sinc = if half == 0.0 { 1.0 } else { half.sin() / half };
                 dt * sinc * sinc
             })
             .collect();
-        let front: Vec<Complex64> = (0..bins)
+        let front: Vec<Complex64> = (0..band_bins)
             .map(|k| {
-                if per_bin[k].is_some() {
-                    let omega = 2.0 * PI * k as f64 * df;
-                    hat[k] / (Complex64::new(ASYMPTOTE_DECAY, omega) * z_s)
-                } else {
-                    Complex64::new(0.0, 0.0)
-                }
+                let omega = 2.0 * PI * k as f64 * df;
+                hat[k] / (Complex64::new(ASYMPTOTE_DECAY, omega) * z_s)
             })
             .collect();
         let block = bays * p * taps;
@@ -355,9 +369,8 @@ impl RailGreenGrid {
             integral_at_self: f64,
         }
         let compute_source = |b: usize| -> Result<SourceResult, GreenError> {
-            let mut spectra = vec![Complex64::new(0.0, 0.0); bays * p * bins];
+            let mut spectra = vec![Complex64::new(0.0, 0.0); bays * p * band_bins];
             for (k, bin) in per_bin.iter().enumerate() {
-                let Some(bin) = bin else { continue };
                 let src = bin.waves.point_force(
                     b as f64 * h,
                     &bin.transfers[b],
@@ -376,7 +389,7 @@ impl RailGreenGrid {
                             }
                             None => src.displacement_after(&bin.transfers[a - b]),
                         };
-                        spectra[(m * p + a) * bins + k] = value;
+                        spectra[(m * p + a) * band_bins + k] = value;
                     }
                 }
             }
@@ -399,13 +412,19 @@ impl RailGreenGrid {
                     // whose pads pass most of it): it is removed within the band, stands
                     // for the receptance above it, and its exact time function is added
                     // back. This takes the band-limit ringing of the jump out of g.
-                    let spectrum = &spectra[(m * p + a) * bins..(m * p + a + 1) * bins];
+                    let spectrum =
+                        &spectra[(m * p + a) * band_bins..(m * p + a + 1) * band_bins];
                     // The front's delay exp(-i w t0), advanced bin by bin (renormalised now
                     // and then to stay on the unit circle).
                     let step = Complex64::new(0.0, -2.0 * PI * df * t0).exp();
                     let mut phase = Complex64::new(1.0, 0.0);
+                    buffer.fill(Complex64::new(0.0, 0.0));
                     for (k, x) in spectrum.iter().enumerate() {
-                        buffer[k] = *x * hat[k] - phase * front[k];
+                        // The trapezoidal rule's half weight at the band's edge (the
+                        // asymptote stands for the receptance beyond it).
+                        let weight = if k > 0 && k + 1 == band_bins { 0.5 } else { 1.0 };
+                        let value = weight * (*x * hat[k] - phase * front[k]);
+                        fold_into(&mut buffer, fft_len, k, value);
                         phase *= step;
                         if k % 64 == 63 {
                             phase /= phase.norm();
