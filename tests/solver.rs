@@ -33,7 +33,7 @@ fn run(
     let chunk = run_one(kind, model, &e, speed, duration, grid);
     assert!(chunk.force.iter().all(|q| q.is_finite() && *q >= 0.0));
     let lc = common_wavelength(model.track.spacing, model.leading().wheel_radius, &e.wheel);
-    summarize(&chunk, 0.25, lc, true, 500.0).unwrap()
+    summarize(&chunk, 0.25, lc, true, 1000.0).unwrap()
 }
 
 fn close(a: f64, b: f64, tol: f64, what: &str) {
@@ -109,6 +109,38 @@ fn greens_matrix_agrees_with_the_fe_oracle() {
                 b.amplitude_n,
                 0.02,
                 &format!("{name} line {fr:.2} Hz"),
+            );
+        }
+        // The paper's case: its small lines of 500-950 Hz (1-2 % of the largest) hang on the
+        // band limit. With the receptance cut at the 10 kHz Nyquist frequency they were up
+        // to +7 % and -4 % off the FE (README, Numerics); folded from 20 kHz, within 2.7 %
+        // here (measured: 517-930 Hz -2.4, -1.9, -2.6, -2.1, -0.9 %).
+        if name != "62 m/s 100 um" {
+            continue;
+        }
+        let largest = f.lines.iter().map(|l| l.amplitude_n).fold(0.0, f64::max);
+        let small: Vec<_> = f
+            .lines
+            .iter()
+            .filter(|l| {
+                (500.0..=950.0).contains(&l.frequency_hz) && l.amplitude_n >= 0.01 * largest
+            })
+            .collect();
+        assert!(
+            !small.is_empty(),
+            "{name}: no line of 500-950 Hz to compare"
+        );
+        for line in small {
+            let g_line = g.line_near(line.frequency_hz).unwrap();
+            eprintln!(
+                "{name} {:.0} Hz: {:.1} vs FE {:.1} N",
+                line.frequency_hz, g_line.amplitude_n, line.amplitude_n
+            );
+            close(
+                g_line.amplitude_n,
+                line.amplitude_n,
+                0.035,
+                &format!("{name} small line {:.0} Hz", line.frequency_hz),
             );
         }
     }

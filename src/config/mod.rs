@@ -811,7 +811,7 @@ impl Config {
             "numerics.band_limit",
             n.band_limit,
             100.0,
-            n.sample_rate / 2.0,
+            2.0 * n.sample_rate,
         )?;
         check_range("numerics.frequency_step", n.frequency_step, 0.1, 50.0)?;
         check_range("numerics.memory", n.memory, 1e-3, 0.5 / n.frequency_step)?;

@@ -12,7 +12,11 @@
 //! samples (point-sampling the kernel at t = 0 doubles the current-step weight). Of each pair
 //! and its mirror image about a support only one is kept (`GridLayout`). W is computed
 //! by inverse FFT of `H(omega) * dt sinc^2(omega dt / 2)`, with H the Floquet receptance
-//! ([`super::periodic`]). The receptance tends to `exp(-i w r / c_s) / (i w Z_s)` at high
+//! ([`super::periodic`]), evaluated up to the band limit; the hat's spectrum reaches beyond
+//! the solver's Nyquist frequency, so what lies above it is folded (aliased) onto the FFT's
+//! bins, as sampling W at the steps does to it. At 20 kHz the band that matters reaches
+//! ~20 kHz: cut at 10 kHz, lines of 600-950 Hz came out up to 7 % (polygon) and 48 % (a
+//! flat's 800 Hz line at 80 m/s) off the FE oracle. The receptance tends to `exp(-i w r / c_s) / (i w Z_s)` at high
 //! frequency (shear wave, `Z_s = 2 sqrt(m kappa G S)`), i.e. g jumps to 1/Z_s when the shear
 //! front arrives; this asymptote is subtracted before the FFT and its exact hat-weighted time
 //! function added back, which removes the band-limit (Gibbs) error of the jump.
@@ -37,7 +41,8 @@ use std::f64::consts::PI;
 pub struct GreenSettings {
     /// Solver sample rate [Hz].
     pub sample_rate: f64,
-    /// Highest receptance frequency used [Hz] (<= sample_rate / 2).
+    /// Highest receptance frequency used [Hz]; above `sample_rate / 2` it folds into the
+    /// step weights (above the band the shear-wave asymptote stands for the receptance).
     pub band_limit: f64,
     /// Receptance frequency spacing [Hz]; its inverse is the FFT period.
     pub frequency_step: f64,
@@ -321,7 +326,8 @@ impl RailGreenGrid {
         let per_bin: Vec<Bin> = (0..band_bins)
             .into_par_iter()
             .map(|k| {
-                let omega = 2.0 * PI * k as f64 * df;
+                let f = k as f64 * df;
+                let omega = 2.0 * PI * f;
                 let waves = FloquetWaves::new(track, omega)?;
                 let transfers: Vec<Matrix4<f64>> = (0..=p)
                     .map(|a| rail.field_transfer(omega, a as f64 * h))
@@ -412,8 +418,7 @@ impl RailGreenGrid {
                     // whose pads pass most of it): it is removed within the band, stands
                     // for the receptance above it, and its exact time function is added
                     // back. This takes the band-limit ringing of the jump out of g.
-                    let spectrum =
-                        &spectra[(m * p + a) * band_bins..(m * p + a + 1) * band_bins];
+                    let spectrum = &spectra[(m * p + a) * band_bins..(m * p + a + 1) * band_bins];
                     // The front's delay exp(-i w t0), advanced bin by bin (renormalised now
                     // and then to stay on the unit circle).
                     let step = Complex64::new(0.0, -2.0 * PI * df * t0).exp();
@@ -422,7 +427,11 @@ impl RailGreenGrid {
                     for (k, x) in spectrum.iter().enumerate() {
                         // The trapezoidal rule's half weight at the band's edge (the
                         // asymptote stands for the receptance beyond it).
-                        let weight = if k > 0 && k + 1 == band_bins { 0.5 } else { 1.0 };
+                        let weight = if k > 0 && k + 1 == band_bins {
+                            0.5
+                        } else {
+                            1.0
+                        };
                         let value = weight * (*x * hat[k] - phase * front[k]);
                         fold_into(&mut buffer, fft_len, k, value);
                         phase *= step;
@@ -1002,6 +1011,56 @@ mod tests {
                 }
                 w
             }
+        }
+    }
+
+    /// Folding is what sampling does to frequencies beyond the Nyquist frequency: a real
+    /// signal made of lines at k df for k up to twice the sample rate (the Nyquist frequency,
+    /// the sample rate and its multiples among them), sampled directly, equals the inverse FFT
+    /// of its folded one-sided spectrum.
+    #[test]
+    fn folded_spectrum_is_the_sampled_signal() {
+        let n = 40;
+        let lines: Vec<(usize, Complex64)> = [0, 3, 19, 20, 21, 37, 40, 43, 60, 79, 80]
+            .iter()
+            .enumerate()
+            .map(|(i, &k)| {
+                let value = Complex64::new(1.0 + i as f64, 0.5 - 0.3 * i as f64);
+                // Zero frequency: a real value.
+                (
+                    k,
+                    if k == 0 {
+                        Complex64::new(value.re, 0.0)
+                    } else {
+                        value
+                    },
+                )
+            })
+            .collect();
+        let mut buffer = vec![Complex64::new(0.0, 0.0); n / 2 + 1];
+        for &(k, value) in &lines {
+            fold_into(&mut buffer, n, k, value);
+        }
+        buffer[0].im = 0.0;
+        buffer[n / 2].im = 0.0;
+        let fft = realfft::RealFftPlanner::<f64>::new().plan_fft_inverse(n);
+        let mut output = fft.make_output_vec();
+        fft.process(&mut buffer, &mut output).unwrap();
+        for (j, &x) in output.iter().enumerate() {
+            // sum over k of S(k) e^(i 2 pi k j / n) + its mirror conj(S(k)) e^(-i ...).
+            let direct: f64 = lines
+                .iter()
+                .map(|&(k, value)| {
+                    let turn = Complex64::from_polar(1.0, 2.0 * PI * (k * j) as f64 / n as f64);
+                    let once = (value * turn).re;
+                    if k == 0 {
+                        once
+                    } else {
+                        2.0 * once
+                    }
+                })
+                .sum();
+            assert!((x - direct).abs() < 1e-11, "sample {j}: {x} vs {direct}");
         }
     }
 
