@@ -2,7 +2,7 @@
 //! vector: the encoding of `cdr_encoding`'s serializer, byte for byte (unit test
 //! `the_same_bytes_as_cdr_encoding` over every message type), without its per-value detour
 //! through `io::Write` and a byte counter. The node serialises every output it records
-//! (~2200 messages and ~0.6 MB per simulated second); through `cdr_encoding` that was
+//! (~2200 messages and ~1.8 MB of CDR per simulated second); through `cdr_encoding` that was
 //! about a sixth of its output thread.
 //!
 //! The rules (OMG CDR, 15.3): every primitive aligned to its size relative to the start of
