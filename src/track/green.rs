@@ -191,6 +191,51 @@ pub enum GreenError {
     SpeedOutOfRange { speed: f64, max: f64 },
 }
 
+/// The inverse real FFT of the one-sided spectrum of a real signal (its imaginary parts at
+/// 0 Hz and at the Nyquist bin, which a real signal has not, dropped first).
+fn inverse_fft(
+    fft: &dyn realfft::ComplexToReal<f64>,
+    spectrum: &mut [Complex64],
+    signal: &mut [f64],
+    scratch: &mut [Complex64],
+) {
+    let last = spectrum.len() - 1;
+    spectrum[0].im = 0.0;
+    spectrum[last].im = 0.0;
+    fft.process_with_scratch(spectrum, signal, scratch)
+        .expect("buffers sized by the plan");
+}
+
+/// The one-sided spectrum `buffer` (bins 0 ..= n / 2) of `spectrum[k] * weights[k]` over the
+/// spectrum's bins k, folded as [`fold_into`] folds (in the same order, so the same bits as
+/// value after value into a zeroed buffer: unit test `folded_spectrum_is_the_sampled_signal`):
+/// the baseband and the first mirrored band in plain loops, what lies beyond value by value.
+fn fold_weighted(buffer: &mut [Complex64], n: usize, spectrum: &[Complex64], weights: &[f64]) {
+    let half = n / 2;
+    let len = spectrum.len().min(weights.len());
+    let baseband = len.min(half);
+    buffer[0] = Complex64::new(0.0, 0.0);
+    if baseband > 0 {
+        fold_into(buffer, n, 0, spectrum[0] * weights[0]);
+    }
+    for k in 1..baseband {
+        buffer[k] = spectrum[k] * weights[k];
+    }
+    buffer[baseband.max(1)..].fill(Complex64::new(0.0, 0.0));
+    // k = n / 2 (the Nyquist bin, when n is even), then n / 2 < k < n onto bin n - k.
+    let mirrored_from = (half + 1).min(len);
+    for k in baseband..mirrored_from {
+        fold_into(buffer, n, k, spectrum[k] * weights[k]);
+    }
+    let mirrored_to = len.min(n);
+    for k in mirrored_from..mirrored_to {
+        buffer[n - k] += (spectrum[k] * weights[k]).conj();
+    }
+    for k in mirrored_to..len {
+        fold_into(buffer, n, k, spectrum[k] * weights[k]);
+    }
+}
+
 /// Adds the spectrum value `value` at frequency `k df` (k >= 0) and its mirror image at
 /// `-k df` to the one-sided spectrum `buffer` (bins 0 ..= n / 2) of a real signal of `n`
 /// samples. The weights are samples of a continuous-time function, so every frequency lands
@@ -209,6 +254,9 @@ fn fold_into(buffer: &mut [Complex64], n: usize, k: usize, value: Complex64) {
         buffer[n - r] += value.conj();
     }
 }
+
+/// Frequencies whose receptances the grid's build writes together, pair by pair.
+const FREQUENCY_TILE: usize = 32;
 
 /// Decay rate of the regularised asymptote exp(-eps t)/Z_s [1/s]; any value with
 /// exp(-eps T_fft) negligible works, since the asymptote is removed and added back exactly.
@@ -290,6 +338,34 @@ impl Asymptote {
     fn weight(&self, t: f64, t0: f64) -> f64 {
         self.single(t - self.period, t0) + self.single(t, t0) + self.single(t + self.period, t0)
     }
+
+    /// [`Self::weight`] at t = j dt for j = 0 .. out.len() (within one FFT period, a front
+    /// within it: 0 <= t0 < period - dt). Past the front's hat (t - t0 >= dt) the two
+    /// copies that reach the period are `plateau exp(-eps (t - t0)) (1 + exp(-eps T))`, the
+    /// exponential advanced by one factor per tap and evaluated afresh every 64 taps
+    /// (relative difference from [`Self::weight`] ~1e-14, unit test
+    /// `asymptote_weights_equal_their_direct_evaluation`); the taps at the hat directly.
+    fn fill_weights(&self, t0: f64, out: &mut [f64]) {
+        let (eps, dt) = (ASYMPTOTE_DECAY, self.dt);
+        debug_assert!(t0 >= 0.0 && t0 + dt < self.period && out.len() as f64 * dt <= self.period);
+        let per_tap = (-eps * dt).exp();
+        let copies = self.plateau * (1.0 + (-eps * self.period).exp());
+        let mut decay = 0.0;
+        for (j, w) in out.iter_mut().enumerate() {
+            let t = j as f64 * dt;
+            let u = t - t0;
+            if u < dt {
+                *w = self.weight(t, t0);
+                continue;
+            }
+            decay = if j % 64 == 0 || decay == 0.0 {
+                (-eps * u).exp()
+            } else {
+                decay * per_tap
+            };
+            *w = decay * copies;
+        }
+    }
 }
 
 impl RailGreenGrid {
@@ -310,7 +386,6 @@ impl RailGreenGrid {
             n + n % 2
         };
         let df = settings.sample_rate / fft_len as f64;
-        let bins = fft_len / 2 + 1;
         // Receptance frequencies k df up to the band limit, which may lie above the solver's
         // Nyquist frequency: those fold into the baseband (`fold_into`).
         let band_bins = (settings.band_limit / df + 1e-9).floor() as usize + 1;
@@ -368,41 +443,107 @@ impl RailGreenGrid {
         let block = bays * p * taps;
         let layout = GridLayout::new(p, bays);
         struct SourceResult {
-            weights: Vec<f32>,
             /// Largest |W| at negative times and at kept times, over this source's pairs.
             negative: f64,
             peak: f64,
             integral_at_self: f64,
         }
-        let compute_source = |b: usize| -> Result<SourceResult, GreenError> {
-            let mut spectra = vec![Complex64::new(0.0, 0.0); bays * p * band_bins];
-            for (k, bin) in per_bin.iter().enumerate() {
-                let src = bin.waves.point_force(
-                    b as f64 * h,
-                    &bin.transfers[b],
-                    &bin.transfers[p - b],
-                )?;
+        // The trapezoidal rule's half weight at the band's edge (the asymptote stands for the
+        // receptance beyond it); with the hat's spectrum, what multiplies a receptance.
+        let edge = |k: usize| {
+            if k > 0 && k + 1 == band_bins {
+                0.5
+            } else {
+                1.0
+            }
+        };
+        let in_band: Vec<f64> = hat.iter().enumerate().map(|(k, &h)| edge(k) * h).collect();
+        // The shear-wave front exp(-i w r/c_s)/(i w Z_s) is the receptance's limit beyond the
+        // band (within 4-8 % at 40 kHz also across supports, whose pads pass most of it): it
+        // is removed within the band, stands for the receptance above it, and its exact time
+        // function is added back. This takes the band-limit ringing of the jump out of g.
+        // Removing it is linear in the spectrum and depends only on the distance r = D h
+        // between receiver and source, so it is done once per D (D = 0 .. bays P - 1): the
+        // front's time function minus the inverse FFT of its folded in-band spectrum, over the
+        // whole FFT period [m/N].
+        let distances = bays * p;
+        let front_corrections: Vec<f64> = (0..distances)
+            .into_par_iter()
+            .flat_map_iter(|distance| {
+                let t0 = distance as f64 * h / c_s;
+                // The front's delay exp(-i w t0), advanced bin by bin (renormalised now and
+                // then to stay on the unit circle).
+                let step = Complex64::new(0.0, -2.0 * PI * df * t0).exp();
+                let mut phase = Complex64::new(1.0, 0.0);
+                let mut buffer = fft.make_input_vec();
+                for (k, &front) in front.iter().enumerate() {
+                    fold_into(&mut buffer, fft_len, k, -edge(k) * phase * front);
+                    phase *= step;
+                    if k % 64 == 63 {
+                        phase /= phase.norm();
+                    }
+                }
+                let mut output = fft.make_output_vec();
+                let mut scratch = fft.make_scratch_vec();
+                inverse_fft(fft.as_ref(), &mut buffer, &mut output, &mut scratch);
+                let mut exact = vec![0.0; fft_len];
+                asymptote.fill_weights(t0, &mut exact);
+                exact.into_iter().zip(output).map(move |(e, o)| e + o * df)
+            })
+            .collect();
+        // Per thread, reused source after source: every stored pair's spectrum is written
+        // before it is read (a fresh 30 MB buffer per source cost ~10 % of the build in
+        // zeroing and page faults).
+        struct Scratch {
+            spectra: Vec<Complex64>,
+            /// The source's weights, [m][a][j].
+            weights: Vec<f32>,
+        }
+        let compute_source = |b: usize,
+                              scratch: &mut Scratch|
+         -> Result<SourceResult, GreenError> {
+            let Scratch { spectra, weights } = scratch;
+            // In tiles of frequencies, so that each pair's spectrum is written a run of
+            // consecutive bins at a time (bin by bin, every value went to another page).
+            for tile in per_bin.chunks(FREQUENCY_TILE).enumerate() {
+                let (first, bins) = (tile.0 * FREQUENCY_TILE, tile.1);
+                let sources = bins
+                    .iter()
+                    .map(|bin| {
+                        bin.waves.point_force(
+                            b as f64 * h,
+                            &bin.transfers[b],
+                            &bin.transfers[p - b],
+                        )
+                    })
+                    .collect::<Result<Vec<_>, _>>()?;
                 for m in 0..bays {
-                    let amp = (m >= 1).then(|| src.right_amplitudes(&bin.waves, m as i64));
-                    for a in 0..p {
-                        if !layout.is_stored(m, a, b) {
-                            continue;
-                        }
-                        let value = match amp {
-                            Some(amp) => {
+                    let amplitudes: Vec<_> = if m >= 1 {
+                        (sources.iter().zip(bins))
+                            .map(|(src, bin)| src.right_amplitudes(&bin.waves, m as i64))
+                            .collect()
+                    } else {
+                        Vec::new()
+                    };
+                    for a in (0..p).filter(|&a| layout.is_stored(m, a, b)) {
+                        let at = (m * p + a) * band_bins + first;
+                        let out = &mut spectra[at..at + bins.len()];
+                        if m >= 1 {
+                            for ((value, bin), amp) in out.iter_mut().zip(bins).zip(&amplitudes) {
                                 let row = bin.right_rows[a];
-                                row[0] * amp[0] + row[1] * amp[1]
+                                *value = row[0] * amp[0] + row[1] * amp[1];
                             }
-                            None => src.displacement_after(&bin.transfers[a - b]),
-                        };
-                        spectra[(m * p + a) * band_bins + k] = value;
+                        } else {
+                            for ((value, bin), src) in out.iter_mut().zip(bins).zip(&sources) {
+                                *value = src.displacement_after(&bin.transfers[a - b]);
+                            }
+                        }
                     }
                 }
             }
-            let mut weights = vec![0.0f32; block];
             let mut buffer = fft.make_input_vec();
             let mut output = fft.make_output_vec();
-            let mut scratch = fft.make_scratch_vec();
+            let mut fft_scratch = fft.make_scratch_vec();
             let mut negative_max: f64 = 0.0;
             let mut peak_max: f64 = 0.0;
             let mut integral_at_self = 0.0;
@@ -411,43 +552,13 @@ impl RailGreenGrid {
                     if !layout.is_stored(m, a, b) {
                         continue;
                     }
-                    let r = (m * p + a - b) as f64 * h;
-                    let t0 = r / c_s;
-                    // The shear-wave front exp(-i w r/c_s)/(i w Z_s) is the receptance's
-                    // limit beyond the band (within 4-8 % at 40 kHz also across supports,
-                    // whose pads pass most of it): it is removed within the band, stands
-                    // for the receptance above it, and its exact time function is added
-                    // back. This takes the band-limit ringing of the jump out of g.
+                    let distance = m * p + a - b;
                     let spectrum = &spectra[(m * p + a) * band_bins..(m * p + a + 1) * band_bins];
-                    // The front's delay exp(-i w t0), advanced bin by bin (renormalised now
-                    // and then to stay on the unit circle).
-                    let step = Complex64::new(0.0, -2.0 * PI * df * t0).exp();
-                    let mut phase = Complex64::new(1.0, 0.0);
-                    buffer.fill(Complex64::new(0.0, 0.0));
-                    for (k, x) in spectrum.iter().enumerate() {
-                        // The trapezoidal rule's half weight at the band's edge (the
-                        // asymptote stands for the receptance beyond it).
-                        let weight = if k > 0 && k + 1 == band_bins {
-                            0.5
-                        } else {
-                            1.0
-                        };
-                        let value = weight * (*x * hat[k] - phase * front[k]);
-                        fold_into(&mut buffer, fft_len, k, value);
-                        phase *= step;
-                        if k % 64 == 63 {
-                            phase /= phase.norm();
-                        }
-                    }
-                    // A real signal: no imaginary part at 0 Hz and at the Nyquist bin.
-                    buffer[0].im = 0.0;
-                    buffer[bins - 1].im = 0.0;
-                    fft.process_with_scratch(&mut buffer, &mut output, &mut scratch)
-                        .expect("buffers sized by the plan");
-                    let value = |j: usize| {
-                        let t = j as f64 * dt;
-                        output[j] * df + asymptote.weight(t, t0)
-                    };
+                    fold_weighted(&mut buffer, fft_len, spectrum, &in_band);
+                    inverse_fft(fft.as_ref(), &mut buffer, &mut output, &mut fft_scratch);
+                    let correction =
+                        &front_corrections[distance * fft_len..(distance + 1) * fft_len];
+                    let value = |j: usize| output[j] * df + correction[j];
                     let base = (m * p + a) * taps;
                     for j in 0..taps {
                         let w = value(j);
@@ -465,7 +576,6 @@ impl RailGreenGrid {
                 }
             }
             Ok(SourceResult {
-                weights,
                 negative: negative_max,
                 peak: peak_max,
                 integral_at_self,
@@ -479,12 +589,19 @@ impl RailGreenGrid {
         let mut data = vec![0.0f32; taps.div_ceil(TAP_TILE) * tile_stride];
         let (mut negative, mut peak, mut integral_support) = (0.0f64, 0.0f64, 0.0);
         let batch = rayon::current_num_threads().max(1);
+        let mut scratches: Vec<Scratch> = (0..batch.min(p))
+            .map(|_| Scratch {
+                spectra: vec![Complex64::new(0.0, 0.0); bays * p * band_bins],
+                weights: vec![0.0; block],
+            })
+            .collect();
         for first in (0..p).step_by(batch) {
             let results: Vec<SourceResult> = (first..(first + batch).min(p))
                 .into_par_iter()
-                .map(compute_source)
+                .zip(scratches.par_iter_mut())
+                .map(|(b, scratch)| compute_source(b, scratch))
                 .collect::<Result<_, GreenError>>()?;
-            for (i, s) in results.into_iter().enumerate() {
+            for (i, (s, scratch)) in results.into_iter().zip(&scratches).enumerate() {
                 let b = first + i;
                 negative = negative.max(s.negative);
                 peak = peak.max(s.peak);
@@ -495,7 +612,7 @@ impl RailGreenGrid {
                     for a in (0..p).filter(|&a| layout.is_stored(m, a, b)) {
                         let from = (m * p + a) * taps;
                         let to = layout.index(m, a, b) * TAP_TILE;
-                        let row = &s.weights[from..from + taps];
+                        let row = &scratch.weights[from..from + taps];
                         for (tile, taps) in row.chunks(TAP_TILE).enumerate() {
                             let at = tile * tile_stride + to;
                             data[at..at + taps.len()].copy_from_slice(taps);
@@ -504,7 +621,7 @@ impl RailGreenGrid {
                 }
             }
         }
-        drop(per_bin);
+        drop((per_bin, scratches));
         let causality_error = negative / peak;
         let static_compliance_support = super::PeriodicTrack::new(*track)
             .receptance(0.0, 0.0, 0.0)?
@@ -1014,6 +1131,26 @@ mod tests {
         }
     }
 
+    /// The asymptote's weights advanced tap by tap are its direct evaluation: fronts at
+    /// and between taps, near the start and across the grid's reach, over a whole FFT period.
+    #[test]
+    fn asymptote_weights_equal_their_direct_evaluation() {
+        let (dt, period) = (5e-5, 0.2);
+        let asymptote = Asymptote::new(dt, 2.3e6, period);
+        let mut filled = vec![0.0; 4000];
+        for t0 in [0.0, 0.3 * dt, dt, 7.5 * dt, 2e-3] {
+            asymptote.fill_weights(t0, &mut filled);
+            let largest = asymptote.plateau;
+            for (j, &w) in filled.iter().enumerate() {
+                let direct = asymptote.weight(j as f64 * dt, t0);
+                assert!(
+                    (w - direct).abs() <= 1e-13 * largest,
+                    "t0 {t0}, tap {j}: {w} vs {direct}"
+                );
+            }
+        }
+    }
+
     /// Folding is what sampling does to frequencies beyond the Nyquist frequency: a real
     /// signal made of lines at k df for k up to twice the sample rate (the Nyquist frequency,
     /// the sample rate and its multiples among them), sampled directly, equals the inverse FFT
@@ -1061,6 +1198,33 @@ mod tests {
                 })
                 .sum();
             assert!((x - direct).abs() < 1e-11, "sample {j}: {x} vs {direct}");
+        }
+        // The band folded in loops is the band folded bin by bin, bit for bit: spectra ending
+        // below, at and beyond the Nyquist bin, the sample rate and twice it.
+        for len in [
+            0,
+            1,
+            7,
+            n / 2,
+            n / 2 + 1,
+            n / 2 + 2,
+            n - 1,
+            n,
+            n + 1,
+            2 * n + 1,
+        ] {
+            let spectrum: Vec<Complex64> = (0..len)
+                .map(|k| Complex64::new((0.37 * k as f64).sin(), (1.3 * k as f64).cos()))
+                .collect();
+            let weights: Vec<f64> = (0..len).map(|k| 1.0 / (1.0 + k as f64)).collect();
+            let mut by_bin = vec![Complex64::new(0.0, 0.0); n / 2 + 1];
+            for (k, (x, w)) in spectrum.iter().zip(&weights).enumerate() {
+                fold_into(&mut by_bin, n, k, x * w);
+            }
+            // Over a buffer that held something else.
+            let mut in_loops = vec![Complex64::new(9.0, -9.0); n / 2 + 1];
+            fold_weighted(&mut in_loops, n, &spectrum, &weights);
+            assert_eq!(in_loops, by_bin, "{len} bins");
         }
     }
 
