@@ -255,9 +255,6 @@ fn fold_into(buffer: &mut [Complex64], n: usize, k: usize, value: Complex64) {
     }
 }
 
-/// Frequencies whose receptances the grid's build writes together, pair by pair.
-const FREQUENCY_TILE: usize = 32;
-
 /// Decay rate of the regularised asymptote exp(-eps t)/Z_s [1/s]; any value with
 /// exp(-eps T_fft) negligible works, since the asymptote is removed and added back exactly.
 const ASYMPTOTE_DECAY: f64 = 100.0;
@@ -418,6 +415,10 @@ impl RailGreenGrid {
                 })
             })
             .collect::<Result<_, GreenError>>()?;
+        // The rows receiver by receiver ([a][k]), as the pairs read them.
+        let right_rows: Vec<nalgebra::Vector2<Complex64>> = (0..p)
+            .flat_map(|a| per_bin.iter().map(move |bin| bin.right_rows[a]))
+            .collect();
 
         // Stage 2: per source point, all receivers, all frequencies, then the IFFTs.
         let z_s = rail.shear_impedance();
@@ -491,56 +492,33 @@ impl RailGreenGrid {
                 exact.into_iter().zip(output).map(move |(e, o)| e + o * df)
             })
             .collect();
-        // Per thread, reused source after source: every stored pair's spectrum is written
-        // before it is read (a fresh 30 MB buffer per source cost ~10 % of the build in
-        // zeroing and page faults).
+        // Per thread, reused source after source (a fresh buffer per source cost ~10 % of the
+        // build in zeroing and page faults). A pair's spectrum is assembled just before its
+        // FFT, so that it is still in the cache (the spectra of a whole source, 30 MB, went
+        // to memory and back).
         struct Scratch {
-            spectra: Vec<Complex64>,
+            /// One pair's receptances.
+            spectrum: Vec<Complex64>,
+            /// The right-decaying waves' amplitudes at the start of a bay, per frequency.
+            amplitudes: Vec<nalgebra::Vector2<Complex64>>,
             /// The source's weights, [m][a][j].
             weights: Vec<f32>,
         }
         let compute_source = |b: usize,
                               scratch: &mut Scratch|
          -> Result<SourceResult, GreenError> {
-            let Scratch { spectra, weights } = scratch;
-            // In tiles of frequencies, so that each pair's spectrum is written a run of
-            // consecutive bins at a time (bin by bin, every value went to another page).
-            for tile in per_bin.chunks(FREQUENCY_TILE).enumerate() {
-                let (first, bins) = (tile.0 * FREQUENCY_TILE, tile.1);
-                let sources = bins
-                    .iter()
-                    .map(|bin| {
-                        bin.waves.point_force(
-                            b as f64 * h,
-                            &bin.transfers[b],
-                            &bin.transfers[p - b],
-                        )
-                    })
-                    .collect::<Result<Vec<_>, _>>()?;
-                for m in 0..bays {
-                    let amplitudes: Vec<_> = if m >= 1 {
-                        (sources.iter().zip(bins))
-                            .map(|(src, bin)| src.right_amplitudes(&bin.waves, m as i64))
-                            .collect()
-                    } else {
-                        Vec::new()
-                    };
-                    for a in (0..p).filter(|&a| layout.is_stored(m, a, b)) {
-                        let at = (m * p + a) * band_bins + first;
-                        let out = &mut spectra[at..at + bins.len()];
-                        if m >= 1 {
-                            for ((value, bin), amp) in out.iter_mut().zip(bins).zip(&amplitudes) {
-                                let row = bin.right_rows[a];
-                                *value = row[0] * amp[0] + row[1] * amp[1];
-                            }
-                        } else {
-                            for ((value, bin), src) in out.iter_mut().zip(bins).zip(&sources) {
-                                *value = src.displacement_after(&bin.transfers[a - b]);
-                            }
-                        }
-                    }
-                }
-            }
+            let Scratch {
+                spectrum,
+                amplitudes,
+                weights,
+            } = scratch;
+            let sources = per_bin
+                .iter()
+                .map(|bin| {
+                    bin.waves
+                        .point_force(b as f64 * h, &bin.transfers[b], &bin.transfers[p - b])
+                })
+                .collect::<Result<Vec<_>, _>>()?;
             let mut buffer = fft.make_input_vec();
             let mut output = fft.make_output_vec();
             let mut fft_scratch = fft.make_scratch_vec();
@@ -548,12 +526,25 @@ impl RailGreenGrid {
             let mut peak_max: f64 = 0.0;
             let mut integral_at_self = 0.0;
             for m in 0..bays {
-                for a in 0..p {
-                    if !layout.is_stored(m, a, b) {
-                        continue;
+                if m >= 1 {
+                    amplitudes.clear();
+                    amplitudes.extend(
+                        (sources.iter().zip(&per_bin))
+                            .map(|(src, bin)| src.right_amplitudes(&bin.waves, m as i64)),
+                    );
+                }
+                for a in (0..p).filter(|&a| layout.is_stored(m, a, b)) {
+                    if m >= 1 {
+                        let rows = &right_rows[a * band_bins..(a + 1) * band_bins];
+                        for ((value, row), amp) in spectrum.iter_mut().zip(rows).zip(&*amplitudes) {
+                            *value = row[0] * amp[0] + row[1] * amp[1];
+                        }
+                    } else {
+                        for ((value, bin), src) in spectrum.iter_mut().zip(&per_bin).zip(&sources) {
+                            *value = src.displacement_after(&bin.transfers[a - b]);
+                        }
                     }
                     let distance = m * p + a - b;
-                    let spectrum = &spectra[(m * p + a) * band_bins..(m * p + a + 1) * band_bins];
                     fold_weighted(&mut buffer, fft_len, spectrum, &in_band);
                     inverse_fft(fft.as_ref(), &mut buffer, &mut output, &mut fft_scratch);
                     let correction =
@@ -591,7 +582,8 @@ impl RailGreenGrid {
         let batch = rayon::current_num_threads().max(1);
         let mut scratches: Vec<Scratch> = (0..batch.min(p))
             .map(|_| Scratch {
-                spectra: vec![Complex64::new(0.0, 0.0); bays * p * band_bins],
+                spectrum: vec![Complex64::new(0.0, 0.0); band_bins],
+                amplitudes: Vec::with_capacity(band_bins),
                 weights: vec![0.0; block],
             })
             .collect();
