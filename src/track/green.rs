@@ -420,7 +420,8 @@ impl RailGreenGrid {
             .flat_map(|a| per_bin.iter().map(move |bin| bin.right_rows[a]))
             .collect();
 
-        // Stage 2: per source point, all receivers, all frequencies, then the IFFTs.
+        // Stage 2: per source point, receiver by receiver, its receptance at every frequency,
+        // then its inverse FFT.
         let z_s = rail.shear_impedance();
         let c_s = rail.shear_wave_speed();
         let period = 1.0 / df;
