@@ -131,6 +131,19 @@ fn f(v: &Value) -> f64 {
 
 /// Checks that both readers decoded everything without error and agree with metadata.yaml.
 fn check_readers(bag: &Value) {
+    check_reader_counts(bag, false);
+}
+
+/// What readers find in a bag whose recorder was killed: as [`check_readers`], except that
+/// `metadata.yaml` may lag the MCAP file by its last commit (the two cannot change in one
+/// step; the metadata is renamed into place just after the MCAP block is written), and then
+/// every message beyond its counts is logged at or after its end time.
+fn check_killed_readers(bag: &Value) {
+    check_reader_counts(bag, true);
+}
+
+fn check_reader_counts(bag: &Value, may_lag: bool) {
+    let late = |r: &Value, key: &str, topic: &str| r[key].get(topic).map_or(0, u);
     for reader in ["rosbags", "mcap"] {
         let r = &bag[reader];
         assert!(r["error"].is_null(), "{reader}: {}", r["error"]);
@@ -143,13 +156,24 @@ fn check_readers(bag: &Value) {
             .map(|(k, n)| (k.clone(), n.clone()))
             .collect();
         let decoded = r["counts"].as_object().unwrap();
-        assert_eq!(
-            decoded.len(),
-            recorded.len(),
-            "{reader}: topics {decoded:?}"
-        );
-        for (topic, n) in &recorded {
-            assert_eq!(&decoded[topic], n, "{reader}: {topic} vs metadata.yaml");
+        for (topic, n) in decoded {
+            let metadata = recorded.get(topic).map_or(0, u);
+            if may_lag && u(n) != metadata {
+                // Beyond the metadata only what was logged from its end on; before the end
+                // exactly what it counts (a commit may split the messages of one log time).
+                let after = late(r, "after_end", topic);
+                let at = late(r, "at_end", topic);
+                assert!(
+                    u(n) - after - at <= metadata && metadata <= u(n) - after,
+                    "{reader}: {topic}: {n} decoded ({at} at and {after} after the end time of \
+                     metadata.yaml), metadata.yaml {metadata}"
+                );
+            } else {
+                assert_eq!(u(n), metadata, "{reader}: {topic} vs metadata.yaml");
+            }
+        }
+        for topic in recorded.keys() {
+            assert!(decoded.contains_key(topic), "{reader}: {topic} not decoded");
         }
     }
     assert_eq!(bag["mcap"]["profile"], "ros2");
@@ -464,7 +488,11 @@ fn bag_survives_sigint_sigterm_and_sigkill() {
             "exit status after SIG{signal}: {out}"
         );
         let bag = read_bag(&dir.join(signal));
-        check_readers(&bag);
+        if signal == "KILL" {
+            check_killed_readers(&bag);
+        } else {
+            check_readers(&bag);
+        }
         let chunks = check_sequences(&bag);
         // About 2 s at 5x real time: 200 chunks of 50 ms simulated; at least half of them.
         assert!(chunks > 100, "SIG{signal}: only {chunks} chunks recorded");
@@ -484,6 +512,47 @@ fn bag_survives_sigint_sigterm_and_sigkill() {
             assert_eq!(u(&counts["/wheel_rail/speed"]), status);
         }
     }
+}
+
+/// A kill at the worst moment of a commit, between the MCAP block and the rename of
+/// `metadata.yaml` (strace's fault injection sends SIGKILL as the 20th rename begins): the
+/// bag reads in both readers with nothing lost, its metadata one commit behind the file
+/// (messages beyond its counts, all logged from its end time on), and the next metadata left
+/// aside as `.metadata.yaml.tmp`. A plain SIGKILL lands there only by chance (one CI run in
+/// many did).
+#[test]
+fn bag_killed_between_its_mcap_block_and_metadata_lags_by_one_commit() {
+    let _serial = one_at_a_time();
+    let dir = scratch("kill_in_commit");
+    let config = test_config(&dir, 0.25);
+    let out = in_netns(&format!(
+        "command -v strace >/dev/null || {{ echo 'this test needs strace (apt install strace)' >&2; exit 1; }}
+         set +e
+strace -f -qq -o /dev/null -e trace=rename,renameat,renameat2 \
+           -e inject=rename,renameat,renameat2:signal=KILL:when=20 \
+           {BIN} --config {cfg} node --rate-factor 5 --localhost-only --quiet \
+           --bag-dir {d} --bag-name killed
+echo \"exit $?\"",
+        cfg = config.display(),
+        d = dir.display()
+    ));
+    assert!(out.contains("exit 137"), "killed by SIGKILL: {out}");
+    let bag_dir = dir.join("killed");
+    assert!(
+        bag_dir.join(".metadata.yaml.tmp").exists(),
+        "the staged metadata"
+    );
+    let bag = read_bag(&bag_dir);
+    check_killed_readers(&bag);
+    check_sequences(&bag);
+    let metadata = u(&bag["metadata"]["counts"]["/wheel_rail/signals"]);
+    let decoded = u(&bag["rosbags"]["counts"]["/wheel_rail/signals"]);
+    // One commit: at most 0.25 s of log (wall-clock) time, at 5x real time 1.25 s simulated,
+    // 25 chunks of 2 signals: 50 (fewer when a full 4 MiB MCAP chunk closed it earlier).
+    assert!(
+        (metadata + 1..=metadata + 50).contains(&decoded),
+        "metadata.yaml {metadata} signals, the file {decoded}: one commit behind"
+    );
 }
 
 /// The shipped sample bag (bags/sample_62mps) reads in both readers, finalised, with the

@@ -180,12 +180,21 @@ impl BagWriter {
 
     /// Commits what the MCAP writer has handed over (whole records) and counts the messages
     /// written so far as committed.
+    ///
+    /// The MCAP file and `metadata.yaml` cannot change in one step, so the metadata of the
+    /// state after this commit is written aside first and only renamed into place once the
+    /// MCAP block is on its way: a kill in between finds `metadata.yaml` one commit behind
+    /// the file (never ahead of it), and the window is a single rename.
     fn commit_handed_over(&mut self) -> Result<(), RecordError> {
+        let staged = self.stage_metadata(&self.metadata_with(true))?;
         if let Some(file) = &mut self.current {
-            file.file.commit(false).map_err(|error| RecordError::Io {
-                path: self.directory.display().to_string(),
-                error,
-            })?;
+            if let Err(error) = file.file.commit(false) {
+                let _ = std::fs::remove_file(&staged);
+                return Err(RecordError::Io {
+                    path: self.directory.display().to_string(),
+                    error,
+                });
+            }
             file.info.message_count += file.pending_messages;
             file.info.end = file.info.end.max(file.pending_end);
             file.pending_messages = 0;
@@ -195,7 +204,7 @@ impl BagWriter {
                 t.pending = 0;
             }
         }
-        self.write_metadata()
+        self.publish_metadata(&staged)
     }
 
     /// Bytes written so far (all files).
@@ -212,15 +221,29 @@ impl BagWriter {
 
     /// The bag's metadata as committed so far.
     pub fn metadata(&self) -> BagMetadata {
+        self.metadata_with(false)
+    }
+
+    /// The bag's metadata as committed so far, or (`with_pending`) as it will be once what
+    /// is pending is committed.
+    fn metadata_with(&self, with_pending: bool) -> BagMetadata {
         let mut files = self.files.clone();
         if let Some(f) = &self.current {
-            files.push(f.info.clone());
+            let mut info = f.info.clone();
+            if with_pending {
+                info.message_count += f.pending_messages;
+                info.end = info.end.max(f.pending_end);
+            }
+            files.push(info);
         }
         BagMetadata {
             topics: self
                 .topics
                 .iter()
-                .map(|t| (t.info.clone(), t.committed))
+                .map(|t| {
+                    let pending = if with_pending { t.pending } else { 0 };
+                    (t.info.clone(), t.committed + pending)
+                })
                 .collect(),
             files,
             ros_distro: self.options.ros_distro.clone(),
@@ -306,28 +329,42 @@ impl BagWriter {
     }
 
     fn write_metadata(&self) -> Result<(), RecordError> {
-        let path = self.directory.join("metadata.yaml");
+        let staged = self.stage_metadata(&self.metadata())?;
+        self.publish_metadata(&staged)
+    }
+
+    /// Writes `metadata` beside `metadata.yaml` (a failed write leaves the previous one).
+    fn stage_metadata(&self, metadata: &BagMetadata) -> Result<PathBuf, RecordError> {
         let tmp = self.directory.join(".metadata.yaml.tmp");
-        let io = |error| RecordError::Io {
-            path: path.display().to_string(),
-            error,
-        };
-        // Written aside and renamed: a failed write leaves the previous metadata.yaml.
         let fsync = self.options.fsync;
-        let write = |text: String| -> std::io::Result<()> {
+        let write = || -> std::io::Result<()> {
             let mut f = std::fs::File::create(&tmp)?;
-            std::io::Write::write_all(&mut f, text.as_bytes())?;
+            std::io::Write::write_all(&mut f, metadata.to_yaml().as_bytes())?;
             if fsync {
                 f.sync_data()?;
             }
             Ok(())
         };
-        write(self.metadata().to_yaml())
-            .and_then(|()| std::fs::rename(&tmp, &path))
-            .map_err(|e| {
-                let _ = std::fs::remove_file(&tmp);
-                io(e)
-            })
+        write().map_err(|error| {
+            let _ = std::fs::remove_file(&tmp);
+            self.metadata_error(error)
+        })?;
+        Ok(tmp)
+    }
+
+    /// Renames the staged metadata into place.
+    fn publish_metadata(&self, staged: &Path) -> Result<(), RecordError> {
+        std::fs::rename(staged, self.directory.join("metadata.yaml")).map_err(|error| {
+            let _ = std::fs::remove_file(staged);
+            self.metadata_error(error)
+        })
+    }
+
+    fn metadata_error(&self, error: std::io::Error) -> RecordError {
+        RecordError::Io {
+            path: self.directory.join("metadata.yaml").display().to_string(),
+            error,
+        }
     }
 }
 

@@ -6,7 +6,9 @@
 - mcap + mcap-ros2-support (each .mcap file on its own, decoded from its ros2msg schemas).
 
 Prints JSON: per reader the error (if any), decode errors, counts per topic; from rosbags the
-per-topic sequences the Rust test checks (signals: first sample index and length; status:
+per-topic counts of the messages logged at and after the end time metadata.yaml gives (a
+killed bag's metadata may lag the file by its last commit); from rosbags the per-topic
+sequences the Rust test checks (signals: first sample index and length; status:
 chunk index; imu: stamps) and the values it compares with what a live peer received.
 """
 
@@ -17,16 +19,25 @@ import sys
 import yaml
 
 
-def read_rosbags(bag):
+def count_late(out, topic, log_time, end):
+    """Counts a message logged at or after metadata.yaml's end time."""
+    if log_time >= end:
+        key = "at_end" if log_time == end else "after_end"
+        out[key][topic] = out[key].get(topic, 0) + 1
+
+
+def read_rosbags(bag, end):
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
-    out = {"error": None, "decode_errors": 0, "counts": {}, "signals": [], "status": [],
+    out = {"error": None, "decode_errors": 0, "counts": {}, "at_end": {}, "after_end": {},
+           "signals": [], "status": [],
            "imu": [], "speed_cmd": [], "defect": [], "rosout": []}
     try:
         with AnyReader([bag], default_typestore=get_typestore(Stores.EMPTY)) as reader:
             for conn, t, raw in reader.messages():
                 out["counts"][conn.topic] = out["counts"].get(conn.topic, 0) + 1
+                count_late(out, conn.topic, t, end)
                 try:
                     m = reader.deserialize(raw, conn.msgtype)
                 except Exception as e:  # noqa: BLE001 - counted and reported
@@ -63,11 +74,12 @@ def read_rosbags(bag):
     return out
 
 
-def read_mcap(bag):
+def read_mcap(bag, end):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    out = {"error": None, "decode_errors": 0, "counts": {}, "files": [], "profile": None,
+    out = {"error": None, "decode_errors": 0, "counts": {}, "at_end": {}, "after_end": {},
+           "files": [], "profile": None,
            "summary": None,
            "schemas": {}, "qos_in_channels": 0}
     try:
@@ -83,6 +95,7 @@ def read_mcap(bag):
                 out["summary"] = has_summary if out["summary"] is None else (out["summary"] and has_summary)
                 for schema, channel, message, decoded in reader.iter_decoded_messages():
                     out["counts"][channel.topic] = out["counts"].get(channel.topic, 0) + 1
+                    count_late(out, channel.topic, message.log_time, end)
                     out["schemas"][channel.topic] = [schema.name, schema.encoding,
                                                      channel.message_encoding]
                     if "offered_qos_profiles" in channel.metadata:
@@ -97,6 +110,7 @@ def read_mcap(bag):
 def main():
     bag = pathlib.Path(sys.argv[1])
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    end = meta["starting_time"]["nanoseconds_since_epoch"] + meta["duration"]["nanoseconds"]
     result = {
         "metadata": {
             "version": meta["version"],
@@ -105,8 +119,8 @@ def main():
                        for t in meta["topics_with_message_count"]},
             "files": meta["relative_file_paths"],
         },
-        "rosbags": read_rosbags(bag),
-        "mcap": read_mcap(bag),
+        "rosbags": read_rosbags(bag, end),
+        "mcap": read_mcap(bag, end),
     }
     json.dump(result, sys.stdout, allow_nan=False)
 
