@@ -174,6 +174,29 @@ mod tests {
         }
     }
 
+    /// The field transfer over a h is the a-th power of the one over h (exp(A(s + t)) =
+    /// exp(A s) exp(A t), the rail being uniform), which the Green's-function grid uses
+    /// instead of an exponential per point: within 1e-10 of the exponential (in the
+    /// Frobenius norm) up to 40 kHz and 96 points per bay (measured: at most 1.1e-11).
+    #[test]
+    fn transfer_over_a_steps_is_the_power_of_one_step() {
+        let b = steel_rail();
+        for f in [0.0, 100.0, 1e3, 5e3, 1e4, 2e4, 4e4] {
+            let omega = 2.0 * std::f64::consts::PI * f;
+            for points in [48, 96] {
+                let h = 0.6 / points as f64;
+                let step = b.field_transfer(omega, h);
+                let mut power = Matrix4::identity();
+                for a in 1..=points {
+                    power *= step;
+                    let exact = b.field_transfer(omega, a as f64 * h);
+                    let error = (power - exact).norm() / exact.norm();
+                    assert!(error < 1e-10, "{f} Hz, {a} of {points} steps: {error:e}");
+                }
+            }
+        }
+    }
+
     /// The static field transfer must reproduce the exact element stiffness: a cantilever of
     /// length L with a tip force F deflects F L^3/(3EI) + F L/(kappa G S) (Timoshenko 1921).
     #[test]

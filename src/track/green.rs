@@ -236,6 +236,52 @@ fn fold_weighted(buffer: &mut [Complex64], n: usize, spectrum: &[Complex64], wei
     }
 }
 
+/// Weights `output[j] df + correction[j]` (an inverse FFT's samples times df, plus the
+/// shear-wave front's correction) stored as f32; returns their largest magnitude. In lanes of
+/// four, which the compiler vectorises (the maximum does not depend on the order).
+fn store_weights(output: &[f64], correction: &[f64], df: f64, weights: &mut [f32]) -> f64 {
+    const LANES: usize = 4;
+    let mut largest = [0.0f64; LANES];
+    let mut chunks = weights.chunks_exact_mut(LANES);
+    let mut outputs = output.chunks_exact(LANES);
+    let mut corrections = correction.chunks_exact(LANES);
+    for ((w, o), c) in (&mut chunks).zip(&mut outputs).zip(&mut corrections) {
+        for lane in 0..LANES {
+            let value = o[lane] * df + c[lane];
+            largest[lane] = largest[lane].max(value.abs());
+            w[lane] = value as f32;
+        }
+    }
+    let rest = chunks.into_remainder();
+    for ((w, o), c) in rest
+        .iter_mut()
+        .zip(outputs.remainder())
+        .zip(corrections.remainder())
+    {
+        let value = o * df + c;
+        largest[0] = largest[0].max(value.abs());
+        *w = value as f32;
+    }
+    largest.into_iter().fold(0.0, f64::max)
+}
+
+/// The largest magnitude of the weights `output[j] df + correction[j]` (see [`store_weights`]).
+fn largest_weight(output: &[f64], correction: &[f64], df: f64) -> f64 {
+    const LANES: usize = 4;
+    let mut largest = [0.0f64; LANES];
+    let mut outputs = output.chunks_exact(LANES);
+    let mut corrections = correction.chunks_exact(LANES);
+    for (o, c) in (&mut outputs).zip(&mut corrections) {
+        for lane in 0..LANES {
+            largest[lane] = largest[lane].max((o[lane] * df + c[lane]).abs());
+        }
+    }
+    for (o, c) in outputs.remainder().iter().zip(corrections.remainder()) {
+        largest[0] = largest[0].max((o * df + c).abs());
+    }
+    largest.into_iter().fold(0.0, f64::max)
+}
+
 /// Adds the spectrum value `value` at frequency `k df` (k >= 0) and its mirror image at
 /// `-k df` to the one-sided spectrum `buffer` (bins 0 ..= n / 2) of a real signal of `n`
 /// samples. The weights are samples of a continuous-time function, so every frequency lands
@@ -401,9 +447,15 @@ impl RailGreenGrid {
                 let f = k as f64 * df;
                 let omega = 2.0 * PI * f;
                 let waves = FloquetWaves::new(track, omega)?;
-                let transfers: Vec<Matrix4<f64>> = (0..=p)
-                    .map(|a| rail.field_transfer(omega, a as f64 * h))
-                    .collect();
+                // T(a h) = T(h)^a: the rail is uniform between supports, so one matrix
+                // exponential and P products instead of P + 1 exponentials.
+                let step = rail.field_transfer(omega, h);
+                let mut transfers = Vec::with_capacity(p + 1);
+                transfers.push(Matrix4::identity());
+                for a in 0..p {
+                    let next = transfers[a] * step;
+                    transfers.push(next);
+                }
                 let right_rows = transfers[..p]
                     .iter()
                     .map(|t| waves.right_wave_row(t))
@@ -550,20 +602,23 @@ impl RailGreenGrid {
                     inverse_fft(fft.as_ref(), &mut buffer, &mut output, &mut fft_scratch);
                     let correction =
                         &front_corrections[distance * fft_len..(distance + 1) * fft_len];
-                    let value = |j: usize| output[j] * df + correction[j];
                     let base = (m * p + a) * taps;
-                    for j in 0..taps {
-                        let w = value(j);
-                        peak_max = peak_max.max(w.abs());
-                        weights[base + j] = w as f32;
-                    }
+                    peak_max = peak_max.max(store_weights(
+                        &output[..taps],
+                        &correction[..taps],
+                        df,
+                        &mut weights[base..base + taps],
+                    ));
                     // Negative times: the last quarter of the period.
-                    let negative = (fft_len - fft_len / 4..fft_len)
-                        .map(|j| value(j).abs())
-                        .fold(0.0, f64::max);
-                    negative_max = negative_max.max(negative);
+                    let negative = fft_len - fft_len / 4;
+                    negative_max = negative_max.max(largest_weight(
+                        &output[negative..],
+                        &correction[negative..],
+                        df,
+                    ));
                     if m == 0 && a == 0 && b == 0 {
-                        integral_at_self = (0..fft_len).map(value).sum();
+                        integral_at_self =
+                            (0..fft_len).map(|j| output[j] * df + correction[j]).sum();
                     }
                 }
             }
@@ -1120,6 +1175,30 @@ mod tests {
                     };
                 }
                 w
+            }
+        }
+    }
+
+    /// The weights stored in lanes are those of a plain loop, and their largest magnitude
+    /// that of a plain fold, for lengths around the lane width (values of both signs).
+    #[test]
+    fn weights_stored_in_lanes_equal_a_plain_loop() {
+        for len in [0, 1, 3, 4, 5, 8, 999, 1000] {
+            let output: Vec<f64> = (0..len).map(|j| ((j * 7919) % 113) as f64 - 56.3).collect();
+            let correction: Vec<f64> = (0..len).map(|j| 1e-3 * (j as f64).sin()).collect();
+            let df = 5.0;
+            let plain: Vec<f64> = (0..len).map(|j| output[j] * df + correction[j]).collect();
+            let largest = plain.iter().map(|v| v.abs()).fold(0.0, f64::max);
+            let mut weights = vec![f32::NAN; len];
+            let peak = store_weights(&output, &correction, df, &mut weights);
+            assert_eq!(peak, largest, "length {len}");
+            assert_eq!(
+                largest_weight(&output, &correction, df),
+                largest,
+                "length {len}"
+            );
+            for (w, v) in weights.iter().zip(&plain) {
+                assert_eq!(*w, *v as f32, "length {len}");
             }
         }
     }

@@ -43,6 +43,9 @@ pub struct FloquetWaves {
     /// M in E I / d, V in E I / d^2); eigenvectors and solves work in scaled units, otherwise
     /// the w components (1e-8 of V) drown in rounding.
     scale: Vector4<f64>,
+    /// LU factors of the scaled system of a point force's wave amplitudes (it does not
+    /// depend on where the force is): [Psi_R | -Psi_L Lambda_L], rows divided by the scale.
+    amplitude_system: nalgebra::LU<Complex64, nalgebra::U4, nalgebra::U4>,
 }
 
 /// The response to a unit downward force at phase `xi` of cell 0.
@@ -136,14 +139,27 @@ impl FloquetWaves {
             right.set_column(i, &unscale(eigenvector(&phi_hat, eig[i])));
             left.set_column(i, &unscale(eigenvector(&phi_hat, eig[i + 2])));
         }
+        let lambda_left = Vector2::new(eig[2], eig[3]);
+        let mut system = C4::zeros();
+        for i in 0..2 {
+            system.set_column(i, &right.column(i));
+            system.set_column(2 + i, &(-left.column(i) * lambda_left[i]));
+        }
+        for i in 0..4 {
+            let s = 1.0 / scale[i];
+            for j in 0..4 {
+                system[(i, j)] *= s;
+            }
+        }
         Ok(Self {
             omega,
             jump,
             right,
             lambda_right: Vector2::new(eig[0], eig[1]),
             left,
-            lambda_left: Vector2::new(eig[2], eig[3]),
+            lambda_left,
             scale,
+            amplitude_system: system.lu(),
         })
     }
 
@@ -156,24 +172,17 @@ impl FloquetWaves {
         transfer_to_end: &Matrix4<f64>,
     ) -> Result<PointForceResponse, PeriodicError> {
         // s(d-) = T(d - xi) [T(xi) J s(0-) + F]; s(0-) = Psi_L a; s(d-) = Psi_R b.
-        // => Psi_R b - T(d) J Psi_L a = T(d - xi) F, and T(d) J Psi_L = Psi_L Lambda_L.
+        // => Psi_R b - T(d) J Psi_L a = T(d - xi) F, and T(d) J Psi_L = Psi_L Lambda_L:
+        // the system factored once per frequency (`amplitude_system`), its right-hand side
+        // scaled as its rows are.
         let force = unit_force_jump();
-        let mut system = C4::zeros();
-        for i in 0..2 {
-            system.set_column(i, &self.right.column(i));
-            system.set_column(2 + i, &(-self.left.column(i) * self.lambda_left[i]));
-        }
         let mut rhs = complex(transfer_to_end) * force;
         for i in 0..4 {
-            let s = 1.0 / self.scale[i];
-            rhs[i] *= s;
-            for j in 0..4 {
-                system[(i, j)] *= s;
-            }
+            rhs[i] *= 1.0 / self.scale[i];
         }
         let frequency_hz = self.omega / (2.0 * std::f64::consts::PI);
-        let x = system
-            .lu()
+        let x = self
+            .amplitude_system
             .solve(&rhs)
             .ok_or(PeriodicError::Singular { frequency_hz })?;
         let right = Vector2::new(x[0], x[1]);
