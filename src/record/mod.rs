@@ -32,8 +32,9 @@ pub enum RecordError {
 pub struct BagOptions {
     /// Uncompressed MCAP chunk size [bytes] at which a chunk is closed.
     pub chunk_size: u64,
-    /// zstd level (0: chunks uncompressed).
-    pub compression_level: u32,
+    /// zstd level: 1 ..= 19, or negative for zstd's fast levels (no entropy coding of the
+    /// literals); 0: chunks uncompressed.
+    pub compression_level: i32,
     /// zstd worker threads (0: compress in the writing thread).
     pub compression_threads: u32,
     /// Commit at least this often [s of log time].
@@ -271,8 +272,8 @@ impl BagWriter {
         let mut writer = mcap::WriteOptions::new()
             .profile("ros2")
             .library(concat!("wheelrail ", env!("CARGO_PKG_VERSION")))
-            .compression((self.options.compression_level > 0).then_some(mcap::Compression::Zstd))
-            .compression_level(self.options.compression_level)
+            .compression((self.options.compression_level != 0).then_some(mcap::Compression::Zstd))
+            .compression_level(mcap_zstd_level(self.options.compression_level))
             .compression_threads(self.options.compression_threads)
             .chunk_size(Some(self.options.chunk_size))
             .disable_seeking(true)
@@ -368,6 +369,14 @@ impl BagWriter {
     }
 }
 
+/// The zstd level as the `mcap` crate takes it: a u32 that it hands to zstd as `level as
+/// i32` (mcap 0.26, `ChunkWriter::zstd_encoder`), so a negative level goes through as its
+/// two's complement. Unit test `negative_zstd_levels_reach_zstd` checks that it arrives as a
+/// fast level (a larger chunk than level 1's), not as a large positive one.
+fn mcap_zstd_level(level: i32) -> u32 {
+    level as u32
+}
+
 impl Drop for BagWriter {
     /// A bag dropped without [`BagWriter::finish`] (an error path) is still finished.
     fn drop(&mut self) {
@@ -412,6 +421,53 @@ mod tests {
                 (m.channel.topic.clone(), m.log_time, m.data.to_vec())
             })
             .collect()
+    }
+
+    /// A negative zstd level reaches zstd as a fast level: the same messages make a file
+    /// larger than level 1's and smaller than an uncompressed one, and read back unchanged.
+    /// (Were it read as a large positive level, zstd would take its strongest level, 19 or 22,
+    /// and the file would come out smaller than level 1's, at many times the cost.)
+    #[test]
+    fn negative_zstd_levels_reach_zstd() {
+        let size = |level: i32| {
+            let dir = std::env::temp_dir().join(format!(
+                "wheelrail_zstd_level_{level}_{}",
+                std::process::id()
+            ));
+            let _ = std::fs::remove_dir_all(&dir);
+            let mut bag = BagWriter::create(
+                &dir,
+                BagOptions {
+                    compression_level: level,
+                    ..options()
+                },
+            )
+            .unwrap();
+            let t = bag.add_topic(topic("/x"), "float64 data\n".into());
+            // Slowly varying f64 samples with a repeated header, like the node's signals.
+            let mut written = Vec::new();
+            for i in 0..20_000u64 {
+                let mut payload = vec![0u8, 1, 0, 0];
+                payload.extend_from_slice(&(1e-4 * (i as f64 * 0.01).sin()).to_le_bytes());
+                bag.write(t, 1_000 + i, 1_000 + i, &payload).unwrap();
+                written.push(payload);
+            }
+            bag.finish().unwrap();
+            let file = dir.join(format!(
+                "{}_0.mcap",
+                dir.file_name().unwrap().to_string_lossy()
+            ));
+            let read: Vec<Vec<u8>> = read_all(&file).into_iter().map(|m| m.2).collect();
+            assert_eq!(read, written, "level {level}: the messages read back");
+            let bytes = std::fs::metadata(&file).unwrap().len();
+            std::fs::remove_dir_all(&dir).unwrap();
+            bytes
+        };
+        let (fast, one, none) = (size(-3), size(1), size(0));
+        assert!(
+            one < fast && fast < none,
+            "level 1 {one}, -3 {fast}, uncompressed {none} bytes"
+        );
     }
 
     #[test]

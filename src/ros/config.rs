@@ -80,7 +80,7 @@ pub struct RecordConfig {
     pub flush_interval: f64,
     pub split_size: u64,
     pub split_duration: f64,
-    pub compression_level: u32,
+    pub compression_level: i32,
     pub compression_threads: u32,
     /// fsync at every commit.
     #[serde(default)]
@@ -198,7 +198,7 @@ impl NodeConfig {
         check_range(
             "node.record.compression_level",
             r.compression_level as f64,
-            0.0,
+            -7.0,
             19.0,
         )?;
         if r.name.contains('/') {
