@@ -5,11 +5,11 @@
   std_msgs included, is built from the schemas in the bag);
 - mcap + mcap-ros2-support (each .mcap file on its own, decoded from its ros2msg schemas).
 
-Prints JSON: per reader the error (if any), decode errors, counts per topic; from rosbags the
-per-topic counts of the messages logged at and after the end time metadata.yaml gives (a
-killed bag's metadata may lag the file by its last commit); from rosbags the per-topic
-sequences the Rust test checks (signals: first sample index and length; status:
-chunk index; imu: stamps) and the values it compares with what a live peer received.
+Prints JSON: per reader the error (if any), decode errors, counts per topic, and per topic
+the counts of the messages logged at and after the end time metadata.yaml gives (a killed
+bag's metadata may lag the file by its last commit); from rosbags the per-topic sequences the
+Rust test checks (signals: first sample index and length; status: chunk index; imu: stamps)
+and the values it compares with what a live peer received.
 """
 
 import json
