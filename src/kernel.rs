@@ -1,6 +1,7 @@
 //! The hot loop's arithmetic: the two dot products of eq 20 per wheel pair and step (the
 //! kernel rows of the two receiver phases around the wheel, against the force history), with
-//! the fastest SIMD path of the CPU chosen at run time. The build targets baseline x86-64, so
+//! the fastest SIMD path of the CPU chosen at run time; and the f64 dot product of the node's
+//! anti-alias FIR ([`dot`]; ~1000 taps per decimated output sample). The build targets baseline x86-64, so
 //! the AVX2+FMA and AVX-512 paths are compiled with `target_feature` and only called after
 //! `is_x86_feature_detected!` said yes.
 //!
@@ -192,6 +193,97 @@ fn finish(acc_a: &[f32], acc_b: &[f32], a: &[f32], b: &[f32], h: &[f32], n: usiz
     (sa, sb)
 }
 
+/// `sum a_i b_i` of two f64 slices of equal length on the selected path: the anti-alias FIR
+/// of the node's decimated outputs. AVX2 with FMA where the CPU has it (AVX-512 machines run
+/// the AVX2 code too: the filter is a small part of the node's work), else portable code with
+/// eight accumulators.
+#[inline]
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len(), "equal lengths");
+    selected_dot()(a, b)
+}
+
+/// [`dot`] on a given path (falls back to scalar where the CPU lacks it).
+pub fn dot_on(path: SimdPath, a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len(), "equal lengths");
+    dot_function(path)(a, b)
+}
+
+/// An f64 dot product behind the length check.
+type Dot = fn(&[f64], &[f64]) -> f64;
+
+fn selected_dot() -> Dot {
+    static DOT: OnceLock<Dot> = OnceLock::new();
+    *DOT.get_or_init(|| dot_function(selected()))
+}
+
+fn dot_function(path: SimdPath) -> Dot {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if path != SimdPath::Scalar && avx2_fma() {
+            return |a, b| {
+                // SAFETY: chosen only where the CPU reports AVX2 and FMA.
+                unsafe { x86::dot_avx2(a, b) }
+            };
+        }
+    }
+    let _ = path;
+    dot_scalar
+}
+
+/// Independent f64 partial sums of a path's [`dot`] (for its error bound).
+fn dot_lanes(path: SimdPath) -> usize {
+    match path {
+        SimdPath::Scalar => 8,
+        SimdPath::Avx2 | SimdPath::Avx512 => 16,
+    }
+}
+
+/// The reference for [`dot`]: the products and the running sum kept exactly by error-free
+/// transformations (TwoProduct by a fused multiply-add, TwoSum), i.e. the sum as if in twice
+/// the working precision, rounded once at the end (Ogita, Rump and Oishi 2005, "Accurate sum
+/// and dot product", algorithm Dot2).
+pub fn dot_reference(a: &[f64], b: &[f64]) -> f64 {
+    let (mut sum, mut compensation) = (0.0f64, 0.0f64);
+    for (&x, &y) in a.iter().zip(b) {
+        let product = x * y;
+        let product_error = x.mul_add(y, -product);
+        let total = sum + product;
+        let z = total - sum;
+        let sum_error = (sum - (total - z)) + (product - z);
+        sum = total;
+        compensation += sum_error + product_error;
+    }
+    sum + compensation
+}
+
+/// Bound of |path - reference| for [`dot`]: `(n / lanes + lanes + 2) * 2^-53 * sum |a_i b_i|`
+/// (each partial sum of about n / lanes products, then the partial sums and the tail, then the
+/// reference's own rounding).
+pub fn dot_error_bound(path: SimdPath, a: &[f64], b: &[f64]) -> f64 {
+    let magnitude: f64 = a.iter().zip(b).map(|(x, y)| (x * y).abs()).sum();
+    let lanes = dot_lanes(path);
+    (a.len() / lanes + lanes + 2) as f64 * f64::EPSILON * 0.5 * magnitude
+}
+
+fn dot_scalar(a: &[f64], b: &[f64]) -> f64 {
+    const LANES: usize = 8;
+    let mut acc = [0.0; LANES];
+    let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for k in 0..LANES {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    acc.iter().sum::<f64>() + tail
+}
+
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use std::arch::x86_64::*;
@@ -247,6 +339,47 @@ mod x86 {
             sb += b[k] as f64 * h[k] as f64;
         }
         (sa, sb)
+    }
+
+    /// Four 4-lane f64 accumulators (16 products per iteration), then 4-wide steps into the
+    /// first, the last < 4 products in scalar; the accumulators are summed pairwise.
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn dot_avx2(a: &[f64], b: &[f64]) -> f64 {
+        let len = a.len().min(b.len());
+        let (pa, pb) = (a.as_ptr(), b.as_ptr());
+        let mut acc = [_mm256_setzero_pd(); 4];
+        let mut i = 0;
+        // SAFETY (every load below): i + width <= len, the length of both slices.
+        while i + 16 <= len {
+            for (k, sum) in acc.iter_mut().enumerate() {
+                let at = i + 4 * k;
+                unsafe {
+                    *sum = _mm256_fmadd_pd(
+                        _mm256_loadu_pd(pa.add(at)),
+                        _mm256_loadu_pd(pb.add(at)),
+                        *sum,
+                    );
+                }
+            }
+            i += 16;
+        }
+        while i + 4 <= len {
+            unsafe {
+                acc[0] = _mm256_fmadd_pd(
+                    _mm256_loadu_pd(pa.add(i)),
+                    _mm256_loadu_pd(pb.add(i)),
+                    acc[0],
+                );
+            }
+            i += 4;
+        }
+        let wide = _mm256_add_pd(_mm256_add_pd(acc[0], acc[1]), _mm256_add_pd(acc[2], acc[3]));
+        let pair = _mm_add_pd(_mm256_castpd256_pd128(wide), _mm256_extractf128_pd(wide, 1));
+        let mut sum = _mm_cvtsd_f64(_mm_add_sd(pair, _mm_unpackhi_pd(pair, pair)));
+        for k in i..len {
+            sum += a[k] * b[k];
+        }
+        sum
     }
 
     /// Two rows, two 16-lane accumulators each (32 taps per iteration), then one 16-tap step

@@ -24,9 +24,10 @@ pub struct Decimator {
     /// The impulse response, time-reversed (so that output = dot(window, taps)).
     taps: Vec<f64>,
     factor: usize,
-    /// The last taps.len() inputs, twice, so that a contiguous window always exists.
-    ring: Vec<f64>,
-    head: usize,
+    /// The inputs a window can still reach, oldest first: the last `taps.len()` and up to
+    /// twice as many newer ones (the front is dropped once it is that long), so that every
+    /// window is a contiguous slice and each input is copied about twice.
+    history: Vec<f64>,
     /// Inputs to skip before the next output.
     countdown: usize,
 }
@@ -46,8 +47,7 @@ impl Decimator {
         Self {
             taps,
             factor,
-            ring: vec![initial; 2 * n],
-            head: 0,
+            history: vec![initial; n],
             countdown: 0,
         }
     }
@@ -64,18 +64,21 @@ impl Decimator {
     /// Feeds input samples; pushes one output per `factor` inputs.
     pub fn process(&mut self, input: &[f64], output: &mut Vec<f64>) {
         let n = self.taps.len();
-        for &x in input {
-            self.ring[self.head] = x;
-            self.ring[self.head + n] = x;
-            // No integer division per input sample (two per sample and wheelset).
-            self.head = if self.head + 1 == n { 0 } else { self.head + 1 };
-            if self.countdown == 0 {
-                // ring[head .. head + n] holds the last n inputs, oldest first.
-                let window = &self.ring[self.head..self.head + n];
-                output.push(crate::track::green::dot(window, &self.taps));
-                self.countdown = self.factor;
+        // Blocks of at most n inputs keep the history under 3 n.
+        for block in input.chunks(n) {
+            let before = self.history.len();
+            self.history.extend_from_slice(block);
+            // The input at block index j closes the window history[.. before + j + 1].
+            let mut j = self.countdown;
+            while j < block.len() {
+                let end = before + j + 1;
+                output.push(crate::kernel::dot(&self.history[end - n..end], &self.taps));
+                j += self.factor;
             }
-            self.countdown -= 1;
+            self.countdown = j - block.len();
+            if self.history.len() >= 2 * n {
+                self.history.drain(..self.history.len() - n);
+            }
         }
     }
 }
@@ -311,6 +314,30 @@ mod tests {
         assert_eq!(whole, pieces);
         assert_eq!(whole.len(), 250);
         assert!((whole[0] - 3.0).abs() < 1e-9, "first output {}", whole[0]);
+    }
+
+    /// Output k is the filter applied to the n inputs up to input k * factor (the signal
+    /// before the first input being `initial`), written out as the convolution.
+    #[test]
+    fn decimator_output_is_the_convolution_at_every_factor_th_input() {
+        let (factor, initial) = (20, -1.5);
+        let input: Vec<f64> = (0..4321).map(|i| ((i * 37) % 101) as f64 * 0.01).collect();
+        let d = Decimator::new(factor, 0.4, initial);
+        let n = d.taps.len();
+        let mut output = Vec::new();
+        let mut chunked = d.clone();
+        for part in input.chunks(777) {
+            chunked.process(part, &mut output);
+        }
+        let at = |i: isize| if i < 0 { initial } else { input[i as usize] };
+        assert_eq!(output.len(), input.len().div_ceil(factor));
+        for (k, &y) in output.iter().enumerate() {
+            let last = (k * factor) as isize;
+            let direct: f64 = (0..n)
+                .map(|m| d.taps[m] * at(last - (n - 1 - m) as isize))
+                .sum();
+            assert!((y - direct).abs() < 1e-12, "output {k}: {y} vs {direct}");
+        }
     }
 
     #[test]

@@ -1,9 +1,12 @@
-//! The SIMD dot products against the plain reference kernel, on random inputs, on every path
+//! The SIMD dot products against the plain reference kernels, on random inputs, on every path
 //! this CPU has (each called directly; `WHEELRAIL_SIMD` forces one for whole runs), within the
-//! bound the kernel states.
+//! bounds the kernel states: the f32 pair of the solver and the f64 dot of the anti-alias FIR.
 
 use rand::{rngs::StdRng, RngExt, SeedableRng};
-use wheelrail::kernel::{available, dot2_on, dot2_reference, error_bound, SimdPath};
+use wheelrail::kernel::{
+    available, dot2_on, dot2_reference, dot_error_bound, dot_on, dot_reference, error_bound,
+    SimdPath,
+};
 
 #[test]
 fn every_path_matches_the_reference_within_its_bound() {
@@ -50,4 +53,42 @@ fn the_bound_is_tight() {
     let bound = error_bound(SimdPath::Scalar, &a, &h);
     let magnitude = n as f64 * 0.1f32 as f64 * (1.0f32 / 3.0) as f64;
     assert!(bound < 1e-5 * magnitude, "{bound} of {magnitude}");
+}
+
+/// The f64 dot of the node's anti-alias FIR (taps of a Kaiser low-pass: both signs, summing to
+/// one; signals around a static load of tens of kN or an acceleration of a few g).
+#[test]
+fn every_f64_path_matches_the_reference_within_its_bound() {
+    let paths = available();
+    let mut rng = StdRng::seed_from_u64(7);
+    for n in [0usize, 1, 3, 4, 5, 15, 16, 17, 19, 63, 100, 1003, 2001] {
+        for _ in 0..20 {
+            let taps: Vec<f64> = (0..n).map(|_| (rng.random::<f64>() - 0.4) * 2e-3).collect();
+            let signal: Vec<f64> = (0..n)
+                .map(|_| 8e4 + (rng.random::<f64>() - 0.5) * 3e4)
+                .collect();
+            let reference = dot_reference(&taps, &signal);
+            for &p in &paths {
+                let value = dot_on(p, &taps, &signal);
+                let bound = dot_error_bound(p, &taps, &signal);
+                assert!(
+                    (value - reference).abs() <= bound,
+                    "{p:?}, n {n}: {value} vs {reference} (bound {bound})"
+                );
+            }
+        }
+    }
+}
+
+/// The reference is what it claims: exact where plain f64 summation loses everything
+/// (1e16 + 1 - 1e16), and the f64 bound is below 1e-12 of the magnitude for 1000 taps.
+#[test]
+fn the_f64_reference_is_exact_and_its_bound_tight() {
+    let (a, b) = ([1e16, 1.0, -1e16], [1.0, 1.0, 1.0]);
+    assert_eq!(a.iter().zip(&b).map(|(x, y)| x * y).sum::<f64>(), 0.0);
+    assert_eq!(dot_reference(&a, &b), 1.0);
+    let n = 1000;
+    let (taps, signal) = (vec![0.1; n], vec![1.0 / 3.0; n]);
+    let bound = dot_error_bound(SimdPath::Scalar, &taps, &signal);
+    assert!(bound < 1e-12 * n as f64 * 0.1 / 3.0, "{bound}");
 }

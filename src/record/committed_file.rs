@@ -97,7 +97,12 @@ impl CommittedFile {
             return Err(e);
         }
         inner.committed = stream_len;
-        Ok(at + block.len() as u64)
+        let size = at + block.len() as u64;
+        // The buffer goes back for the next commit's bytes: growing a fresh one every commit
+        // cost a copy per doubling and page faults on new memory.
+        block.clear();
+        inner.pending = block;
+        Ok(size)
     }
 
     /// Bytes of MCAP stream so far (committed or not).

@@ -39,6 +39,45 @@ pub fn write_body<T: Serialize + ?Sized>(
     value.serialize(&mut CdrWriter { out, body_start })
 }
 
+/// A primitive that CDR writes as its little-endian bytes, aligned to its size.
+pub trait Primitive: bytemuck::Pod {
+    /// The value whose bytes in memory are this value's little-endian bytes.
+    fn to_le(self) -> Self;
+}
+
+macro_rules! primitive {
+    ($($ty:ty => $bits:ty),*) => {$(
+        impl Primitive for $ty {
+            #[inline(always)]
+            fn to_le(self) -> Self {
+                bytemuck::cast(<$bits>::to_le(bytemuck::cast(self)))
+            }
+        }
+    )*};
+}
+
+primitive!(u8 => u8, u16 => u16, u32 => u32, u64 => u64, f32 => u32, f64 => u64);
+
+/// Appends a sequence of primitives as [`write_body`] writes a `Vec` of them (its `u32` count,
+/// the padding before the first element, the elements), the elements copied in one piece
+/// instead of one serde call each: for the node's sample arrays, thousands of values per
+/// message.
+pub fn write_sequence<T: Primitive>(out: &mut Vec<u8>, body_start: usize, values: &[T]) {
+    let mut writer = CdrWriter { out, body_start };
+    writer.put((values.len() as u32).to_le_bytes());
+    if values.is_empty() {
+        return;
+    }
+    writer.align(std::mem::size_of::<T>());
+    if cfg!(target_endian = "little") {
+        out.extend_from_slice(bytemuck::cast_slice(values));
+    } else {
+        for &value in values {
+            out.extend_from_slice(bytemuck::bytes_of(&value.to_le()));
+        }
+    }
+}
+
 struct CdrWriter<'a> {
     out: &'a mut Vec<u8>,
     body_start: usize,

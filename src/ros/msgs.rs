@@ -12,6 +12,11 @@ pub trait Interface: Serialize {
     /// `package/Type` (the MCAP schema name is `package/msg/Type`).
     const NAME: &'static str;
 
+    /// The message's CDR payload ([`to_cdr`]; a type may write the same bytes faster).
+    fn cdr(&self) -> Vec<u8> {
+        to_cdr(self)
+    }
+
     fn package() -> &'static str {
         Self::NAME.split('/').next().expect("package/Type")
     }
@@ -385,7 +390,6 @@ interface! {
     Imu => "sensor_msgs/Imu",
     WrenchStamped => "geometry_msgs/WrenchStamped",
     PolygonalDefect => "wheel_rail_msgs/PolygonalDefect",
-    SignalChunk => "wheel_rail_msgs/SignalChunk",
     SimulationStatus => "wheel_rail_msgs/SimulationStatus",
     WheelDefect => "wheel_rail_msgs/WheelDefect",
     RailIrregularity => "wheel_rail_msgs/RailIrregularity",
@@ -395,12 +399,58 @@ interface! {
     DiagnosticArray => "diagnostic_msgs/DiagnosticArray",
 }
 
+impl Interface for SignalChunk {
+    const NAME: &'static str = "wheel_rail_msgs/SignalChunk";
+
+    /// [`to_cdr`] byte for byte, each sample array copied in one piece: through serde, value by
+    /// value (~6000 per message of 500 samples), they were about a tenth of the node's output
+    /// thread (test `the_same_bytes_as_cdr_encoding`).
+    fn cdr(&self) -> Vec<u8> {
+        use super::cdr::{write_body, write_sequence};
+        // The head and twelve lengths (with padding) in 256 bytes, 70 bytes a sample.
+        let mut out = Vec::with_capacity(256 + 70 * self.contact_force.len());
+        out.extend_from_slice(&ENCAPSULATION);
+        let head = (
+            &self.header,
+            self.chunk_index,
+            self.wheelset,
+            self.first_sample_index,
+            self.sample_rate,
+            self.speed,
+            self.acceleration,
+            self.position,
+        );
+        write_body(&mut out, ENCAPSULATION.len(), &head).expect("plain fields always serialize");
+        let body = ENCAPSULATION.len();
+        write_sequence(&mut out, body, &self.contact_force);
+        write_sequence(&mut out, body, &self.wheel_displacement);
+        write_sequence(&mut out, body, &self.rail_displacement);
+        write_sequence(&mut out, body, &self.deflection);
+        write_sequence(&mut out, body, &self.in_contact);
+        write_sequence(&mut out, body, &self.axle_box_acceleration);
+        write_sequence(&mut out, body, &self.wheel_angle);
+        write_sequence(&mut out, body, &self.revolution_pulse);
+        write_sequence(&mut out, body, &self.wheel_irregularity);
+        write_sequence(&mut out, body, &self.rail_irregularity);
+        write_sequence(&mut out, body, &self.wheel_defect);
+        write_sequence(&mut out, body, &self.rail_defect);
+        out
+    }
+}
+
+impl ros2_client::Message for SignalChunk {}
+
+/// The 4-byte encapsulation header of a payload: CDR, little endian.
+const ENCAPSULATION: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
+
 /// CDR payload as it goes on the wire and into MCAP: the 4-byte encapsulation header
 /// (CDR little endian) followed by the message.
-pub fn to_cdr<M: Serialize>(message: &M) -> Vec<u8> {
-    let mut out = Vec::with_capacity(256);
-    out.extend_from_slice(&[0x00, 0x01, 0x00, 0x00]);
-    super::cdr::write_body(&mut out, 4, message).expect("plain message types always serialize");
+pub fn to_cdr<M: Serialize + ?Sized>(message: &M) -> Vec<u8> {
+    // Room for the largest fixed-size message, `sensor_msgs/Imu` (~330 bytes).
+    let mut out = Vec::with_capacity(512);
+    out.extend_from_slice(&ENCAPSULATION);
+    super::cdr::write_body(&mut out, ENCAPSULATION.len(), message)
+        .expect("plain message types always serialize");
     out
 }
 
@@ -523,6 +573,7 @@ mod tests {
                 let mut reference = vec![0x00, 0x01, 0x00, 0x00];
                 reference.extend(cdr_encoding::to_vec::<M, byteorder::LittleEndian>(m).unwrap());
                 assert_eq!(to_cdr(m), reference, "{} (salt {salt})", M::NAME);
+                assert_eq!(m.cdr(), reference, "{}, its own cdr (salt {salt})", M::NAME);
             }
         }
     }

@@ -62,7 +62,7 @@ impl Sim<'_> {
     ) {
         if output.recorded.is_some() {
             let t = now_ns();
-            record(bag, output.recorded, t, t, &to_cdr(&message));
+            record(bag, output.recorded, t, t, &message.cdr());
         }
         counts.published += 1;
         if output.publisher.get_subscription_count(node) == 0 {
