@@ -213,7 +213,7 @@ fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
     );
     let (r, _, _) = run("fast", 0.0, 120.0, false)?;
     println!(
-        "  as fast as possible, 120 s simulated: {:6.1} x real time (target >= 50 x); solver {:.0} %, \
+        "  as fast as possible, 120 s simulated: {:6.1} x real time (targets >= 50 x, >= 200 x); solver {:.0} %, \
          messages + recording {:.0} % of the wall time",
         r.sim_time / r.wall_time,
         r.solver_time / r.wall_time * 100.0,
