@@ -1,17 +1,19 @@
 //! The hot loop's arithmetic: the two dot products of eq 20 per wheel pair and step (the
 //! kernel rows of the two receiver phases around the wheel, against the force history), with
 //! the fastest SIMD path of the CPU chosen at run time; and the f64 dot product of the node's
-//! anti-alias FIR ([`dot`]; ~1000 taps per decimated output sample). The build targets baseline x86-64, so
-//! the AVX2+FMA and AVX-512 paths are compiled with `target_feature` and only called after
-//! `is_x86_feature_detected!` said yes.
+//! anti-alias FIR ([`dot`]; ~1000 taps per decimated output sample). The build targets
+//! baseline x86-64, so the AVX2+FMA and AVX-512 paths are compiled with `target_feature` and
+//! only called after `is_x86_feature_detected!` said yes.
 //!
-//! Kernels and history are f32 (the history holds deviations from the static load, so its
-//! values are small and f32 keeps them to 2 mN); each SIMD lane accumulates in f32 and the
-//! lanes are summed in f64 (the rows are short since the history went multi-rate, a few
-//! hundred taps, so the merge of the lanes is kept to a few vector instructions). The error against the plain reference (every product summed in
-//! f64, exact for f32 inputs) is bounded by `(n / lanes + lanes) * 2^-24 * sum |a_i h_i|`
-//! ([`error_bound`]); `tests/kernel.rs` pins every path the machine has to it on random
-//! inputs. `WHEELRAIL_SIMD=scalar|avx2|avx512` forces a path (for tests and comparisons).
+//! The solver's kernels and history are f32 (the history holds deviations from the static
+//! load, so its values are small and f32 keeps them to 2 mN); each SIMD lane accumulates in
+//! f32 and the lanes are summed in f64 (the rows are short since the history went multi-rate,
+//! a few hundred taps, so the merge of the lanes is kept to a few vector instructions). The
+//! error against the plain reference (every product summed in f64, exact for f32 inputs) is
+//! bounded by `(n / lanes + lanes) * 2^-24 * sum |a_i h_i|` ([`error_bound`]; for [`dot`],
+//! [`dot_error_bound`] against a compensated reference); `tests/kernel.rs` pins every path the
+//! machine has to it on random inputs. `WHEELRAIL_SIMD=scalar|avx2|avx512` forces a path (for
+//! tests and comparisons).
 
 use std::sync::OnceLock;
 
