@@ -10,7 +10,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use wheelrail::config::{excitation_from_config, Config};
 use wheelrail::engine::{Chunk, GreensMatrixSolver, Model};
-use wheelrail::record::{BagOptions, BagWriter, QosProfile, TopicInfo};
+use wheelrail::record::{BagWriter, QosProfile, TopicInfo};
 use wheelrail::ros::msgs::{schema_text, to_cdr, Interface, SignalChunk};
 use wheelrail::ros::outputs::OutputBuilder;
 use wheelrail::sensor::Decimator;
@@ -30,21 +30,7 @@ fn benches(c: &mut Criterion) {
         .collect();
 
     let directory = std::env::temp_dir().join(format!("wheelrail-bench-{}", std::process::id()));
-    let record = &config.node.record;
-    let mut bag = BagWriter::create(
-        &directory,
-        BagOptions {
-            chunk_size: record.chunk_size,
-            compression_level: record.compression_level,
-            compression_threads: record.compression_threads,
-            flush_interval: record.flush_interval,
-            split_size: record.split_size,
-            split_duration: record.split_duration,
-            ros_distro: "jazzy".into(),
-            fsync: record.fsync,
-        },
-    )
-    .unwrap();
+    let mut bag = BagWriter::create(&directory, config.node.record.bag_options()).unwrap();
     let mut topic = |name: &str, package: &str, ty: &str| {
         bag.add_topic(
             TopicInfo {

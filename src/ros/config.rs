@@ -87,6 +87,22 @@ pub struct RecordConfig {
     pub fsync: bool,
 }
 
+impl RecordConfig {
+    /// How the bag is written (rosbag2's metadata names the `jazzy` distribution).
+    pub fn bag_options(&self) -> crate::record::BagOptions {
+        crate::record::BagOptions {
+            chunk_size: self.chunk_size,
+            compression_level: self.compression_level,
+            compression_threads: self.compression_threads,
+            flush_interval: self.flush_interval,
+            split_size: self.split_size,
+            split_duration: self.split_duration,
+            ros_distro: "jazzy".into(),
+            fsync: self.fsync,
+        }
+    }
+}
+
 impl NodeConfig {
     /// Samples per chunk and IMU decimation factor, checked against the sample rate.
     pub fn validate(&self, numerics: &NumericsConfig) -> Result<(), ConfigError> {

@@ -57,7 +57,7 @@ use super::parameters::NodeParameters;
 use crate::config::excitation_from_config;
 use crate::config::Config;
 use crate::engine::{GreensMatrixSolver, Model};
-use crate::record::{BagMetadata, BagOptions, BagWriter, QosProfile, TopicId, TopicInfo};
+use crate::record::{BagMetadata, BagWriter, QosProfile, TopicId, TopicInfo};
 use crate::track::RailGreenGrid;
 use control::Control;
 use io::{create_topic, qos, Input, Output};
@@ -149,19 +149,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
     // The bag first (a name in use is refused before anything runs), then the physics (the
     // grid takes a couple of seconds), then the network.
     let mut bag = match &options.bag {
-        Some(dir) => Some(BagWriter::create(
-            dir,
-            BagOptions {
-                chunk_size: node_cfg.record.chunk_size,
-                compression_level: node_cfg.record.compression_level,
-                compression_threads: node_cfg.record.compression_threads,
-                flush_interval: node_cfg.record.flush_interval,
-                split_size: node_cfg.record.split_size,
-                split_duration: node_cfg.record.split_duration,
-                ros_distro: "jazzy".into(),
-                fsync: node_cfg.record.fsync,
-            },
-        )?),
+        Some(dir) => Some(BagWriter::create(dir, node_cfg.record.bag_options())?),
         None => None,
     };
     let model = Model::from_config(config);
