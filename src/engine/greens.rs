@@ -299,8 +299,8 @@ impl GreensMatrixSolver {
     /// The rail under wheel i, at `phase` in its bay, from the history of wheel j:
     /// (past forces, current weight).
     #[inline(always)]
-    fn response(&self, i: usize, j: usize, phase: BayPhase) -> (f64, f64) {
-        let m = j + self.model.axles.len() - 1 - i;
+    fn response(&self, axles: usize, i: usize, j: usize, phase: BayPhase) -> (f64, f64) {
+        let m = j + axles - 1 - i;
         let q0 = self.model.axles[j].static_load;
         let history = &self.histories[j];
         match &self.blend {
@@ -355,10 +355,10 @@ impl GreensMatrixSolver {
             // At constant speed the speed stays (only `set_target_speed` moves the target).
             if constant_speed_loops && self.kinematics.target == self.kinematics.speed {
                 self.update_matrices()?;
-                if chunks.len() == 1 {
-                    self.advance_one_wheelset(n - done, &mut chunks[0])?;
-                } else {
-                    self.advance_wheelsets(n - done, chunks, buffers)?;
+                match chunks.len() {
+                    1 => self.advance_one_wheelset(n - done, &mut chunks[0])?,
+                    2 => self.advance_wheelsets::<2>(n - done, chunks, buffers)?,
+                    _ => self.advance_wheelsets::<0>(n - done, chunks, buffers)?,
                 }
                 break;
             }
@@ -371,13 +371,15 @@ impl GreensMatrixSolver {
     fn step(&mut self, chunks: &mut [ChunkWriter], b: &mut StepBuffers) -> Result<(), EngineError> {
         let ds = self.kinematics.step();
         self.update_matrices()?;
-        self.solve_step(ds, chunks, b)
+        self.solve_step::<0>(ds, chunks, b)
     }
 
     /// The step loop of several wheelsets at constant speed (a bogie between speed
     /// commands): [`Self::step`] without the speed ramp and the matrices' renewal, so the
-    /// same bits (unit test `constant_speed_loops_equal_the_general_step`).
-    fn advance_wheelsets(
+    /// same bits (unit test `constant_speed_loops_equal_the_general_step`). `AXLES` is the
+    /// number of wheelsets when it is known at compile time (a bogie: 2, its loops unrolled),
+    /// 0 for any.
+    fn advance_wheelsets<const AXLES: usize>(
         &mut self,
         n: usize,
         chunks: &mut [ChunkWriter],
@@ -388,32 +390,39 @@ impl GreensMatrixSolver {
         let ds = 0.5 * (v + v) * self.kinematics.dt;
         for _ in 0..n {
             self.kinematics.position += ds;
-            self.solve_step(ds, chunks, b)?;
+            self.solve_step::<AXLES>(ds, chunks, b)?;
         }
         Ok(())
     }
 
     /// Steps 2-5 of the module's list, the vehicle having rolled `ds` with the matrices of
-    /// its speed in place.
+    /// its speed in place (`AXLES`: as in [`Self::advance_wheelsets`]).
     #[inline(always)]
-    fn solve_step(
+    fn solve_step<const AXLES: usize>(
         &mut self,
         ds: f64,
         chunks: &mut [ChunkWriter],
         b: &mut StepBuffers,
     ) -> Result<(), EngineError> {
-        let axles = self.model.axles.len();
+        let axles = if AXLES == 0 {
+            self.model.axles.len()
+        } else {
+            AXLES
+        };
         let x0 = self.kinematics.position;
-        b.inputs.clear();
-        for (i, input) in self.inputs.iter_mut().enumerate() {
-            b.inputs.push(input.advance(ds, x0 - self.model.lag(i)));
+        for (i, (input, sample)) in self.inputs[..axles]
+            .iter_mut()
+            .zip(&mut b.inputs[..axles])
+            .enumerate()
+        {
+            *sample = input.advance(ds, x0 - self.model.lag(i));
         }
         for i in 0..axles {
             // Every matrix of the grid resolves the bay the same way: once per wheel.
             let phase = self.matrices[0].bay_phase(x0 - self.model.lag(i));
             let mut past = 0.0;
             for j in 0..axles {
-                let (p, c) = self.response(i, j, phase);
+                let (p, c) = self.response(axles, i, j, phase);
                 past += p;
                 b.current[i * axles + j] = c;
             }
@@ -424,16 +433,19 @@ impl GreensMatrixSolver {
             let z_free = self.wheel_offsets[i] + stepper.free_displacement() + alpha * q0;
             b.free[i] = z_free - past + b.inputs[i].wheel + b.inputs[i].rail;
         }
-        self.solve_contacts(&b.free, &b.current, &mut b.forces);
-        for (w, (a, q)) in b
-            .wheel_forces
+        self.solve_contacts(
+            &b.free[..axles],
+            &b.current[..axles * axles],
+            &mut b.forces[..axles],
+        );
+        for (w, (a, q)) in b.wheel_forces[..axles]
             .iter_mut()
-            .zip(self.model.axles.iter().zip(&b.forces))
+            .zip(self.model.axles[..axles].iter().zip(&b.forces[..axles]))
         {
             *w = a.static_load - q;
         }
-        self.vehicle.advance(&b.wheel_forces);
-        for (i, chunk) in chunks.iter_mut().enumerate() {
+        self.vehicle.advance(&b.wheel_forces[..axles]);
+        for (i, chunk) in chunks[..axles].iter_mut().enumerate() {
             let q = b.forces[i];
             self.histories[i].push(q - self.model.axles[i].static_load);
             let rail = b.rail_past[i]
@@ -538,6 +550,7 @@ impl GreensMatrixSolver {
 
     /// The contact forces of the step: each wheel's deflection is `free_i - sum_j C_ij Q_j`
     /// (C_ii includes the wheel's own compliance) and Q_i follows eq 15.
+    #[inline(always)]
     fn solve_contacts(&mut self, free: &[f64], current: &[f64], forces: &mut [f64]) {
         let n = free.len();
         let contact = self.model.contact;
@@ -627,7 +640,7 @@ impl StepBuffers {
             current: vec![0.0; axles * axles],
             forces: vec![0.0; axles],
             wheel_forces: vec![0.0; axles],
-            inputs: Vec::with_capacity(axles),
+            inputs: vec![ContactSample::default(); axles],
         }
     }
 }

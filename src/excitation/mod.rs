@@ -154,7 +154,7 @@ impl DefectKind {
 }
 
 /// What the contact sees at one time step.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ContactSample {
     /// Wheel radius deviation (a new flat's centre drop) through the contact filter [m].
     pub wheel: f64,
