@@ -206,33 +206,47 @@ fn inverse_fft(
         .expect("buffers sized by the plan");
 }
 
-/// The one-sided spectrum `buffer` (bins 0 ..= n / 2) of `spectrum[k] * weights[k]` over the
-/// spectrum's bins k, folded as [`fold_into`] folds (in the same order, so the same bits as
-/// value after value into a zeroed buffer: unit test `folded_spectrum_is_the_sampled_signal`):
-/// the baseband and the first mirrored band in plain loops, what lies beyond value by value.
-fn fold_weighted(buffer: &mut [Complex64], n: usize, spectrum: &[Complex64], weights: &[f64]) {
+/// The one-sided spectrum `buffer` (bins 0 ..= n / 2) of `value(k) * weights[k]` over the
+/// spectrum's `len` bins k, folded as [`fold_into`] folds (in the same order, so the same bits
+/// as value after value into a zeroed buffer: unit test
+/// `folded_spectrum_is_the_sampled_signal`): the baseband and the first mirrored band in
+/// plain loops, what lies beyond value by value. Each value is made where it is folded (a
+/// pair's receptances are not written out and read back).
+#[inline(always)]
+fn fold_weighted_with(
+    buffer: &mut [Complex64],
+    n: usize,
+    len: usize,
+    weights: &[f64],
+    value: impl Fn(usize) -> Complex64,
+) {
     let half = n / 2;
-    let len = spectrum.len().min(weights.len());
+    let len = len.min(weights.len());
     let baseband = len.min(half);
     buffer[0] = Complex64::new(0.0, 0.0);
     if baseband > 0 {
-        fold_into(buffer, n, 0, spectrum[0] * weights[0]);
+        fold_into(buffer, n, 0, value(0) * weights[0]);
     }
     for k in 1..baseband {
-        buffer[k] = spectrum[k] * weights[k];
+        buffer[k] = value(k) * weights[k];
     }
     buffer[baseband.max(1)..].fill(Complex64::new(0.0, 0.0));
     // k = n / 2 (the Nyquist bin, when n is even), then n / 2 < k < n onto bin n - k.
     let mirrored_from = (half + 1).min(len);
-    for k in baseband..mirrored_from {
-        fold_into(buffer, n, k, spectrum[k] * weights[k]);
+    for (k, &weight) in weights
+        .iter()
+        .enumerate()
+        .take(mirrored_from)
+        .skip(baseband)
+    {
+        fold_into(buffer, n, k, value(k) * weight);
     }
     let mirrored_to = len.min(n);
     for k in mirrored_from..mirrored_to {
-        buffer[n - k] += (spectrum[k] * weights[k]).conj();
+        buffer[n - k] += (value(k) * weights[k]).conj();
     }
-    for k in mirrored_to..len {
-        fold_into(buffer, n, k, spectrum[k] * weights[k]);
+    for (k, &weight) in weights.iter().enumerate().take(len).skip(mirrored_to) {
+        fold_into(buffer, n, k, value(k) * weight);
     }
 }
 
@@ -471,6 +485,16 @@ impl RailGreenGrid {
         let right_rows: Vec<nalgebra::Vector2<Complex64>> = (0..p)
             .flat_map(|a| per_bin.iter().map(move |bin| bin.right_rows[a]))
             .collect();
+        // Within the source's bay, e1^T T(D h) for the distances D = 0 .. P - 1 from the
+        // source, distance by distance ([D][k]): read bin by bin from each bin's own
+        // transfers, every value was a cache miss (a fifth of the build's time).
+        let displacement_rows: Vec<[f64; 4]> = (0..p)
+            .flat_map(|d| {
+                per_bin
+                    .iter()
+                    .map(move |bin| super::periodic::displacement_row(&bin.transfers[d]))
+            })
+            .collect();
 
         // Stage 2: per source point, receiver by receiver, its receptance at every frequency,
         // then its inverse FFT.
@@ -546,12 +570,9 @@ impl RailGreenGrid {
             })
             .collect();
         // Per thread, reused source after source (a fresh buffer per source cost ~10 % of the
-        // build in zeroing and page faults). A pair's spectrum is assembled just before its
-        // FFT, so that it is still in the cache (the spectra of a whole source, 30 MB, went
-        // to memory and back).
+        // build in zeroing and page faults). A pair's spectrum is made as it is folded, just
+        // before its FFT (the spectra of a whole source, 30 MB, had gone to memory and back).
         struct Scratch {
-            /// One pair's receptances.
-            spectrum: Vec<Complex64>,
             /// The right-decaying waves' amplitudes at the start of a bay, per frequency.
             amplitudes: Vec<nalgebra::Vector2<Complex64>>,
             /// The source's weights, [m][a][j].
@@ -561,7 +582,6 @@ impl RailGreenGrid {
                               scratch: &mut Scratch|
          -> Result<SourceResult, GreenError> {
             let Scratch {
-                spectrum,
                 amplitudes,
                 weights,
             } = scratch;
@@ -588,17 +608,23 @@ impl RailGreenGrid {
                 }
                 for a in (0..p).filter(|&a| layout.is_stored(m, a, b)) {
                     if m >= 1 {
+                        // Beyond the source's bay: the receiver's wave row times the waves'
+                        // amplitudes, made as it is folded.
                         let rows = &right_rows[a * band_bins..(a + 1) * band_bins];
-                        for ((value, row), amp) in spectrum.iter_mut().zip(rows).zip(&*amplitudes) {
-                            *value = row[0] * amp[0] + row[1] * amp[1];
-                        }
+                        let amplitudes = &amplitudes[..band_bins];
+                        fold_weighted_with(&mut buffer, fft_len, band_bins, &in_band, |k| {
+                            let (row, amp) = (&rows[k], &amplitudes[k]);
+                            row[0] * amp[0] + row[1] * amp[1]
+                        });
                     } else {
-                        for ((value, bin), src) in spectrum.iter_mut().zip(&per_bin).zip(&sources) {
-                            *value = src.displacement_after(&bin.transfers[a - b]);
-                        }
+                        let d = a - b;
+                        let rows = &displacement_rows[d * band_bins..(d + 1) * band_bins];
+                        let sources = &sources[..band_bins];
+                        fold_weighted_with(&mut buffer, fft_len, band_bins, &in_band, |k| {
+                            sources[k].displacement_after(&rows[k])
+                        });
                     }
                     let distance = m * p + a - b;
-                    fold_weighted(&mut buffer, fft_len, spectrum, &in_band);
                     inverse_fft(fft.as_ref(), &mut buffer, &mut output, &mut fft_scratch);
                     let correction =
                         &front_corrections[distance * fft_len..(distance + 1) * fft_len];
@@ -638,7 +664,6 @@ impl RailGreenGrid {
         let batch = rayon::current_num_threads().max(1);
         let mut scratches: Vec<Scratch> = (0..batch.min(p))
             .map(|_| Scratch {
-                spectrum: vec![Complex64::new(0.0, 0.0); band_bins],
                 amplitudes: Vec::with_capacity(band_bins),
                 weights: vec![0.0; block],
             })
@@ -1275,7 +1300,7 @@ mod tests {
             }
             // Over a buffer that held something else.
             let mut in_loops = vec![Complex64::new(9.0, -9.0); n / 2 + 1];
-            fold_weighted(&mut in_loops, n, &spectrum, &weights);
+            fold_weighted_with(&mut in_loops, n, spectrum.len(), &weights, |k| spectrum[k]);
             assert_eq!(in_loops, by_bin, "{len} bins");
         }
     }

@@ -70,12 +70,23 @@ impl PointForceResponse {
         )
     }
 
-    /// Displacement at distance `r` >= 0 after the force within its cell, given T(r).
-    pub fn displacement_after(&self, transfer: &Matrix4<f64>) -> Complex64 {
+    /// Displacement at distance `r` >= 0 after the force within its cell, given the first
+    /// row of T(r) (see [`displacement_row`]).
+    pub fn displacement_after(&self, first_row: &[f64; 4]) -> Complex64 {
         (0..4).fold(Complex64::new(0.0, 0.0), |acc, j| {
-            acc + self.after_force[j] * transfer[(0, j)]
+            acc + self.after_force[j] * first_row[j]
         })
     }
+}
+
+/// The first row e1^T T of a field transfer T: what maps a state to its displacement.
+pub fn displacement_row(transfer: &Matrix4<f64>) -> [f64; 4] {
+    [
+        transfer[(0, 0)],
+        transfer[(0, 1)],
+        transfer[(0, 2)],
+        transfer[(0, 3)],
+    ]
 }
 
 fn complex(m: &Matrix4<f64>) -> C4 {
@@ -212,7 +223,7 @@ impl FloquetWaves {
         };
         if bay == 0 && y >= src.xi {
             let t = transfer_from_force.expect("T(y - xi) needed at or after the force");
-            return src.displacement_after(t);
+            return src.displacement_after(&displacement_row(t));
         }
         let cell_start = if bay >= 1 {
             self.right * src.right_amplitudes(self, bay)
