@@ -1,6 +1,6 @@
 //! `wheelrail bench`: the speed figures the issues ask for, measured in one run.
 
-use super::simulate::{run_case, CaseArgs, Keep, SolverChoice};
+use super::simulate::{run_case, CaseArgs, Keep, SolverChoice, STREAM_BLOCK};
 use super::sweep::{sweep, Parameter};
 use anyhow::Result;
 use clap::Args;
@@ -378,10 +378,7 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
             62.0,
         )?;
         let _ = solver.advance(2000)?;
-        let steps = 200_000;
-        let t = Instant::now();
-        let _ = solver.advance(steps)?;
-        Ok(t.elapsed().as_secs_f64() / steps as f64)
+        seconds_per_step(&mut solver, 200_000)
     };
     let plain = per_step(excitation.clone())?;
     let rtf = |s: f64| 1.0 / (s * model.numerics.sample_rate);
@@ -438,10 +435,7 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
     )?;
     let set_s = bogie.build_seconds;
     let _ = bogie.advance(2000)?;
-    let steps = 100_000;
-    let t = Instant::now();
-    let _ = bogie.advance(steps)?;
-    let bogie_step = t.elapsed().as_secs_f64() / steps as f64;
+    let bogie_step = seconds_per_step(&mut bogie, 100_000)?;
     let fe_bogie = (!args.no_fe)
         .then(|| fe_step(bogie.model(), 200))
         .transpose()?;
@@ -549,6 +543,21 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// Seconds per step of `steps` steps solved [`STREAM_BLOCK`] at a time, as `simulate`, the
+/// dataset and the node (in smaller chunks still) solve them. One call for all `steps` would
+/// time the page faults of its chunk too (every channel of 200 000 samples: 27 MB of new
+/// memory; 30-40 % of the figure on the EPYC).
+fn seconds_per_step(solver: &mut GreensMatrixSolver, steps: usize) -> Result<f64> {
+    let t = Instant::now();
+    let mut left = steps;
+    while left > 0 {
+        let block = left.min(STREAM_BLOCK);
+        std::hint::black_box(solver.advance(block)?);
+        left -= block;
+    }
+    Ok(t.elapsed().as_secs_f64() / steps as f64)
 }
 
 /// Seconds for `samples` one-second dataset samples drawn with `seed` (after one sample that
