@@ -74,7 +74,7 @@ impl HertzContact {
         let mut s = if root_guess > 0.0 && root_guess * root_guess <= free {
             root_guess
         } else {
-            free.sqrt()
+            upper_root(free)
         };
         for _ in 0..60 {
             let h = s * s * (1.0 + c * s) - free;
@@ -94,6 +94,16 @@ impl HertzContact {
         let d = s * s;
         (self.constant * d * s, d, s)
     }
+}
+
+/// sqrt(free), the root's upper bound: the first guess where the caller's is unusable (at
+/// the start, after a loss of contact). Out of line and cold, so that the hot path branches
+/// over it instead of computing the square root every step and selecting (a select would
+/// put the square root's latency on the chain from one step's force to the next).
+#[cold]
+#[inline(never)]
+fn upper_root(free: f64) -> f64 {
+    free.sqrt()
 }
 
 /// Semi-axis of the Hertz contact ellipse along the rail [m] under the load `load` [N]:
