@@ -404,6 +404,11 @@ impl GreensMatrixSolver {
         chunks: &mut [ChunkWriter],
         b: &mut StepBuffers,
     ) -> Result<(), EngineError> {
+        debug_assert!(
+            AXLES == 0 || AXLES == self.model.axles.len(),
+            "a loop compiled for {AXLES} wheelsets on a model of {}",
+            self.model.axles.len()
+        );
         let axles = if AXLES == 0 {
             self.model.axles.len()
         } else {
