@@ -417,11 +417,87 @@ fn a_streamed_run_has_the_figures_and_events_of_the_whole_run() {
         // The flat (0.3 m into the 2.88 m circumference) meets the rail at 0.3 + 2.88 k m,
         // k = 0..=11 within the 32 m of 0.8 s at 40 m/s; the joint at 3 m meets both wheels.
         assert_eq!(events.len(), if k == 0 { 13 } else { 1 }, "{events:?}");
-        assert_eq!(a.events, events, "wheelset {}", k + 1);
+        assert_eq!(a.defects.events, events, "wheelset {}", k + 1);
         let (s, t) = (
             summarize(c, 0.2, 4.8, false, 500.0).unwrap(),
             a.summarize(0.2, 4.8, false, 500.0).unwrap(),
         );
         assert_eq!(s, t, "wheelset {}", k + 1);
     }
+}
+
+/// A run analysed alongside its solve (`simulate --json`: each block's statistics and line
+/// bins as it comes, on a second thread) has the figures of the run analysed after it (one
+/// FFT of the kept channels) and of its whole signals, to 1e-9 relative on every figure
+/// (the two differ by rounding only; the Python package holds its summary to the CLI's at
+/// 1e-9 too), and the same defects' entries: a flat on the leading wheelset of two, a
+/// joint, lines up to 500 Hz (116 a wheelset, under the alongside limit); and a case with
+/// more lines than the limit falls back to the analysis after the solve, to the bit.
+#[test]
+fn figures_analysed_alongside_the_solve_are_those_analysed_after_it() {
+    use wheelrail::cli::simulate::{run_case, CaseArgs, CaseRun, Keep, ALONGSIDE_MAX_LINES};
+    let config = Config::paper_default();
+    let case = |lines_up_to: f64| {
+        CaseArgs {
+            speed: Some(62.0),
+            duration: Some(1.2),
+            settle: Some(0.1),
+            flat: vec!["0.05,0.3e-3,1.0".into()],
+            joint: vec!["20.0,1e-3,0.4".into()],
+            wheelsets: Some(2),
+            lines_up_to,
+            ..CaseArgs::default()
+        }
+        .resolve(&config)
+        .unwrap()
+    };
+    let c = case(500.0);
+    let grid = Arc::new(RailGreenGrid::build(&c.model.track, c.model.numerics).unwrap());
+    let run = |keep| run_case(&c, Some(grid.clone()), keep).unwrap();
+    let (alongside, after, signals) = (
+        run(Keep::FiguresAlongside),
+        run(Keep::Figures),
+        run(Keep::Signals),
+    );
+    let json = |r: &CaseRun| serde_json::to_value(&r.summaries).unwrap();
+    fn close(a: &serde_json::Value, b: &serde_json::Value, path: &str) {
+        use serde_json::Value;
+        match (a, b) {
+            (Value::Object(x), Value::Object(y)) => {
+                assert_eq!(x.len(), y.len(), "{path}");
+                for (k, v) in x {
+                    close(v, &y[k], &format!("{path}.{k}"));
+                }
+            }
+            (Value::Array(x), Value::Array(y)) => {
+                assert_eq!(x.len(), y.len(), "{path}");
+                for (i, (u, v)) in x.iter().zip(y).enumerate() {
+                    close(u, v, &format!("{path}[{i}]"));
+                }
+            }
+            (Value::Number(x), Value::Number(y)) => {
+                let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+                assert!(
+                    (x - y).abs() <= 1e-9 * x.abs().max(y.abs()),
+                    "{path}: {x} vs {y}"
+                );
+            }
+            _ => assert_eq!(a, b, "{path}"),
+        }
+    }
+    let lines = alongside.summaries[0].lines.len();
+    assert!(lines > 100 && lines <= ALONGSIDE_MAX_LINES, "{lines}");
+    close(&json(&alongside), &json(&after), "alongside vs after");
+    assert_eq!(json(&after), json(&signals));
+    assert_eq!(alongside.events, after.events);
+    assert!(alongside.events.len() > 5, "{:?}", alongside.events);
+    assert!(alongside.chunks.is_empty() && signals.chunks.len() == 2);
+    // 1000 Hz: 232 lines a wheelset, more than the limit: analysed after the solve.
+    let many = case(1000.0);
+    let (a, b) = (
+        run_case(&many, Some(grid.clone()), Keep::FiguresAlongside).unwrap(),
+        run_case(&many, Some(grid), Keep::Figures).unwrap(),
+    );
+    assert!(a.summaries[0].lines.len() > ALONGSIDE_MAX_LINES);
+    assert_eq!(json(&a), json(&b));
 }

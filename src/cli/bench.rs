@@ -462,7 +462,7 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
         }
         .resolve(config)?;
         let t = Instant::now();
-        let run = run_case(&case, Some(grid.clone()), Keep::Figures)?;
+        let run = run_case(&case, Some(grid.clone()), Keep::FiguresAlongside)?;
         let json = serde_json::to_string(&super::simulate::case_json(&case, &run, false))?;
         std::hint::black_box(json);
         Ok(t.elapsed().as_secs_f64())

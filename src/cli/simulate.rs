@@ -6,8 +6,8 @@ use serde::Serialize;
 use std::io::Write;
 use std::path::PathBuf;
 use wheelrail::analysis::{
-    amplitude_spectrum, common_wavelength, defect_events, summarize, DefectEvent, RunAnalysis,
-    Summary,
+    amplitude_spectrum, common_wavelength, defect_events, summarize, DefectEvent, DefectLog,
+    RunAnalysis, Summary, WindowAnalysis,
 };
 use wheelrail::config::excitation_from_config;
 use wheelrail::config::{check_harmonic, check_range, Config, FilterKind};
@@ -474,9 +474,27 @@ pub enum Keep {
     /// What the figures and the defects' entries read (force, axle-box acceleration,
     /// contact), the run solved [`STREAM_BLOCK`] samples at a time and the rest of each
     /// block dropped: 17 bytes a sample and wheelset instead of ~120 (a 100 s run holds
-    /// ~35 MB instead of ~250 MB, and its pages are not all new).
+    /// ~35 MB instead of ~250 MB, and its pages are not all new); analysed after the solve
+    /// (one FFT per signal, the least work: for runs that share the cores, as a sweep's).
     Figures,
+    /// Only the figures, analysed on a second thread while the run is solved
+    /// ([`WindowAnalysis`]: the window's statistics and its lines' DFT bins from each block
+    /// as it comes, no signals kept, nothing left to do after the solve): for a run with a
+    /// core to spare (`simulate`). More work than [`Keep::Figures`] (a multiply-add per
+    /// line, sample and signal), so with more than [`ALONGSIDE_MAX_LINES`] lines a wheelset
+    /// it is [`Keep::Figures`].
+    FiguresAlongside,
 }
+
+/// Lines a wheelset up to which [`Keep::FiguresAlongside`] analyses alongside the solve.
+/// Measured on the *EPYC* (two cores, AVX2; 100 s runs less 2 s runs, the better of six
+/// alternated rounds each): the default case's 77 lines 0.43 -> 0.40 s, the analysis thread
+/// busy ~0.09 s of the solve's ~0.39 s; with a flat, 232 lines, 0.45 -> 0.47 s: the busier
+/// analysis thread slows the solver's core more than the FFT after it costs.
+pub const ALONGSIDE_MAX_LINES: usize = 128;
+
+/// Blocks in flight between the solver and the analysis thread.
+const ALONGSIDE_QUEUE: usize = 4;
 
 /// Samples per wheelset solved at a time by a run that keeps only its figures (~0.5 MB of
 /// channels: the block's memory is reused while it is in the caches).
@@ -497,41 +515,115 @@ pub fn run_signals(
     )?)
 }
 
-/// A case's run as `keep` says: its signals, or only what its figures read.
+/// A case's run as `keep` says: its signals, only what its figures read, or its figures.
 enum Solved {
     Signals(Vec<Chunk>),
     Figures(Vec<RunAnalysis>),
+    Analysed(Vec<Summary>, Vec<DefectEvent>),
 }
 
 fn solve(
     case: &Case,
     grid: Option<std::sync::Arc<wheelrail::track::RailGreenGrid>>,
     keep: Keep,
+    windows: Vec<WindowAnalysis>,
 ) -> Result<Solved> {
-    if keep == Keep::Signals {
-        return Ok(Solved::Signals(run_signals(case, grid)?));
+    match keep {
+        Keep::Signals => return Ok(Solved::Signals(run_signals(case, grid)?)),
+        Keep::FiguresAlongside => return solve_alongside(case, grid, windows),
+        Keep::Figures => {}
     }
     let excitations = case.excitations();
     let samples = (case.duration * case.model.numerics.sample_rate).round() as usize;
     let mut analyses: Vec<RunAnalysis> = (1..=excitations.len())
         .map(|k| RunAnalysis::new(k, samples))
         .collect();
+    stream_case(case, &excitations, grid, |chunks| {
+        for ((a, c), e) in analyses.iter_mut().zip(&chunks).zip(&excitations) {
+            a.append(c, e);
+        }
+        Ok(())
+    })?;
+    Ok(Solved::Figures(analyses))
+}
+
+/// The case's run with these `excitations` solved [`STREAM_BLOCK`] samples at a time, each
+/// block's chunks (one per wheelset) handed to `sink`.
+fn stream_case(
+    case: &Case,
+    excitations: &[Excitation],
+    grid: Option<std::sync::Arc<wheelrail::track::RailGreenGrid>>,
+    sink: impl FnMut(Vec<Chunk>) -> Result<()>,
+) -> Result<()> {
     stream_constant_speed(
         case.solver,
         &case.model,
-        &excitations,
+        excitations,
         case.speed,
         case.duration,
         grid,
         STREAM_BLOCK,
-        |chunks| -> Result<()> {
-            for ((a, c), e) in analyses.iter_mut().zip(&chunks).zip(&excitations) {
-                a.append(c, e);
+        sink,
+    )
+}
+
+/// The channels of a block the figures read, sent to the analysis thread.
+struct FigureSamples {
+    first_index: u64,
+    force: Vec<f64>,
+    acceleration: Vec<f64>,
+    in_contact: Vec<bool>,
+}
+
+/// [`Keep::FiguresAlongside`]: the run solved in blocks, each block's figure channels sent
+/// to a thread that feeds `windows` (one per wheelset); the defects' entries gathered here.
+fn solve_alongside(
+    case: &Case,
+    grid: Option<std::sync::Arc<wheelrail::track::RailGreenGrid>>,
+    mut windows: Vec<WindowAnalysis>,
+) -> Result<Solved> {
+    let excitations = case.excitations();
+    let mut logs: Vec<DefectLog> = (1..=excitations.len()).map(DefectLog::new).collect();
+    std::thread::scope(|scope| {
+        let (blocks, received) =
+            std::sync::mpsc::sync_channel::<Vec<FigureSamples>>(ALONGSIDE_QUEUE);
+        let analysis = scope.spawn(move || {
+            for block in received {
+                for (w, b) in windows.iter_mut().zip(&block) {
+                    w.push(b.first_index, &b.force, &b.acceleration, &b.in_contact);
+                }
             }
-            Ok(())
-        },
-    )?;
-    Ok(Solved::Figures(analyses))
+            windows
+        });
+        let solved = stream_case(case, &excitations, grid, |chunks| {
+            for ((log, c), e) in logs.iter_mut().zip(&chunks).zip(&excitations) {
+                log.append(c, e);
+            }
+            let block = chunks
+                .into_iter()
+                .map(|c| FigureSamples {
+                    first_index: c.first_index,
+                    force: c.force,
+                    acceleration: c.axle_box_acceleration,
+                    in_contact: c.in_contact,
+                })
+                .collect();
+            blocks
+                .send(block)
+                .map_err(|_| anyhow::anyhow!("the analysis thread stopped"))
+        });
+        drop(blocks);
+        let windows = analysis
+            .join()
+            .map_err(|_| anyhow::anyhow!("the analysis thread panicked"))?;
+        solved?;
+        let summaries = windows
+            .iter()
+            .map(WindowAnalysis::summary)
+            .collect::<Result<_, _>>()?;
+        let events = logs.into_iter().flat_map(|l| l.events).collect();
+        Ok(Solved::Analysed(summaries, events))
+    })
 }
 
 /// Runs a case, keeping what `keep` says.
@@ -546,8 +638,7 @@ pub fn run_case(
         case.model.leading().wheel_radius,
         &case.excitation.wheel,
     );
-    // The analysis FFT is planned while the run is solved (a long window's plan costs more
-    // than its transforms); its chunks start at sample 1 and keep the case's speed.
+    // The analysis window: its chunks start at sample 1 and keep the case's speed.
     let window = wheelrail::analysis::WindowSpec {
         len: (case.duration * case.model.numerics.sample_rate).round() as usize,
         first_index: 1,
@@ -557,8 +648,25 @@ pub fn run_case(
         common_wavelength_m: lc,
         periodic: case.excitation.is_periodic(),
     };
+    // Alongside: a window per wheelset, known before the solve (their lines the same).
+    let mut keep = keep;
+    let mut windows = Vec::new();
+    if keep == Keep::FiguresAlongside {
+        let first = WindowAnalysis::new(&window, case.lines_up_to)?;
+        if first.line_count() > ALONGSIDE_MAX_LINES {
+            keep = Keep::Figures;
+        } else {
+            windows = vec![first; case.model.axles.len()];
+        }
+    }
     let started = std::time::Instant::now();
-    let (solved, ()) = rayon::join(|| solve(case, grid, keep), || window.plan_ahead());
+    let solved = if keep == Keep::Figures {
+        // The analysis FFT is planned while the run is solved (a long window's plan costs
+        // more than its transforms).
+        rayon::join(|| solve(case, grid, keep, windows), || window.plan_ahead()).0
+    } else {
+        solve(case, grid, keep, windows)
+    };
     let seconds = started.elapsed().as_secs_f64();
     let periodic = case.excitation.is_periodic();
     let (settle, max_hz) = (case.settle, case.lines_up_to);
@@ -581,9 +689,13 @@ pub fn run_case(
                 .iter()
                 .map(|a| a.summarize(settle, lc, periodic, max_hz))
                 .collect::<Result<_, _>>()?;
-            let events = analyses.into_iter().flat_map(|a| a.events).collect();
+            let events = analyses
+                .into_iter()
+                .flat_map(|a| a.defects.events)
+                .collect();
             (Vec::new(), summaries, events)
         }
+        Solved::Analysed(summaries, events) => (Vec::new(), summaries, events),
     };
     events.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
     Ok(CaseRun {
@@ -682,7 +794,7 @@ pub fn run(config: &Config, args: &SimulateArgs) -> Result<()> {
     {
         Keep::Signals
     } else {
-        Keep::Figures
+        Keep::FiguresAlongside
     };
     let run = run_case(&case, None, keep)?;
     if let Some(path) = &args.csv {

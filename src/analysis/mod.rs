@@ -1,7 +1,10 @@
 //! Figures of a simulated signal: extremes, mean, effective force, contact loss, and the
 //! amplitude spectrum, computed over a window that holds a whole number of periods of the
 //! common wavelength of the sleeper bay and the wheel defect, so that the spectral lines at
-//! the multiples of V / L_common do not leak.
+//! the multiples of V / L_common do not leak. The figures of a run's window come from its
+//! kept channels after the solve ([`summarize`], one FFT per signal) or block by block while
+//! it is solved ([`WindowAnalysis`], the lines' DFT bins by recurrence); the two agree to
+//! rounding.
 
 use crate::engine::Chunk;
 use crate::excitation::WheelDefects;
@@ -10,6 +13,15 @@ use rustfft::num_complex::Complex64;
 use serde::Serialize;
 use std::f64::consts::PI;
 use std::sync::{Arc, Mutex};
+
+mod bins;
+mod stats;
+mod streamed;
+
+pub use bins::BinDft;
+use stats::Moments;
+pub use stats::{RollingStats, WindowStats};
+pub use streamed::WindowAnalysis;
 
 /// One spectral line.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -72,6 +84,8 @@ pub enum AnalysisError {
     },
     #[error("analysis needs a moving wheel (speed {0} m/s)")]
     Standstill(f64),
+    #[error("analysis window: {seen} of its {samples} samples have arrived")]
+    Incomplete { seen: usize, samples: usize },
 }
 
 /// Smallest length that is a whole number of sleeper bays and of defect wavelengths (the
@@ -93,27 +107,22 @@ pub fn common_wavelength(spacing: f64, wheel_radius: f64, wheel: &WheelDefects) 
     lambda * spacing.max(1.0)
 }
 
-/// Single-sided amplitudes of `signal` (mean removed) at the frequencies `f` [same unit as
-/// the signal], read off one real FFT of the whole signal: each at its nearest bin, which is
-/// the frequency itself when the window holds whole periods of it (the lines of a periodic
-/// run), and the leaky nearest bin otherwise.
+/// Single-sided amplitudes of `signal` (mean removed) at the DFT bins `bins`, read off one
+/// real FFT of the whole signal (a line's nearest bin is the frequency itself when the window
+/// holds whole periods of it, the lines of a periodic run, and a leaky one otherwise).
 fn line_amplitudes(
     fft: &dyn realfft::RealToComplex<f64>,
     signal: &[f64],
     mean: f64,
-    f: &[f64],
-    sample_rate: f64,
+    bins: &[usize],
 ) -> Vec<f64> {
     let n = signal.len();
     let mut input: Vec<f64> = signal.iter().map(|x| x - mean).collect();
     let mut spectrum = fft.make_output_vec();
     fft.process(&mut input, &mut spectrum)
         .expect("buffers sized by the plan");
-    f.iter()
-        .map(|&freq| {
-            let bin = ((freq * n as f64 / sample_rate).round() as usize).min(spectrum.len() - 1);
-            2.0 * spectrum[bin].norm() / n as f64
-        })
+    bins.iter()
+        .map(|&bin| 2.0 * spectrum[bin].norm() / n as f64)
         .collect()
 }
 
@@ -158,12 +167,6 @@ fn fft_friendly_drop(length: impl Fn(usize) -> usize, max_drop: usize) -> usize 
     first_within(FFT_SMOOTH_PRIME)
         .or_else(|| first_within(FFT_LARGEST_PRIME))
         .unwrap_or(0)
-}
-
-fn rms_about_mean(x: &[f64]) -> (f64, f64) {
-    let mean = x.iter().sum::<f64>() / x.len() as f64;
-    let var = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / x.len() as f64;
-    (mean, var.sqrt())
 }
 
 /// Where a chunk's analysis window lies, from what the chunk is before it is solved.
@@ -309,54 +312,110 @@ pub fn summarize_signals(
     let start = len - n;
     let q = &signals.force[start..];
     let acc = &signals.axle_box_acceleration[start..];
-    let (mean, effective) = rms_about_mean(q);
-    let (acc_mean, acc_rms) = rms_about_mean(acc);
-    let modulation = speed / common_wavelength_m;
-    let count = (line_max_hz / modulation).floor() as usize;
-    let frequencies: Vec<f64> = (1..=count).map(|k| k as f64 * modulation).collect();
+    let force = Moments::of(q);
+    let acceleration = Moments::of(acc);
+    let lines = LineSet::new(speed, common_wavelength_m, line_max_hz, n, fs);
     let fft = forward_plan(n);
     // The two signals' transforms side by side (a second core takes one when it is free).
     let (force_lines, acc_lines) = rayon::join(
-        || line_amplitudes(fft.as_ref(), q, mean, &frequencies, fs),
-        || line_amplitudes(fft.as_ref(), acc, acc_mean, &frequencies, fs),
+        || line_amplitudes(fft.as_ref(), q, force.mean, &lines.bins),
+        || line_amplitudes(fft.as_ref(), acc, acceleration.mean, &lines.bins),
     );
-    let lines: Vec<Line> = frequencies
-        .iter()
-        .zip(force_lines)
-        .map(|(&frequency_hz, amplitude_n)| Line {
-            frequency_hz,
-            amplitude_n,
-        })
-        .collect();
-    let acc_lines = frequencies
-        .iter()
-        .zip(acc_lines)
-        .map(|(&frequency_hz, amplitude_m_per_s2)| AxleBoxLine {
-            frequency_hz,
-            amplitude_m_per_s2,
-        })
-        .collect();
     let lost = signals.in_contact[start..].iter().filter(|c| !**c).count();
-    Ok(Summary {
-        speed_m_per_s: speed,
-        max_force_n: q.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-        min_force_n: q.iter().copied().fold(f64::INFINITY, f64::min),
-        mean_force_n: mean,
-        effective_force_n: effective,
-        contact_loss_fraction: lost as f64 / n as f64,
-        lines,
-        axle_box: AxleBoxSummary {
-            rms_m_per_s2: acc_rms,
-            max_m_per_s2: acc.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-            min_m_per_s2: acc.iter().copied().fold(f64::INFINITY, f64::min),
-            lines: acc_lines,
-        },
-        sample_rate_hz: fs,
-        window_s: n as f64 / fs,
-        modulation_frequency_hz: modulation,
-        common_wavelength_m,
+    Ok(WindowFigures {
+        speed,
+        sample_rate: fs,
+        samples: n,
         periods,
-    })
+        common_wavelength_m,
+        force,
+        acceleration,
+        lost,
+    }
+    .summary(&lines, force_lines, acc_lines))
+}
+
+/// The spectral lines of a window: every multiple of the modulation frequency V / L_common up
+/// to the line limit, each read at its nearest bin of the window's DFT.
+#[derive(Debug, Clone)]
+struct LineSet {
+    modulation_hz: f64,
+    frequencies: Vec<f64>,
+    bins: Vec<usize>,
+}
+
+impl LineSet {
+    fn new(speed: f64, common_wavelength_m: f64, max_hz: f64, n: usize, fs: f64) -> Self {
+        let modulation_hz = speed / common_wavelength_m;
+        let count = (max_hz / modulation_hz).floor() as usize;
+        let frequencies: Vec<f64> = (1..=count).map(|k| k as f64 * modulation_hz).collect();
+        let bins = frequencies
+            .iter()
+            .map(|&f| ((f * n as f64 / fs).round() as usize).min(n / 2))
+            .collect();
+        Self {
+            modulation_hz,
+            frequencies,
+            bins,
+        }
+    }
+}
+
+/// What a [`Summary`] is made of beside its lines.
+#[derive(Debug, Clone)]
+struct WindowFigures {
+    speed: f64,
+    sample_rate: f64,
+    samples: usize,
+    periods: usize,
+    common_wavelength_m: f64,
+    force: Moments,
+    acceleration: Moments,
+    /// Samples out of contact.
+    lost: usize,
+}
+
+impl WindowFigures {
+    /// The summary, with the single-sided line amplitudes of the force and the acceleration.
+    fn summary(self, lines: &LineSet, force_lines: Vec<f64>, acc_lines: Vec<f64>) -> Summary {
+        let n = self.samples;
+        Summary {
+            speed_m_per_s: self.speed,
+            max_force_n: self.force.max,
+            min_force_n: self.force.min,
+            mean_force_n: self.force.mean,
+            effective_force_n: self.force.rms_about_mean(),
+            contact_loss_fraction: self.lost as f64 / n as f64,
+            lines: lines
+                .frequencies
+                .iter()
+                .zip(force_lines)
+                .map(|(&frequency_hz, amplitude_n)| Line {
+                    frequency_hz,
+                    amplitude_n,
+                })
+                .collect(),
+            axle_box: AxleBoxSummary {
+                rms_m_per_s2: self.acceleration.rms_about_mean(),
+                max_m_per_s2: self.acceleration.max,
+                min_m_per_s2: self.acceleration.min,
+                lines: lines
+                    .frequencies
+                    .iter()
+                    .zip(acc_lines)
+                    .map(|(&frequency_hz, amplitude_m_per_s2)| AxleBoxLine {
+                        frequency_hz,
+                        amplitude_m_per_s2,
+                    })
+                    .collect(),
+            },
+            sample_rate_hz: self.sample_rate,
+            window_s: n as f64 / self.sample_rate,
+            modulation_frequency_hz: lines.modulation_hz,
+            common_wavelength_m: self.common_wavelength_m,
+            periods: self.periods,
+        }
+    }
 }
 
 /// A discrete defect entering the contact: the ground truth of a monitoring pipeline.
@@ -424,36 +483,61 @@ pub fn defect_events(
     events
 }
 
+/// The entries of one wheelset's defects into its contact, gathered chunk by chunk.
+#[derive(Debug, Clone)]
+pub struct DefectLog {
+    wheelset: usize,
+    /// The (wheel, rail) defect labels of the last sample so far.
+    labels: Option<(u16, u16)>,
+    pub events: Vec<DefectEvent>,
+}
+
+impl DefectLog {
+    /// For wheelset `wheelset` (1 = the leading one).
+    pub fn new(wheelset: usize) -> Self {
+        Self {
+            wheelset,
+            labels: None,
+            events: Vec::new(),
+        }
+    }
+
+    /// The next chunk of the run (each starting where the last one ended).
+    pub fn append(&mut self, chunk: &Chunk, excitation: &crate::excitation::Excitation) {
+        let Some(last) = chunk.len().checked_sub(1) else {
+            return;
+        };
+        self.events
+            .extend(defect_events(chunk, excitation, self.wheelset, self.labels));
+        self.labels = Some((chunk.wheel_defect[last], chunk.rail_defect[last]));
+    }
+}
+
 /// One wheelset's run gathered chunk by chunk for [`summarize`] and [`defect_events`]: the
 /// three channels the figures read (17 bytes a sample instead of every channel's ~120) and
 /// the defects' entries as they come.
 #[derive(Debug, Clone)]
 pub struct RunAnalysis {
-    wheelset: usize,
     first_index: Option<u64>,
     sample_rate: f64,
     speed: f64,
     force: Vec<f64>,
     axle_box_acceleration: Vec<f64>,
     in_contact: Vec<bool>,
-    /// The (wheel, rail) defect labels of the last sample so far.
-    labels: Option<(u16, u16)>,
-    pub events: Vec<DefectEvent>,
+    pub defects: DefectLog,
 }
 
 impl RunAnalysis {
     /// For wheelset `wheelset` (1 = the leading one) of a run of about `samples` samples.
     pub fn new(wheelset: usize, samples: usize) -> Self {
         Self {
-            wheelset,
             first_index: None,
             sample_rate: 0.0,
             speed: 0.0,
             force: Vec::with_capacity(samples),
             axle_box_acceleration: Vec::with_capacity(samples),
             in_contact: Vec::with_capacity(samples),
-            labels: None,
-            events: Vec::new(),
+            defects: DefectLog::new(wheelset),
         }
     }
 
@@ -469,9 +553,7 @@ impl RunAnalysis {
         self.axle_box_acceleration
             .extend_from_slice(&chunk.axle_box_acceleration);
         self.in_contact.extend_from_slice(&chunk.in_contact);
-        self.events
-            .extend(defect_events(chunk, excitation, self.wheelset, self.labels));
-        self.labels = Some((chunk.wheel_defect[last], chunk.rail_defect[last]));
+        self.defects.append(chunk, excitation);
     }
 
     /// [`summarize`] of the run gathered so far.
@@ -688,6 +770,90 @@ mod tests {
         }
     }
 
+    /// The window analysed as it comes ([`WindowAnalysis`], fed in pieces of any size,
+    /// the first ones before the window) has the figures of `summarize` of the whole run:
+    /// the statistics and the lines to 1e-12 of the signal's scale (rounding), periodic and
+    /// not, and a window shorter than a period (its line at bin 0); the same bits whatever
+    /// the pieces.
+    #[test]
+    fn the_window_analysed_as_it_comes_has_the_figures_of_the_whole_run() {
+        let (fs, speed) = (20_000.0, 62.0);
+        for (seconds, periodic, wavelength) in [
+            (1.0, true, 4.8),
+            (3.6, true, 4.8),
+            (3.6, false, 4.8),
+            (0.6, false, 100.0),
+        ] {
+            let n = (seconds * fs) as usize;
+            let chunk = synthetic_chunk(
+                fs,
+                speed,
+                n,
+                |t| 70e3 + 1e3 * (2.0 * PI * 64.58 * t).cos() + 40.0 * (2.0 * PI * 911.0 * t).sin(),
+                |t| 3.0 * (2.0 * PI * 103.3 * t).sin() + (t * 1e4).sin(),
+            );
+            let mut chunk = chunk;
+            chunk.in_contact[n - 7] = false;
+            let spec = WindowSpec {
+                len: n,
+                first_index: 1,
+                sample_rate: fs,
+                speed,
+                settle_s: 0.5,
+                common_wavelength_m: wavelength,
+                periodic,
+            };
+            let whole = summarize(&chunk, 0.5, wavelength, periodic, 1000.0).unwrap();
+            let streamed = |pieces: &[usize]| {
+                let mut w = WindowAnalysis::new(&spec, 1000.0).unwrap();
+                let mut at = 0;
+                for size in pieces.iter().cycle() {
+                    let end = (at + size).min(n);
+                    assert!(w.summary().is_err());
+                    w.push(
+                        at as u64 + 1,
+                        &chunk.force[at..end],
+                        &chunk.axle_box_acceleration[at..end],
+                        &chunk.in_contact[at..end],
+                    );
+                    at = end;
+                    if at == n {
+                        break;
+                    }
+                }
+                w.summary().unwrap()
+            };
+            let s = streamed(&[4096]);
+            assert_eq!(s, streamed(&[1, 777, 20_000, 3]), "{seconds} s");
+            let close = |a: f64, b: f64, scale: f64| (a - b).abs() <= 1e-12 * scale;
+            assert!(close(s.mean_force_n, whole.mean_force_n, 7e4));
+            assert!(close(s.effective_force_n, whole.effective_force_n, 1e3));
+            assert_eq!(
+                (s.max_force_n, s.min_force_n),
+                (whole.max_force_n, whole.min_force_n)
+            );
+            assert_eq!(s.contact_loss_fraction, whole.contact_loss_fraction);
+            assert!(close(
+                s.axle_box.rms_m_per_s2,
+                whole.axle_box.rms_m_per_s2,
+                3.0
+            ));
+            assert_eq!((s.window_s, s.periods), (whole.window_s, whole.periods));
+            assert_eq!(s.lines.len(), whole.lines.len());
+            assert!(!s.lines.is_empty());
+            for (a, b) in s.lines.iter().zip(&whole.lines) {
+                assert_eq!(a.frequency_hz, b.frequency_hz);
+                assert!(close(a.amplitude_n, b.amplitude_n, 1e3), "{a:?} {b:?}");
+            }
+            for (a, b) in s.axle_box.lines.iter().zip(&whole.axle_box.lines) {
+                assert!(
+                    close(a.amplitude_m_per_s2, b.amplitude_m_per_s2, 3.0),
+                    "{a:?} {b:?}"
+                );
+            }
+        }
+    }
+
     /// The paper's case: 0.6 m bays and a 3rd-order polygon on a 2.88 m circumference have a
     /// common wavelength of 4.8 m (section 4: "modulated with the wavelength of 4800 mm").
     #[test]
@@ -767,127 +933,5 @@ mod tests {
             (best.0 - 7.0).abs() < 0.3 && (best.1 - 0.5).abs() < 0.02,
             "{best:?}"
         );
-    }
-}
-
-/// Contact-force statistics over a rolling window of whole chunks (the node's `status`).
-#[derive(Debug, Clone)]
-pub struct RollingStats {
-    chunks: std::collections::VecDeque<ChunkStats>,
-    capacity: usize,
-}
-
-/// Count, mean, sum of squared deviations, extremes and samples out of contact of one chunk.
-#[derive(Debug, Clone, Copy)]
-struct ChunkStats {
-    n: f64,
-    mean: f64,
-    m2: f64,
-    min: f64,
-    max: f64,
-    lost: f64,
-}
-
-/// The statistics of a window.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct WindowStats {
-    pub max: f64,
-    pub min: f64,
-    /// RMS of (Q - mean Q).
-    pub effective: f64,
-    pub contact_loss_fraction: f64,
-}
-
-impl RollingStats {
-    /// A window of `capacity` chunks.
-    pub fn new(capacity: usize) -> Self {
-        Self {
-            chunks: Default::default(),
-            capacity: capacity.max(1),
-        }
-    }
-
-    pub fn push(&mut self, force: &[f64], in_contact: &[bool]) {
-        if force.is_empty() {
-            return;
-        }
-        let n = force.len() as f64;
-        let mean = force.iter().sum::<f64>() / n;
-        let m2 = force.iter().map(|q| (q - mean).powi(2)).sum();
-        let min = force.iter().copied().fold(f64::INFINITY, f64::min);
-        let max = force.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let lost = in_contact.iter().filter(|c| !**c).count() as f64;
-        if self.chunks.len() == self.capacity {
-            self.chunks.pop_front();
-        }
-        self.chunks.push_back(ChunkStats {
-            n,
-            mean,
-            m2,
-            min,
-            max,
-            lost,
-        });
-    }
-
-    /// Combines the chunks of the window (Chan et al.'s pairwise update of mean and M2).
-    pub fn stats(&self) -> WindowStats {
-        let mut acc: Option<ChunkStats> = None;
-        for c in &self.chunks {
-            acc = Some(match acc {
-                None => *c,
-                Some(a) => {
-                    let n = a.n + c.n;
-                    let delta = c.mean - a.mean;
-                    ChunkStats {
-                        n,
-                        mean: a.mean + delta * c.n / n,
-                        m2: a.m2 + c.m2 + delta * delta * a.n * c.n / n,
-                        min: a.min.min(c.min),
-                        max: a.max.max(c.max),
-                        lost: a.lost + c.lost,
-                    }
-                }
-            });
-        }
-        match acc {
-            None => WindowStats {
-                max: 0.0,
-                min: 0.0,
-                effective: 0.0,
-                contact_loss_fraction: 0.0,
-            },
-            Some(a) => WindowStats {
-                max: a.max,
-                min: a.min,
-                effective: (a.m2 / a.n).sqrt(),
-                contact_loss_fraction: a.lost / a.n,
-            },
-        }
-    }
-}
-
-#[cfg(test)]
-mod rolling_tests {
-    use super::*;
-
-    #[test]
-    fn rolling_window_equals_the_direct_statistics_of_its_samples() {
-        let q: Vec<f64> = (0..5000)
-            .map(|i| 70e3 + 5e3 * (i as f64 * 0.013).sin() + (i % 7) as f64)
-            .collect();
-        let contact: Vec<bool> = (0..5000).map(|i| i % 10 != 0).collect();
-        let mut r = RollingStats::new(3);
-        for (f, c) in q.chunks(1000).zip(contact.chunks(1000)) {
-            r.push(f, c);
-        }
-        let window = &q[2000..];
-        let mean = window.iter().sum::<f64>() / 3000.0;
-        let rms = (window.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / 3000.0).sqrt();
-        let s = r.stats();
-        assert!((s.effective - rms).abs() < 1e-9 * rms);
-        assert_eq!(s.max, window.iter().copied().fold(f64::MIN, f64::max));
-        assert_eq!(s.min, window.iter().copied().fold(f64::MAX, f64::min));
-        assert!((s.contact_loss_fraction - 0.1).abs() < 1e-12);
     }
 }
