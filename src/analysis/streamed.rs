@@ -57,7 +57,8 @@ impl WindowAnalysis {
         })
     }
 
-    /// Spectral lines of the window (each costs a multiply-add per sample and signal).
+    /// Spectral lines of the window (each costs a multiply and three adds per sample and
+    /// signal).
     pub fn line_count(&self) -> usize {
         self.lines.bins.len()
     }

@@ -480,17 +480,18 @@ pub enum Keep {
     /// Only the figures, analysed on a second thread while the run is solved
     /// ([`WindowAnalysis`]: the window's statistics and its lines' DFT bins from each block
     /// as it comes, no signals kept, nothing left to do after the solve): for a run with a
-    /// core to spare (`simulate`). More work than [`Keep::Figures`] (a multiply-add per
-    /// line, sample and signal), so with more than [`ALONGSIDE_MAX_LINES`] lines a wheelset
+    /// core to spare (`simulate`). More work than [`Keep::Figures`] (a multiply and
+    /// three adds per line, sample and signal), so with more than [`ALONGSIDE_MAX_LINES`] lines a wheelset
     /// it is [`Keep::Figures`].
     FiguresAlongside,
 }
 
 /// Lines a wheelset up to which [`Keep::FiguresAlongside`] analyses alongside the solve.
 /// Measured on the *EPYC* (two cores, AVX2; 100 s runs less 2 s runs, the better of six
-/// alternated rounds each): the default case's 77 lines 0.43 -> 0.40 s, the analysis thread
-/// busy ~0.09 s of the solve's ~0.39 s; with a flat, 232 lines, 0.45 -> 0.47 s: the busier
-/// analysis thread slows the solver's core more than the FFT after it costs.
+/// alternated rounds each): the default case's 77 lines 0.43 -> 0.40 s (the analysis
+/// thread's work, timed alone, ~0.06 s of the solve's ~0.39 s); with a flat, 232 lines,
+/// 0.45 -> 0.47 s: the busier analysis thread slows the solver's core more than the FFT
+/// after it costs.
 pub const ALONGSIDE_MAX_LINES: usize = 128;
 
 /// Blocks in flight between the solver and the analysis thread.
