@@ -480,9 +480,9 @@ pub enum Keep {
     /// Only the figures, analysed on a second thread while the run is solved
     /// ([`WindowAnalysis`]: the window's statistics and its lines' DFT bins from each block
     /// as it comes, no signals kept, nothing left to do after the solve): for a run with a
-    /// core to spare (`simulate`). More work than [`Keep::Figures`] (a multiply and
-    /// three adds per line, sample and signal), so with more than [`ALONGSIDE_MAX_LINES`] lines a wheelset
-    /// it is [`Keep::Figures`].
+    /// core to spare (`simulate`). More work than [`Keep::Figures`] (a multiply and three
+    /// adds per line, sample and signal), so with more than [`ALONGSIDE_MAX_LINES`] lines a
+    /// wheelset it is [`Keep::Figures`].
     FiguresAlongside,
 }
 
@@ -523,17 +523,11 @@ enum Solved {
     Analysed(Vec<Summary>, Vec<DefectEvent>),
 }
 
-fn solve(
+/// [`Keep::Figures`]: the run solved in blocks, each block's figure channels kept.
+fn solve_keeping_figures(
     case: &Case,
     grid: Option<std::sync::Arc<wheelrail::track::RailGreenGrid>>,
-    keep: Keep,
-    windows: Vec<WindowAnalysis>,
 ) -> Result<Solved> {
-    match keep {
-        Keep::Signals => return Ok(Solved::Signals(run_signals(case, grid)?)),
-        Keep::FiguresAlongside => return solve_alongside(case, grid, windows),
-        Keep::Figures => {}
-    }
     let excitations = case.excitations();
     let samples = (case.duration * case.model.numerics.sample_rate).round() as usize;
     let mut analyses: Vec<RunAnalysis> = (1..=excitations.len())
@@ -649,24 +643,20 @@ pub fn run_case(
         common_wavelength_m: lc,
         periodic: case.excitation.is_periodic(),
     };
-    // Alongside: a window per wheelset, known before the solve (their lines the same).
-    let mut keep = keep;
-    let mut windows = Vec::new();
-    if keep == Keep::FiguresAlongside {
-        let first = WindowAnalysis::new(&window, case.lines_up_to)?;
-        if first.line_count() > ALONGSIDE_MAX_LINES {
-            keep = Keep::Figures;
-        } else {
-            windows = vec![first; case.model.axles.len()];
-        }
-    }
+    // Alongside: a window per wheelset, known before the solve (their lines the same); with
+    // too many lines, after the solve.
+    let alongside = match keep {
+        Keep::FiguresAlongside => Some(WindowAnalysis::new(&window, case.lines_up_to)?)
+            .filter(|w| w.line_count() <= ALONGSIDE_MAX_LINES),
+        _ => None,
+    };
     let started = std::time::Instant::now();
-    let solved = if keep == Keep::Figures {
+    let solved = match (keep, alongside) {
+        (Keep::Signals, _) => run_signals(case, grid).map(Solved::Signals),
+        (_, Some(first)) => solve_alongside(case, grid, vec![first; case.model.axles.len()]),
         // The analysis FFT is planned while the run is solved (a long window's plan costs
         // more than its transforms).
-        rayon::join(|| solve(case, grid, keep, windows), || window.plan_ahead()).0
-    } else {
-        solve(case, grid, keep, windows)
+        (_, None) => rayon::join(|| solve_keeping_figures(case, grid), || window.plan_ahead()).0,
     };
     let seconds = started.elapsed().as_secs_f64();
     let periodic = case.excitation.is_periodic();
