@@ -804,6 +804,9 @@ fn behaves_like_a_ros2_node_for_rclpy() {
     for lag in r["sim_time_minus_status_stamp"].as_array().unwrap() {
         assert!(f(lag).abs() < 0.2, "sim-time lag {lag}: {text}");
     }
+    // /clock reaches a peer of another participant (the node's own spinner reads it too, and
+    // is not counted as a subscriber: src/ros/node/io.rs, `ReadHereToo`).
+    assert!(u(&r["clock_messages"]) > 10, "{text}");
     assert!(b("clock_monotonic"));
     // Pause: nothing published, /clock stopped, diagnostics say so; resume without a jump.
     assert!(r["pause"]["success"].as_bool().unwrap() && r["resume"]["success"].as_bool().unwrap());

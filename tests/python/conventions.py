@@ -130,6 +130,7 @@ def main():
     out["sim_time_minus_status_stamp"] = lag
     clocks = [c[1] for c in got["clock"]]
     out["clock_monotonic"] = all(b >= a for a, b in zip(clocks, clocks[1:]))
+    out["clock_messages"] = len(clocks)
 
     # 4. Pause and resume.
     pause = peer.create_client(SetBool, "/train1/sim1/pause")

@@ -41,6 +41,61 @@ pub(super) fn create_topic<M: Interface>(
 pub(super) struct Output<M: Interface> {
     pub publisher: Publisher<M>,
     pub recorded: Option<TopicId>,
+    /// Set for a topic this participant also reads itself (see [`ReadHereToo`]).
+    pub read_here_too: Option<ReadHereToo>,
+}
+
+impl<M: Interface> Output<M> {
+    /// Whether a subscription of another participant is matched to the topic: who would
+    /// receive a message sent now.
+    pub fn has_subscriber(&self, node: &Node) -> bool {
+        let matched = self.publisher.get_subscription_count(node);
+        match &self.read_here_too {
+            None => matched > 0,
+            Some(own) => own.has_other_reader(self.publisher.guid(), matched),
+        }
+    }
+}
+
+/// `/clock` is read on this participant too: ros2-client's spinner subscribes to it for its
+/// own simulated time, and DDS matches that reader to our writer, so with nobody else
+/// listening every message would still be serialised and sent through the loopback to
+/// ourselves (at 100 messages per simulated second, about a third of the node's CPU time when
+/// it runs as fast as it can). Such a topic counts as subscribed only when a reader of another
+/// participant is on it: looked up in DDS discovery whenever the matched count changes (a
+/// remote reader is in discovery before it can be matched).
+pub(super) struct ReadHereToo {
+    participant: rustdds::DomainParticipant,
+    /// The topic's DDS name (`rt/...`).
+    dds_name: String,
+    /// The matched count when last looked at, and whether another participant read then.
+    last: std::cell::Cell<(usize, bool)>,
+}
+
+impl ReadHereToo {
+    /// For the topic of ROS name `topic` (absolute).
+    pub fn new(participant: rustdds::DomainParticipant, topic: &str) -> Self {
+        Self {
+            participant,
+            dds_name: format!("rt/{}", topic.trim_start_matches('/')),
+            last: std::cell::Cell::new((0, false)),
+        }
+    }
+
+    fn has_other_reader(&self, publisher: rustdds::GUID, matched: usize) -> bool {
+        let (seen, other) = self.last.get();
+        if seen == matched {
+            return other;
+        }
+        // Discovery lists this participant's own readers as well: told apart by GUID prefix.
+        let other = matched > 0
+            && self.participant.discovered_readers().iter().any(|r| {
+                r.subscription_topic_data.topic_name == self.dds_name
+                    && r.reader_proxy.remote_reader_guid.prefix != publisher.prefix
+            });
+        self.last.set((matched, other));
+        other
+    }
 }
 
 /// A command topic: two readers and the last sequence number seen per writer.

@@ -60,7 +60,7 @@ use crate::engine::{GreensMatrixSolver, Model};
 use crate::record::{BagMetadata, BagWriter, QosProfile, TopicId, TopicInfo};
 use crate::track::RailGreenGrid;
 use control::Control;
-use io::{create_topic, qos, Input, Output};
+use io::{create_topic, qos, Input, Output, ReadHereToo};
 use ros2_client::{Context, NodeName, NodeOptions};
 use sim::Sim;
 use std::collections::HashMap;
@@ -233,6 +233,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
                     <$ty>::NAME,
                     QosProfile::reliable_volatile(writer_depth),
                 ),
+                read_here_too: None,
             }
         }};
     }
@@ -305,7 +306,13 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
     let defect_events = output!(DefectEvent, "defect_events", chunk_rate);
     let clock = (node_cfg.clock_rate > 0.0).then_some(());
     let clock = match clock {
-        Some(()) => Some(output!(Clock, "/clock", node_cfg.clock_rate)),
+        Some(()) => Some(Output {
+            read_here_too: Some(ReadHereToo::new(
+                context.domain_participant(),
+                &full("/clock"),
+            )),
+            ..output!(Clock, "/clock", node_cfg.clock_rate)
+        }),
         None => None,
     };
     let diagnostics_topic = full("/diagnostics");

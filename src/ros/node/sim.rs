@@ -65,7 +65,7 @@ impl Sim<'_> {
             record(bag, output.recorded, t, t, &message.cdr());
         }
         counts.published += 1;
-        if output.publisher.get_subscription_count(node) == 0 {
+        if !output.has_subscriber(node) {
             counts.unsubscribed += 1;
         } else if output.publisher.publish(message).is_err() {
             counts.errors += 1;
