@@ -17,6 +17,12 @@ use std::time::{Duration, Instant};
 /// Longest wait before a request is served (and the poll interval while paused).
 const SERVE_INTERVAL: Duration = Duration::from_millis(10);
 
+/// Shortest wall-clock time between two polls of the requests and inputs at the start of a
+/// chunk. At real time a chunk is 50 ms, so each one polls; as fast as possible a chunk takes
+/// a quarter of a millisecond and each poll of the ~20 DDS readers (every `take` drains a
+/// RustDDS event source: a system call, empty or not) was ~5 % of the output thread's time.
+const POLL_INTERVAL: Duration = Duration::from_millis(2);
+
 /// A wall-clock span, saturating at a century (the config keeps real runs far below it).
 fn wall_seconds(seconds: f64) -> Duration {
     Duration::try_from_secs_f64(seconds).unwrap_or(Duration::from_secs(100 * 365 * 86_400))
@@ -181,9 +187,13 @@ pub(super) async fn run(
     let mut memory_sampled = Instant::now();
     let mut queue: Vec<(u64, Pending)> = Vec::new();
     let mut k: u64 = 0;
+    let mut polled: Option<Instant> = None;
     while max_chunks.is_none_or(|m| k < m) && !stop.load(Ordering::SeqCst) {
-        serve(sim, &mut state, &commands, &stop).await;
-        sim.apply_inputs(&commands);
+        if polled.is_none_or(|t| t.elapsed() >= POLL_INTERVAL) {
+            serve(sim, &mut state, &commands, &stop).await;
+            sim.apply_inputs(&commands);
+            polled = Some(Instant::now());
+        }
         let Some(next) = solved.recv().await else {
             break;
         };
