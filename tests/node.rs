@@ -653,12 +653,27 @@ fn two_wheelsets_have_topics_of_their_own() {
     let _serial = one_at_a_time();
     let dir = scratch("bogie");
     let config = test_config(&dir, 0.25);
-    in_netns(&format!(
+    let out = in_netns(&format!(
         "{BIN} --config {cfg} node --wheelsets 2 --duration 2 --rate-factor 0 --localhost-only --quiet \
-           --bag-dir {d} --bag-name bogie",
+           --bag-dir {d} --bag-name bogie 2>&1",
         cfg = config.display(),
         d = dir.display()
     ));
+    // Alone in its network namespace, nobody subscribes: nothing is handed to DDS, /clock
+    // included (the node's own spinner reads /clock and is not counted as a subscriber).
+    let number_before = |marker: &str| -> u64 {
+        let end = out
+            .find(marker)
+            .unwrap_or_else(|| panic!("{marker:?} in {out}"));
+        let digits = out[..end].rsplit(|c: char| !c.is_ascii_digit()).next();
+        digits
+            .and_then(|d| d.parse().ok())
+            .unwrap_or_else(|| panic!("a count before {marker:?} in {out}"))
+    };
+    let published = number_before(" messages published");
+    let unsubscribed = number_before(" with no subscriber");
+    assert!(published > 0, "{out}");
+    assert_eq!(unsubscribed, published, "{out}");
     let bag = read_bag(&dir.join("bogie"));
     check_readers(&bag);
     let counts = &bag["metadata"]["counts"];

@@ -46,8 +46,8 @@ pub(super) struct Output<M: Interface> {
 }
 
 impl<M: Interface> Output<M> {
-    /// Whether a subscription of another participant is matched to the topic: who would
-    /// receive a message sent now.
+    /// Whether anyone would receive a message sent now: a matched subscription (for a
+    /// [`ReadHereToo`] topic, one of another participant).
     pub fn has_subscriber(&self, node: &Node) -> bool {
         let matched = self.publisher.get_subscription_count(node);
         match &self.read_here_too {
@@ -60,7 +60,7 @@ impl<M: Interface> Output<M> {
 /// `/clock` is read on this participant too: ros2-client's spinner subscribes to it for its
 /// own simulated time, and DDS matches that reader to our writer, so with nobody else
 /// listening every message would still be serialised and sent through the loopback to
-/// ourselves (at 100 messages per simulated second, about a third of the node's CPU time when
+/// ourselves (at 100 messages per simulated second, about a fifth of the node's CPU time when
 /// it runs as fast as it can). Such a topic counts as subscribed only when a reader of another
 /// participant is on it: looked up in DDS discovery whenever the matched count changes (a
 /// remote reader is in discovery before it can be matched).
