@@ -171,8 +171,11 @@ fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
     );
     println!("wheelrail bench --node (recording on, DDS on loopback, nobody subscribed)");
     let scratch = std::env::temp_dir().join(format!("wheelrail-bench-{}", std::process::id()));
-    // One recorded run; with `read_back`, the bag's `signals` are checked for gaps (messages,
-    // gaps) before it is deleted.
+    // The soak's commander stops as soon as the node has (before the bag is read back), so
+    // that only its last command or two are in flight.
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    // One recorded run; with `read_back` (the soak), the commander is stopped when the node
+    // has, and the bag's `signals` are checked for gaps (messages, gaps) before it is deleted.
     let run = |name: &str, rate_factor: f64, duration: f64, read_back: bool| -> Result<_> {
         let mut c = config.clone();
         c.node.rate_factor = rate_factor;
@@ -191,6 +194,9 @@ fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
                 ros_args: Default::default(),
             },
         )?;
+        if read_back {
+            stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        }
         let bag_bytes: u64 = std::fs::read_dir(scratch.join(name))?
             .filter_map(|e| e.ok()?.metadata().ok())
             .map(|m| m.len())
@@ -222,11 +228,9 @@ fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
         r.messages_published
     );
     let duration = args.memory_hours * 3600.0;
-    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let soak = args.soak.then(|| commander(0, stop.clone())).transpose()?;
     let (r, bytes, gaps) = run("memory", 0.0, duration, soak.is_some())?;
     if let Some(handle) = soak {
-        stop.store(true, std::sync::atomic::Ordering::SeqCst);
         let sent = handle
             .join()
             .map_err(|_| anyhow::anyhow!("the commander panicked"))??;
