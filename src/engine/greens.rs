@@ -495,7 +495,7 @@ impl GreensMatrixSolver {
                 contact.solve_step_from_root(free, alpha + current, predicted_root(&roots));
             self.deflections[0] = d;
             self.roots[0] = [roots[1], s];
-            self.vehicle.advance(&[q0 - q]);
+            self.vehicle.advance_one(q0 - q);
             self.histories[0].push(q - q0);
             self.record(chunk, 0, x, q, past + current * q, input)?;
             self.index += 1;

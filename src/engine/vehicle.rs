@@ -64,6 +64,16 @@ impl Vehicle {
         }
     }
 
+    /// [`Self::advance`] of a vehicle of one wheelset (the one-wheelset loop): its stepper
+    /// called directly when there is no frame.
+    #[inline]
+    pub fn advance_one(&mut self, next_wheel_force: f64) {
+        match self.frame {
+            None => self.steppers[0].advance(next_wheel_force),
+            Some(_) => self.advance(&[next_wheel_force]),
+        }
+    }
+
     /// Advances every wheelset (wheel force Q0 - Q going linearly to `next_wheel_forces`)
     /// and then the frame under the suspension forces of the new state.
     pub fn advance(&mut self, next_wheel_forces: &[f64]) {
