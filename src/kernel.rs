@@ -93,6 +93,54 @@ pub fn dot2(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
     selected_dot2()(a, b, h)
 }
 
+/// How a hot loop reaches the SIMD code: through the run-time choice at every call
+/// ([`RunTime`]), or directly ([`Avx2`]: a loop compiled with AVX2 and FMA enabled, where the
+/// kernels inline into it). Both give the same bits on the same path.
+pub trait Dispatch: Copy {
+    /// Whether the caller runs with AVX2 and FMA (the modal stepper's vector path is then
+    /// called directly).
+    const AVX2: bool;
+    /// [`dot2`] on this dispatch's path.
+    fn dot2(self, a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64);
+}
+
+/// The run-time choice at every call ([`selected`]).
+#[derive(Debug, Clone, Copy)]
+pub struct RunTime;
+
+impl Dispatch for RunTime {
+    const AVX2: bool = false;
+    #[inline(always)]
+    fn dot2(self, a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
+        dot2(a, b, h)
+    }
+}
+
+/// The AVX2 path, called directly: only to be had where it is the selected path (so the
+/// CPU has AVX2 and FMA).
+#[cfg(target_arch = "x86_64")]
+#[derive(Debug, Clone, Copy)]
+pub struct Avx2(());
+
+#[cfg(target_arch = "x86_64")]
+impl Avx2 {
+    /// The token, if AVX2 is the selected path.
+    pub fn selected() -> Option<Self> {
+        (selected() == SimdPath::Avx2 && avx2_fma()).then_some(Self(()))
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Dispatch for Avx2 {
+    const AVX2: bool = true;
+    #[inline(always)]
+    fn dot2(self, a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
+        assert!(a.len() == h.len() && b.len() == h.len(), "equal lengths");
+        // SAFETY: an `Avx2` exists only where the CPU has AVX2 and FMA.
+        unsafe { x86::dot2_avx2(a, b, h) }
+    }
+}
+
 /// A dot-product pair behind the length check.
 type Dot2 = fn(&[f32], &[f32], &[f32]) -> (f64, f64);
 
@@ -294,6 +342,7 @@ mod x86 {
     /// the accumulators are merged in f32 and the 8 lanes summed in f64, the last < 8 taps
     /// added in f64.
     #[target_feature(enable = "avx2,fma")]
+    #[inline]
     pub unsafe fn dot2_avx2(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
         let len = h.len();
         let (pa, pb, ph) = (a.as_ptr(), b.as_ptr(), h.as_ptr());

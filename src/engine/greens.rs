@@ -21,6 +21,9 @@
 use super::vehicle::Vehicle;
 use super::{check_speed, Chunk, ChunkWriter, EngineError, Kinematics, Model, Sample};
 use crate::excitation::{ContactInput, ContactSample, Excitation, RailIrregularity, WheelDefects};
+#[cfg(target_arch = "x86_64")]
+use crate::kernel::Avx2;
+use crate::kernel::{Dispatch, RunTime};
 use crate::track::green::{BayPhase, GreensMatrix, RailGreenGrid};
 use crate::track::ForceHistory;
 use std::collections::HashMap;
@@ -299,15 +302,21 @@ impl GreensMatrixSolver {
     /// The rail under wheel i, at `phase` in its bay, from the history of wheel j:
     /// (past forces, current weight).
     #[inline(always)]
-    fn response(&self, axles: usize, i: usize, j: usize, phase: BayPhase) -> (f64, f64) {
+    fn response<D: Dispatch>(
+        &self,
+        axles: usize,
+        (i, j): (usize, usize),
+        phase: BayPhase,
+        dispatch: D,
+    ) -> (f64, f64) {
         let m = j + axles - 1 - i;
         let q0 = self.model.axles[j].static_load;
         let history = &self.histories[j];
         match &self.blend {
-            None => self.matrices[m].response_at(phase, history, q0),
+            None => self.matrices[m].response_on(phase, history, q0, dispatch),
             Some((low, high, weight)) => {
-                let (pl, cl) = low[m].response_at(phase, history, q0);
-                let (ph, ch) = high[m].response_at(phase, history, q0);
+                let (pl, cl) = low[m].response_on(phase, history, q0, dispatch);
+                let (ph, ch) = high[m].response_on(phase, history, q0, dispatch);
                 (pl + weight * (ph - pl), cl + weight * (ch - cl))
             }
         }
@@ -371,7 +380,7 @@ impl GreensMatrixSolver {
     fn step(&mut self, chunks: &mut [ChunkWriter], b: &mut StepBuffers) -> Result<(), EngineError> {
         let ds = self.kinematics.step();
         self.update_matrices()?;
-        self.solve_step::<0>(ds, chunks, b)
+        self.solve_step::<0, _>(ds, chunks, b, RunTime)
     }
 
     /// The step loop of several wheelsets at constant speed (a bogie between speed
@@ -385,24 +394,57 @@ impl GreensMatrixSolver {
         chunks: &mut [ChunkWriter],
         b: &mut StepBuffers,
     ) -> Result<(), EngineError> {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx2) = Avx2::selected() {
+            // SAFETY: an `Avx2` exists only where the CPU has AVX2 and FMA.
+            return unsafe { self.advance_wheelsets_avx2::<AXLES>(n, chunks, b, avx2) };
+        }
+        self.wheelsets_steps::<AXLES, _>(n, chunks, b, RunTime)
+    }
+
+    /// [`Self::wheelsets_steps`] compiled with AVX2 and FMA (see
+    /// [`Self::advance_one_wheelset_avx2`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn advance_wheelsets_avx2<const AXLES: usize>(
+        &mut self,
+        n: usize,
+        chunks: &mut [ChunkWriter],
+        b: &mut StepBuffers,
+        avx2: Avx2,
+    ) -> Result<(), EngineError> {
+        self.wheelsets_steps::<AXLES, _>(n, chunks, b, avx2)
+    }
+
+    /// The loop of [`Self::advance_wheelsets`], its SIMD code reached through `dispatch`.
+    #[inline(always)]
+    fn wheelsets_steps<const AXLES: usize, D: Dispatch>(
+        &mut self,
+        n: usize,
+        chunks: &mut [ChunkWriter],
+        b: &mut StepBuffers,
+        dispatch: D,
+    ) -> Result<(), EngineError> {
         // Kinematics::step at its target speed.
         let v = self.kinematics.speed;
         let ds = 0.5 * (v + v) * self.kinematics.dt;
         for _ in 0..n {
             self.kinematics.position += ds;
-            self.solve_step::<AXLES>(ds, chunks, b)?;
+            self.solve_step::<AXLES, _>(ds, chunks, b, dispatch)?;
         }
         Ok(())
     }
 
     /// Steps 2-5 of the module's list, the vehicle having rolled `ds` with the matrices of
-    /// its speed in place (`AXLES`: as in [`Self::advance_wheelsets`]).
+    /// its speed in place (`AXLES`: as in [`Self::advance_wheelsets`]; the SIMD code reached
+    /// through `dispatch`).
     #[inline(always)]
-    fn solve_step<const AXLES: usize>(
+    fn solve_step<const AXLES: usize, D: Dispatch>(
         &mut self,
         ds: f64,
         chunks: &mut [ChunkWriter],
         b: &mut StepBuffers,
+        dispatch: D,
     ) -> Result<(), EngineError> {
         debug_assert!(
             AXLES == 0 || AXLES == self.model.axles.len(),
@@ -427,7 +469,7 @@ impl GreensMatrixSolver {
             let phase = self.matrices[0].bay_phase(x0 - self.model.lag(i));
             let mut past = 0.0;
             for j in 0..axles {
-                let (p, c) = self.response(axles, i, j, phase);
+                let (p, c) = self.response(axles, (i, j), phase, dispatch);
                 past += p;
                 b.current[i * axles + j] = c;
             }
@@ -449,7 +491,7 @@ impl GreensMatrixSolver {
         {
             *w = a.static_load - q;
         }
-        self.vehicle.advance(&b.wheel_forces[..axles]);
+        self.vehicle.advance(&b.wheel_forces[..axles], dispatch);
         for (i, chunk) in chunks[..axles].iter_mut().enumerate() {
             let q = b.forces[i];
             self.histories[i].push(q - self.model.axles[i].static_load);
@@ -473,6 +515,36 @@ impl GreensMatrixSolver {
         n: usize,
         chunk: &mut ChunkWriter,
     ) -> Result<(), EngineError> {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx2) = Avx2::selected() {
+            // SAFETY: an `Avx2` exists only where the CPU has AVX2 and FMA.
+            return unsafe { self.advance_one_wheelset_avx2(n, chunk, avx2) };
+        }
+        self.one_wheelset_steps(n, chunk, RunTime)
+    }
+
+    /// [`Self::one_wheelset_steps`] compiled with AVX2 and FMA: the dot products and the modal
+    /// stepper inline into the loop, and its scalar arithmetic is VEX-encoded (the same
+    /// operations, so the same bits: no fused multiply-adds are formed from Rust's `a * b + c`).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn advance_one_wheelset_avx2(
+        &mut self,
+        n: usize,
+        chunk: &mut ChunkWriter,
+        avx2: Avx2,
+    ) -> Result<(), EngineError> {
+        self.one_wheelset_steps(n, chunk, avx2)
+    }
+
+    /// The loop of [`Self::advance_one_wheelset`], its SIMD code reached through `dispatch`.
+    #[inline(always)]
+    fn one_wheelset_steps<D: Dispatch>(
+        &mut self,
+        n: usize,
+        chunk: &mut ChunkWriter,
+        dispatch: D,
+    ) -> Result<(), EngineError> {
         let matrices = Arc::clone(&self.matrices);
         let matrix = &matrices[0];
         let q0 = self.model.axles[0].static_load;
@@ -485,7 +557,8 @@ impl GreensMatrixSolver {
             self.kinematics.position += ds;
             let x = self.kinematics.position;
             let input = self.inputs[0].advance(ds, x);
-            let (past, current) = matrix.response(x, &self.histories[0], q0);
+            let (past, current) =
+                matrix.response_on(matrix.bay_phase(x), &self.histories[0], q0, dispatch);
             let stepper = &self.vehicle.steppers[0];
             let alpha = stepper.compliance();
             let z_free = offset + stepper.free_displacement() + alpha * q0;
@@ -495,7 +568,7 @@ impl GreensMatrixSolver {
                 contact.solve_step_from_root(free, alpha + current, predicted_root(&roots));
             self.deflections[0] = d;
             self.roots[0] = [roots[1], s];
-            self.vehicle.advance_one(q0 - q);
+            self.vehicle.advance_one(q0 - q, dispatch);
             self.histories[0].push(q - q0);
             self.record(chunk, 0, x, q, past + current * q, input)?;
             self.index += 1;
@@ -672,7 +745,9 @@ mod tests {
     /// channel of every sample has the same bits: a polygon with a flat and a dipped joint
     /// where the loops run (every table of the contact input in use); one wheelset elastic
     /// and rigid, two on a bogie frame, three on the rail alone; advanced in chunks of uneven
-    /// length (the channels are gathered in blocks of 64), after a speed ramp.
+    /// length (the channels are gathered in blocks of 64), after a speed ramp. Where AVX2 is
+    /// the selected path the loops are their AVX2-compiled copies and the general step goes
+    /// through the run-time dispatch, so this also pins the one to the other.
     #[test]
     fn constant_speed_loops_equal_the_general_step() {
         let mut config = Config::paper_default();

@@ -9,6 +9,7 @@
 //! implicitly with everything else, so the tests check this choice.
 
 use super::{BogieFrame, Model};
+use crate::kernel::Dispatch;
 use crate::wheelset::WheelsetStepper;
 
 /// The bogie frame's state: bounce z [m] and pitch beta [rad] (positive: the front goes down)
@@ -65,20 +66,22 @@ impl Vehicle {
     }
 
     /// [`Self::advance`] of a vehicle of one wheelset (the one-wheelset loop): its stepper
-    /// called directly when there is no frame.
-    #[inline]
-    pub fn advance_one(&mut self, next_wheel_force: f64) {
+    /// called directly (on the loop's dispatch) when there is no frame.
+    #[inline(always)]
+    pub fn advance_one<D: Dispatch>(&mut self, next_wheel_force: f64, dispatch: D) {
         match self.frame {
-            None => self.steppers[0].advance(next_wheel_force),
-            Some(_) => self.advance(&[next_wheel_force]),
+            None => self.steppers[0].advance_on(next_wheel_force, dispatch),
+            Some(_) => self.advance(&[next_wheel_force], dispatch),
         }
     }
 
     /// Advances every wheelset (wheel force Q0 - Q going linearly to `next_wheel_forces`)
-    /// and then the frame under the suspension forces of the new state.
-    pub fn advance(&mut self, next_wheel_forces: &[f64]) {
+    /// and then the frame under the suspension forces of the new state (the steppers on
+    /// the loop's dispatch).
+    #[inline(always)]
+    pub fn advance<D: Dispatch>(&mut self, next_wheel_forces: &[f64], dispatch: D) {
         for (s, &f) in self.steppers.iter_mut().zip(next_wheel_forces) {
-            s.advance(f);
+            s.advance_on(f, dispatch);
         }
         let Some(frame) = self.frame.as_mut() else {
             return;

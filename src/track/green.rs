@@ -1055,6 +1055,19 @@ impl GreensMatrix {
         history: &ForceHistory,
         static_load: f64,
     ) -> (f64, f64) {
+        self.response_on(phase, history, static_load, crate::kernel::RunTime)
+    }
+
+    /// [`Self::response_at`] with the dot products of dispatch `D` (inlined into a loop
+    /// compiled for its path).
+    #[inline(always)]
+    pub fn response_on<D: crate::kernel::Dispatch>(
+        &self,
+        phase: BayPhase,
+        history: &ForceHistory,
+        static_load: f64,
+        dispatch: D,
+    ) -> (f64, f64) {
         debug_assert_eq!(history.layout(), self.layout);
         let BayPhase {
             lower: a,
@@ -1065,13 +1078,13 @@ impl GreensMatrix {
             let r = history.filled();
             let (window, blocks) = (self.layout.near_window(), self.layout.blocks);
             let skip = self.layout.block - 1 - r;
-            let (nl, nu) = crate::kernel::dot2(
+            let (nl, nu) = dispatch.dot2(
                 &self.near[a * window + skip..(a + 1) * window],
                 &self.near[next * window + skip..(next + 1) * window],
                 history.recent(),
             );
             let row = |p: usize| (p * self.layout.block + r) * blocks;
-            let (fl, fu) = crate::kernel::dot2(
+            let (fl, fu) = dispatch.dot2(
                 &self.far[row(a)..row(a) + blocks],
                 &self.far[row(next)..row(next) + blocks],
                 history.blocks(),
@@ -1079,7 +1092,7 @@ impl GreensMatrix {
             (nl + fl, nu + fu)
         } else {
             let lags = self.layout.lags;
-            crate::kernel::dot2(
+            dispatch.dot2(
                 &self.near[a * lags..(a + 1) * lags],
                 &self.near[next * lags..(next + 1) * lags],
                 history.all(),

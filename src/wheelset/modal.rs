@@ -266,8 +266,21 @@ impl WheelsetStepper {
         self.advance_lanes(next_force);
     }
 
+    /// [`Self::advance`] from a loop of dispatch `D`: the AVX2 path called directly when the
+    /// loop runs with AVX2 (inlined into it).
+    #[inline(always)]
+    pub fn advance_on<D: crate::kernel::Dispatch>(&mut self, next_force: f64, _: D) {
+        #[cfg(target_arch = "x86_64")]
+        if D::AVX2 {
+            // SAFETY: `D::AVX2` holds only for a dispatch had where the CPU has AVX2 and FMA.
+            unsafe { return self.advance_avx2(next_force) };
+        }
+        self.advance(next_force);
+    }
+
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
+    #[inline]
     unsafe fn advance_avx2(&mut self, next_force: f64) {
         use std::arch::x86_64::*;
         let (mul, add) = (_mm256_mul_pd, _mm256_add_pd);
