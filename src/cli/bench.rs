@@ -376,15 +376,19 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
         })
     };
     let fe_single = (!args.no_fe).then(|| fe_step(&model, 400)).transpose()?;
+    let solver_for =
+        |excitation: &wheelrail::excitation::Excitation| -> Result<GreensMatrixSolver> {
+            let mut solver = GreensMatrixSolver::with_grid(
+                model.clone(),
+                grid.clone(),
+                std::slice::from_ref(excitation),
+                62.0,
+            )?;
+            let _ = solver.advance(2000)?;
+            Ok(solver)
+        };
     let per_step = |excitation: wheelrail::excitation::Excitation| -> Result<f64> {
-        let mut solver = GreensMatrixSolver::with_grid(
-            model.clone(),
-            grid.clone(),
-            std::slice::from_ref(&excitation),
-            62.0,
-        )?;
-        let _ = solver.advance(2000)?;
-        seconds_per_step(&mut solver, 200_000)
+        seconds_per_step(&mut solver_for(&excitation)?, 200_000)
     };
     let plain = per_step(excitation.clone())?;
     let rtf = |s: f64| 1.0 / (s * model.numerics.sample_rate);
@@ -418,12 +422,19 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
             length: 0.4,
         })
         .collect();
-    let with_defects = per_step(defective)?;
+    // Against the plain solver block by block, so that both see the same drifts of the
+    // machine's speed (two separate timings of 30 ms each measured -13 .. +25 % in one hour).
+    let (plain_paired, with_defects) = paired_seconds_per_step(
+        &mut solver_for(&excitation)?,
+        &mut solver_for(&defective)?,
+        200_000,
+    )?;
     println!(
-        "    with a flat, ISO 3095 roughness and a joint every 15 m: {:6.3} us/step = {:7.1} x real time ({:+.1} %, target < +10 %)",
+        "    with a flat, ISO 3095 roughness and a joint every 15 m: {:6.3} us/step = {:7.1} x real time ({:+.1} % against the plain solver timed in alternate blocks, {:.3} us/step; target < +10 %)",
         with_defects * 1e6,
         rtf(with_defects),
-        100.0 * (with_defects / plain - 1.0)
+        100.0 * (with_defects / plain_paired - 1.0),
+        plain_paired * 1e6
     );
 
     // Two wheelsets 2.5 m apart (a bogie), on a grid that reaches between them.
@@ -564,6 +575,27 @@ fn seconds_per_step(solver: &mut GreensMatrixSolver, steps: usize) -> Result<f64
         left -= block;
     }
     Ok(t.elapsed().as_secs_f64() / steps as f64)
+}
+
+/// Seconds per step of two solvers, `steps` steps each, timed in alternate blocks of
+/// [`STREAM_BLOCK`] steps (one block of `a`, one of `b`, ...).
+fn paired_seconds_per_step(
+    a: &mut GreensMatrixSolver,
+    b: &mut GreensMatrixSolver,
+    steps: usize,
+) -> Result<(f64, f64)> {
+    let mut seconds = [0.0; 2];
+    let mut left = steps;
+    while left > 0 {
+        let block = left.min(STREAM_BLOCK);
+        for (solver, total) in [&mut *a, &mut *b].into_iter().zip(&mut seconds) {
+            let t = Instant::now();
+            std::hint::black_box(solver.advance(block)?);
+            *total += t.elapsed().as_secs_f64();
+        }
+        left -= block;
+    }
+    Ok((seconds[0] / steps as f64, seconds[1] / steps as f64))
 }
 
 /// Seconds for `samples` one-second dataset samples drawn with `seed` (after one sample that
