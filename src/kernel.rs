@@ -3,7 +3,9 @@
 //! the fastest SIMD path of the CPU chosen at run time; and the f64 dot product of the node's
 //! anti-alias FIR ([`dot`]; ~1000 taps per decimated output sample). The build targets
 //! baseline x86-64, so the AVX2+FMA and AVX-512 paths are compiled with `target_feature` and
-//! only called after `is_x86_feature_detected!` said yes.
+//! only called after `is_x86_feature_detected!` said yes. The solver's constant-speed loops
+//! reach the kernels through a [`Dispatch`] type: [`RunTime`] (the choice above, at every
+//! call) or [`Avx2`] (a copy of the loop compiled for AVX2, into which the kernels inline).
 //!
 //! The solver's kernels and history are f32 (the history holds deviations from the static
 //! load, so its values are small and f32 keeps them to 2 mN); each SIMD lane accumulates in

@@ -5,7 +5,7 @@
 use rand::{rngs::StdRng, RngExt, SeedableRng};
 use wheelrail::kernel::{
     available, dot2_on, dot2_reference, dot_error_bound, dot_on, dot_reference, error_bound,
-    SimdPath,
+    selected, Dispatch, RunTime, SimdPath,
 };
 
 #[test]
@@ -39,6 +39,27 @@ fn every_path_matches_the_reference_within_its_bound() {
                     "{p:?}, n {n}: {fb} vs {rb} (bound {bb})"
                 );
             }
+        }
+    }
+}
+
+/// The hot loops' dispatch types reach the same kernels as the path they stand for, to the
+/// bit: `RunTime` the selected path, `Avx2` (where AVX2 is the selected path) the AVX2 one.
+#[test]
+fn dispatch_types_give_the_bits_of_their_path() {
+    let mut rng = StdRng::seed_from_u64(7);
+    for n in [0usize, 5, 16, 203, 1000] {
+        let row = |rng: &mut StdRng| -> Vec<f32> {
+            (0..n).map(|_| (rng.random::<f64>() - 0.4) as f32).collect()
+        };
+        let (a, b, h) = (row(&mut rng), row(&mut rng), row(&mut rng));
+        let bits = |(x, y): (f64, f64)| (x.to_bits(), y.to_bits());
+        let selected = bits(dot2_on(selected(), &a, &b, &h));
+        assert_eq!(bits(RunTime.dot2(&a, &b, &h)), selected, "run time, n {n}");
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx2) = wheelrail::kernel::Avx2::selected() {
+            assert_eq!(selected, bits(dot2_on(SimdPath::Avx2, &a, &b, &h)));
+            assert_eq!(bits(avx2.dot2(&a, &b, &h)), selected, "avx2, n {n}");
         }
     }
 }
