@@ -104,6 +104,10 @@ pub trait Dispatch: Copy {
     const AVX2: bool;
     /// [`dot2`] on this dispatch's path.
     fn dot2(self, a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64);
+    /// floor(x), exact: one rounding instruction where the caller runs with AVX2 (which
+    /// implies SSE4.1), [`crate::wrap::floor`] otherwise (baseline x86-64 has no rounding
+    /// instruction). The same value either way, NaN and |x| >= 2^52 included.
+    fn floor(self, x: f64) -> f64;
 }
 
 /// The run-time choice at every call ([`selected`]).
@@ -115,6 +119,10 @@ impl Dispatch for RunTime {
     #[inline(always)]
     fn dot2(self, a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
         dot2(a, b, h)
+    }
+    #[inline(always)]
+    fn floor(self, x: f64) -> f64 {
+        crate::wrap::floor(x)
     }
 }
 
@@ -140,6 +148,11 @@ impl Dispatch for Avx2 {
         assert!(a.len() == h.len() && b.len() == h.len(), "equal lengths");
         // SAFETY: an `Avx2` exists only where the CPU has AVX2 and FMA.
         unsafe { x86::dot2_avx2(a, b, h) }
+    }
+    #[inline(always)]
+    fn floor(self, x: f64) -> f64 {
+        // SAFETY: as above (AVX2 implies SSE4.1).
+        unsafe { x86::floor_sse41(x) }
     }
 }
 
@@ -339,6 +352,14 @@ fn dot_scalar(a: &[f64], b: &[f64]) -> f64 {
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use std::arch::x86_64::*;
+
+    /// floor(x) by `roundsd` (round towards minus infinity, no precision exception).
+    #[target_feature(enable = "sse4.1")]
+    #[inline]
+    pub unsafe fn floor_sse41(x: f64) -> f64 {
+        let v = _mm_set_sd(x);
+        _mm_cvtsd_f64(_mm_round_sd::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(v, v))
+    }
 
     /// Two rows, two 8-lane accumulators each (16 taps per iteration), then one 8-tap step;
     /// the accumulators are merged in f32 and the 8 lanes summed in f64, the last < 8 taps

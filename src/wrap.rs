@@ -31,6 +31,13 @@ pub fn wrap(x: f64, period: f64) -> f64 {
 /// (to rounding), the count consistent with the remainder's corrections.
 #[inline]
 pub fn wrap_counted(x: f64, period: f64) -> (f64, f64) {
+    wrap_counted_by(x, period, floor)
+}
+
+/// [`wrap_counted`] with the floor given: [`floor`] or another exact one (the solver's
+/// AVX2 loops pass `kernel::Dispatch::floor`, a rounding instruction), so the same values.
+#[inline(always)]
+pub fn wrap_counted_by(x: f64, period: f64, floor: impl Fn(f64) -> f64) -> (f64, f64) {
     let count = floor(x * (1.0 / period));
     let r = x - period * count;
     if r >= period {

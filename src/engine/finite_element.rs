@@ -448,8 +448,8 @@ impl FiniteElementSolver {
             for i in 0..axles {
                 let w_free = dot_point(&points[i], &self.rhs);
                 let wi = veh.wheel_dofs[i];
-                a[i] =
-                    self.wheel_offsets[i] + x_free[wi] - w_free + inputs[i].wheel + inputs[i].rail;
+                let input = inputs[i].input;
+                a[i] = self.wheel_offsets[i] + x_free[wi] - w_free + input.wheel + input.rail;
                 for j in 0..axles {
                     c[(i, j)] = veh.g1[(wi, j)] + dot_point(&points[i], &self.units[j]);
                 }
@@ -482,8 +482,7 @@ impl FiniteElementSolver {
                         veh.x[nv + ab],
                         veh.acceleration(ab),
                     ],
-                    rolled_angle: self.inputs[i].rolled_angle(),
-                    input: inputs[i],
+                    roll: inputs[i],
                 });
             }
         }

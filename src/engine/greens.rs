@@ -20,7 +20,7 @@
 
 use super::vehicle::Vehicle;
 use super::{check_speed, Chunk, ChunkWriter, EngineError, Kinematics, Model, Sample};
-use crate::excitation::{ContactInput, ContactSample, Excitation, RailIrregularity, WheelDefects};
+use crate::excitation::{ContactInput, Excitation, RailIrregularity, Roll, RollMark, WheelDefects};
 #[cfg(target_arch = "x86_64")]
 use crate::kernel::Avx2;
 use crate::kernel::{Dispatch, RunTime};
@@ -365,7 +365,7 @@ impl GreensMatrixSolver {
             if constant_speed_loops && self.kinematics.target == self.kinematics.speed {
                 self.update_matrices()?;
                 match chunks.len() {
-                    1 => self.advance_one_wheelset(n - done, &mut chunks[0])?,
+                    1 => self.advance_one_wheelset(n - done, &mut chunks[0], buffers)?,
                     2 => self.advance_wheelsets::<2>(n - done, chunks, buffers)?,
                     _ => self.advance_wheelsets::<0>(n - done, chunks, buffers)?,
                 }
@@ -380,7 +380,68 @@ impl GreensMatrixSolver {
     fn step(&mut self, chunks: &mut [ChunkWriter], b: &mut StepBuffers) -> Result<(), EngineError> {
         let ds = self.kinematics.step();
         self.update_matrices()?;
-        self.solve_step::<0, _>(ds, chunks, b, RunTime)
+        self.roll_one(ds, &mut b.ahead, RunTime);
+        self.solve_step::<0, _>(0, chunks, b, RunTime)
+    }
+
+    /// The block ahead as the one step to the vehicle's position now, each wheel's input
+    /// rolled by [`ContactInput::advance`] (a step of the general loop, or one during a fade).
+    #[inline(always)]
+    fn roll_one<D: Dispatch>(&mut self, ds: f64, ahead: &mut Ahead, dispatch: D) {
+        let x0 = self.kinematics.position;
+        ahead.positions[0] = x0;
+        ahead.steady = false;
+        for (i, input) in self.inputs.iter_mut().enumerate() {
+            let x = x0 - self.model.lag(i);
+            ahead.rolls[i][0] = input.advance(ds, x);
+            // Every matrix of the grid resolves the bay the same way: once per wheel.
+            ahead.phases[i][0] = self.matrices[0].bay_phase_on(x, dispatch);
+        }
+    }
+
+    /// The next `k <= n` steps of `ds` each (constant speed) into the block ahead: up to
+    /// [`AHEAD`] where every wheel's input is steady (the positions, rolls and bay phases in
+    /// loops of their own), else one by [`Self::roll_one`]. Returns k; the steps' positions
+    /// are the vehicle's to be (`Kinematics::step` at its target speed).
+    #[inline(always)]
+    fn roll_ahead<D: Dispatch>(&mut self, ds: f64, n: usize, ahead: &mut Ahead, d: D) -> usize {
+        if !self.inputs.iter().all(ContactInput::is_steady) {
+            self.kinematics.position += ds;
+            self.roll_one(ds, ahead, d);
+            return 1;
+        }
+        let k = n.min(AHEAD);
+        let mut x0 = self.kinematics.position;
+        for position in &mut ahead.positions[..k] {
+            x0 += ds;
+            *position = x0;
+        }
+        ahead.steady = true;
+        let (positions, matrix) = (&ahead.positions[..k], &self.matrices[0]);
+        for (i, input) in self.inputs.iter_mut().enumerate() {
+            let lag = self.model.lag(i);
+            ahead.marks[i] = input.mark();
+            input.roll_ahead(ds, positions, lag, &mut ahead.rolls[i][..k], d);
+            for (phase, &x0) in ahead.phases[i][..k].iter_mut().zip(positions) {
+                *phase = matrix.bay_phase_on(x0 - lag, d);
+            }
+        }
+        k
+    }
+
+    /// After step `at` of a block ahead failed: each wheel's input back to where it stood
+    /// after that step, as if it had been rolled step by step.
+    #[cold]
+    fn unroll(&mut self, ds: f64, at: usize, ahead: &Ahead) {
+        if !ahead.steady {
+            return;
+        }
+        for (i, input) in self.inputs.iter_mut().enumerate() {
+            input.rewind(ahead.marks[i]);
+            for &x0 in &ahead.positions[..=at] {
+                input.advance(ds, x0 - self.model.lag(i));
+            }
+        }
     }
 
     /// The step loop of several wheelsets at constant speed (a bogie between speed
@@ -428,20 +489,28 @@ impl GreensMatrixSolver {
         // Kinematics::step at its target speed.
         let v = self.kinematics.speed;
         let ds = 0.5 * (v + v) * self.kinematics.dt;
-        for _ in 0..n {
-            self.kinematics.position += ds;
-            self.solve_step::<AXLES, _>(ds, chunks, b, dispatch)?;
+        let mut done = 0;
+        while done < n {
+            let k = self.roll_ahead(ds, n - done, &mut b.ahead, dispatch);
+            for at in 0..k {
+                self.kinematics.position = b.ahead.positions[at];
+                if let Err(e) = self.solve_step::<AXLES, _>(at, chunks, b, dispatch) {
+                    self.unroll(ds, at, &b.ahead);
+                    return Err(e);
+                }
+            }
+            done += k;
         }
         Ok(())
     }
 
-    /// Steps 2-5 of the module's list, the vehicle having rolled `ds` with the matrices of
-    /// its speed in place (`AXLES`: as in [`Self::advance_wheelsets`]; the SIMD code reached
-    /// through `dispatch`).
+    /// Steps 2-5 of the module's list for step `at` of the block ahead, the vehicle having
+    /// rolled there with the matrices of its speed in place (`AXLES`: as in
+    /// [`Self::advance_wheelsets`]; the SIMD code reached through `dispatch`).
     #[inline(always)]
     fn solve_step<const AXLES: usize, D: Dispatch>(
         &mut self,
-        ds: f64,
+        at: usize,
         chunks: &mut [ChunkWriter],
         b: &mut StepBuffers,
         dispatch: D,
@@ -457,16 +526,8 @@ impl GreensMatrixSolver {
             AXLES
         };
         let x0 = self.kinematics.position;
-        for (i, (input, sample)) in self.inputs[..axles]
-            .iter_mut()
-            .zip(&mut b.inputs[..axles])
-            .enumerate()
-        {
-            *sample = input.advance(ds, x0 - self.model.lag(i));
-        }
         for i in 0..axles {
-            // Every matrix of the grid resolves the bay the same way: once per wheel.
-            let phase = self.matrices[0].bay_phase(x0 - self.model.lag(i));
+            let phase = b.ahead.phases[i][at];
             let mut past = 0.0;
             for j in 0..axles {
                 let (p, c) = self.response(axles, (i, j), phase, dispatch);
@@ -478,7 +539,8 @@ impl GreensMatrixSolver {
             let alpha = stepper.compliance();
             let q0 = self.model.axles[i].static_load;
             let z_free = self.wheel_offsets[i] + stepper.free_displacement() + alpha * q0;
-            b.free[i] = z_free - past + b.inputs[i].wheel + b.inputs[i].rail;
+            let input = b.ahead.rolls[i][at].input;
+            b.free[i] = z_free - past + input.wheel + input.rail;
         }
         self.solve_contacts(
             &b.free[..axles],
@@ -499,7 +561,8 @@ impl GreensMatrixSolver {
                 + (0..axles)
                     .map(|j| b.current[i * axles + j] * b.forces[j])
                     .sum::<f64>();
-            self.record(chunk, i, x0 - self.model.lag(i), q, rail, b.inputs[i])?;
+            let roll = b.ahead.rolls[i][at];
+            self.record(chunk, i, x0 - self.model.lag(i), q, rail, roll)?;
         }
         self.index += 1;
         Ok(())
@@ -514,13 +577,14 @@ impl GreensMatrixSolver {
         &mut self,
         n: usize,
         chunk: &mut ChunkWriter,
+        b: &mut StepBuffers,
     ) -> Result<(), EngineError> {
         #[cfg(target_arch = "x86_64")]
         if let Some(avx2) = Avx2::selected() {
             // SAFETY: an `Avx2` exists only where the CPU has AVX2 and FMA.
-            return unsafe { self.advance_one_wheelset_avx2(n, chunk, avx2) };
+            return unsafe { self.advance_one_wheelset_avx2(n, chunk, b, avx2) };
         }
-        self.one_wheelset_steps(n, chunk, RunTime)
+        self.one_wheelset_steps(n, chunk, b, RunTime)
     }
 
     /// [`Self::one_wheelset_steps`] compiled with AVX2 and FMA: the dot products and the modal
@@ -532,9 +596,10 @@ impl GreensMatrixSolver {
         &mut self,
         n: usize,
         chunk: &mut ChunkWriter,
+        b: &mut StepBuffers,
         avx2: Avx2,
     ) -> Result<(), EngineError> {
-        self.one_wheelset_steps(n, chunk, avx2)
+        self.one_wheelset_steps(n, chunk, b, avx2)
     }
 
     /// The loop of [`Self::advance_one_wheelset`], its SIMD code reached through `dispatch`.
@@ -543,6 +608,7 @@ impl GreensMatrixSolver {
         &mut self,
         n: usize,
         chunk: &mut ChunkWriter,
+        b: &mut StepBuffers,
         dispatch: D,
     ) -> Result<(), EngineError> {
         let matrices = Arc::clone(&self.matrices);
@@ -553,25 +619,35 @@ impl GreensMatrixSolver {
         // Kinematics::step at its target speed.
         let v = self.kinematics.speed;
         let ds = 0.5 * (v + v) * self.kinematics.dt;
-        for _ in 0..n {
-            self.kinematics.position += ds;
-            let x = self.kinematics.position;
-            let input = self.inputs[0].advance(ds, x);
-            let (past, current) =
-                matrix.response_on(matrix.bay_phase(x), &self.histories[0], q0, dispatch);
-            let stepper = &self.vehicle.steppers[0];
-            let alpha = stepper.compliance();
-            let z_free = offset + stepper.free_displacement() + alpha * q0;
-            let free = z_free - past + input.wheel + input.rail;
-            let roots = self.roots[0];
-            let (q, d, s) =
-                contact.solve_step_from_root(free, alpha + current, predicted_root(&roots));
-            self.deflections[0] = d;
-            self.roots[0] = [roots[1], s];
-            self.vehicle.advance_one(q0 - q, dispatch);
-            self.histories[0].push(q - q0);
-            self.record(chunk, 0, x, q, past + current * q, input)?;
-            self.index += 1;
+        let ahead = &mut *b.ahead;
+        let mut done = 0;
+        while done < n {
+            let k = self.roll_ahead(ds, n - done, ahead, dispatch);
+            let steps = ahead.positions[..k]
+                .iter()
+                .zip(&ahead.rolls[0][..k])
+                .zip(&ahead.phases[0][..k]);
+            for (at, ((&x, &roll), &phase)) in steps.enumerate() {
+                self.kinematics.position = x;
+                let (past, current) = matrix.response_on(phase, &self.histories[0], q0, dispatch);
+                let stepper = &self.vehicle.steppers[0];
+                let alpha = stepper.compliance();
+                let z_free = offset + stepper.free_displacement() + alpha * q0;
+                let free = z_free - past + roll.input.wheel + roll.input.rail;
+                let roots = self.roots[0];
+                let (q, d, s) =
+                    contact.solve_step_from_root(free, alpha + current, predicted_root(&roots));
+                self.deflections[0] = d;
+                self.roots[0] = [roots[1], s];
+                self.vehicle.advance_one(q0 - q, dispatch);
+                self.histories[0].push(q - q0);
+                if let Err(e) = self.record(chunk, 0, x, q, past + current * q, roll) {
+                    self.unroll(ds, at, ahead);
+                    return Err(e);
+                }
+                self.index += 1;
+            }
+            done += k;
         }
         Ok(())
     }
@@ -586,7 +662,7 @@ impl GreensMatrixSolver {
         position: f64,
         force: f64,
         rail: f64,
-        input: ContactSample,
+        roll: Roll,
     ) -> Result<(), EngineError> {
         let s = &self.vehicle.steppers[i];
         let offset = self.wheel_offsets[i];
@@ -620,8 +696,7 @@ impl GreensMatrixSolver {
                 s.axle_box_velocity(),
                 acceleration,
             ],
-            rolled_angle: self.inputs[i].rolled_angle(),
-            input,
+            roll,
         });
         Ok(())
     }
@@ -707,7 +782,7 @@ struct StepBuffers {
     current: Vec<f64>,
     forces: Vec<f64>,
     wheel_forces: Vec<f64>,
-    inputs: Vec<ContactSample>,
+    ahead: Box<Ahead>,
 }
 
 impl StepBuffers {
@@ -718,10 +793,34 @@ impl StepBuffers {
             current: vec![0.0; axles * axles],
             forces: vec![0.0; axles],
             wheel_forces: vec![0.0; axles],
-            inputs: vec![ContactSample::default(); axles],
+            ahead: Box::new(Ahead {
+                positions: [0.0; AHEAD],
+                rolls: vec![[Roll::default(); AHEAD]; axles],
+                phases: vec![[BayPhase::default(); AHEAD]; axles],
+                marks: vec![RollMark::default(); axles],
+                steady: false,
+            }),
         }
     }
 }
+
+/// Steps worked out ahead at constant speed, at most [`AHEAD`]: a step's positions, wheel
+/// rolls and bay phases follow from the kinematics alone (no force enters), so they are made
+/// a block at a time in tight loops of their own and the step's loop only reads them.
+struct Ahead {
+    /// The vehicle's position after each step [m].
+    positions: [f64; AHEAD],
+    /// Per wheelset: its roll and its place in the sleeper bay at each step.
+    rolls: Vec<[Roll; AHEAD]>,
+    phases: Vec<[BayPhase; AHEAD]>,
+    /// Per wheelset: where its input stood before a steady block.
+    marks: Vec<RollMark>,
+    /// Whether the block was rolled ahead (the marks hold), not step by step.
+    steady: bool,
+}
+
+/// Steps in a block ahead.
+const AHEAD: usize = 64;
 
 /// The matrices of one speed for every distance between two of the model's wheels.
 fn build_set(grid: &RailGreenGrid, model: &Model, speed: f64) -> Result<MatrixSet, EngineError> {
@@ -805,6 +904,64 @@ mod tests {
             }
             // The last chunk ran at the target speed, through a constant-speed loop.
             assert_eq!(fast.kinematics.speed, fast.kinematics.target);
+        }
+    }
+
+    /// A step that diverges in a block rolled ahead stops the run with the wheel's input
+    /// where it would stand had it been rolled step by step: a `reset` goes on from the
+    /// failed step's rolled angle and rail defects as after a run that had stopped there.
+    #[test]
+    fn a_diverged_step_leaves_the_input_at_that_step() {
+        let config = Config::paper_default();
+        let mut excitation = excitation_from_config(&config, None, None).unwrap();
+        excitation.rail.defects.push(RailDefect {
+            kind: RailDefectKind::Joint,
+            position: 0.8,
+            depth: 0.5e-3,
+            length: 0.4,
+        });
+        let model = Model::from_config(&config);
+        let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics).unwrap());
+        let solver = || {
+            GreensMatrixSolver::with_grid(
+                model.clone(),
+                grid.clone(),
+                std::slice::from_ref(&excitation),
+                62.0,
+            )
+            .unwrap()
+        };
+        let (mut failing, mut stopped) = (solver(), solver());
+        // Past the joint's end (1.2 m at 3.1 mm per step), so its table is passed over.
+        failing.advance(500).unwrap();
+        stopped.advance(501).unwrap();
+        assert!(failing.inputs[0].is_steady());
+        failing.wheel_offsets[0] = f64::NAN;
+        let error = failing.advance(100).unwrap_err();
+        assert!(
+            matches!(error, EngineError::NonFinite { time, .. } if time == 501.0 * 5e-5),
+            "{error}"
+        );
+        let angle = |s: &GreensMatrixSolver| s.inputs[0].rolled_angle().to_bits();
+        assert_eq!(angle(&failing), angle(&stopped));
+        assert_eq!(
+            failing.kinematics.position.to_bits(),
+            stopped.kinematics.position.to_bits()
+        );
+        failing.reset().unwrap();
+        stopped.reset().unwrap();
+        // The failed step was not counted: the clocks differ by it, nothing else.
+        let (a, b) = (failing.advance(300).unwrap(), stopped.advance(300).unwrap());
+        assert_eq!(a[0].first_index + 1, b[0].first_index);
+        for name in Chunk::CHANNELS.iter().filter(|&&name| name != "time_s") {
+            let bits = |c: &Chunk| -> Vec<u64> {
+                c.channel(name)
+                    .unwrap()
+                    .into_iter()
+                    .map(f64::to_bits)
+                    .collect()
+            };
+            assert_eq!(bits(&a[0]), bits(&b[0]), "{name} after the reset");
         }
     }
 

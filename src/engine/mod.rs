@@ -14,12 +14,11 @@ pub mod vehicle;
 
 use crate::contact::{ContactFilter, HertzContact};
 use crate::excitation::{
-    ContactInput, ContactSample, Excitation, ExcitationError, RailIrregularity, WheelDefects,
+    ContactInput, Excitation, ExcitationError, RailIrregularity, Roll, WheelDefects,
 };
 use crate::track::green::GreenSettings;
 use crate::track::Track;
 use crate::wheelset::{ModalWheelset, Wheelset};
-use std::f64::consts::TAU;
 
 pub use finite_element::FiniteElementSolver;
 pub use greens::GreensMatrixSolver;
@@ -304,8 +303,7 @@ struct Sample {
     rail: f64,
     deflection: f64,
     axle_box: [f64; 3],
-    rolled_angle: f64,
-    input: ContactSample,
+    roll: Roll,
 }
 
 /// Samples gathered [`BLOCK`] at a time, channel by channel, then appended to a chunk's
@@ -381,13 +379,12 @@ impl ChunkWriter {
         for (channel, value) in b.axle_box.iter_mut().zip(s.axle_box) {
             channel[k] = value;
         }
-        let (angle, revolutions) = crate::wrap::wrap_counted(s.rolled_angle, TAU);
-        b.wheel_angle[k] = angle;
-        b.revolution[k] = revolutions as i64;
-        b.wheel_irregularity[k] = s.input.wheel;
-        b.rail_irregularity[k] = s.input.rail;
-        b.wheel_defect[k] = s.input.wheel_defect;
-        b.rail_defect[k] = s.input.rail_defect;
+        b.wheel_angle[k] = s.roll.angle;
+        b.revolution[k] = s.roll.revolutions as i64;
+        b.wheel_irregularity[k] = s.roll.input.wheel;
+        b.rail_irregularity[k] = s.roll.input.rail;
+        b.wheel_defect[k] = s.roll.input.wheel_defect;
+        b.rail_defect[k] = s.roll.input.rail_defect;
         self.filled = k + 1;
         if self.filled == BLOCK {
             self.append();

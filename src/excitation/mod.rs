@@ -25,6 +25,7 @@ pub use wheel::{
 };
 
 use crate::contact::ContactFilter;
+use crate::kernel::{Dispatch, RunTime};
 use std::f64::consts::TAU;
 
 /// Errors of the excitation input.
@@ -166,6 +167,25 @@ pub struct ContactSample {
     pub rail_defect: u16,
 }
 
+/// One step of a wheel's roll: its rolled angle and what the contact sees. It follows from
+/// the wheel's kinematics alone (no force enters), so the solver's constant-speed loops work
+/// out a block of steps ahead ([`ContactInput::roll_ahead`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Roll {
+    /// Rolled angle within the revolution [rad], in [0, 2 pi).
+    pub angle: f64,
+    /// Whole revolutions before it (the unwrapped angle is `revolutions 2 pi + angle`).
+    pub revolutions: f64,
+    pub input: ContactSample,
+}
+
+/// Where a steady [`ContactInput`] stands, to go back to ([`ContactInput::rewind`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RollMark {
+    theta: f64,
+    cursor: usize,
+}
+
 /// A wheel's tables.
 #[derive(Debug, Clone)]
 struct WheelTable {
@@ -186,12 +206,15 @@ impl WheelTable {
         }
     }
 
-    fn eval(&self, arc: f64) -> (f64, u16) {
+    #[inline(always)]
+    fn eval<D: Dispatch>(&self, arc: f64, d: D) -> (f64, u16) {
         let label = self
             .flats
             .iter()
             .position(|&(start, length)| {
-                crate::wrap::wrap(arc - start, self.circumference) < length
+                let (u, _) =
+                    crate::wrap::wrap_counted_by(arc - start, self.circumference, |x| d.floor(x));
+                u < length
             })
             .map_or(0, |i| i as u16 + 1);
         (self.table.value_at(arc), label)
@@ -218,6 +241,7 @@ impl RailTable {
         }
     }
 
+    #[inline(always)]
     fn eval(&mut self, x: f64) -> (f64, u16) {
         let d = &self.tables.discrete;
         if self.tables.continuous.is_empty() && d.is_empty() {
@@ -266,6 +290,7 @@ impl<T> Faded<T> {
         self.remaining = 1.0;
     }
 
+    #[inline(always)]
     fn eval(&mut self, step: f64, mut f: impl FnMut(&mut T) -> (f64, u16)) -> (f64, u16) {
         let (now, label) = f(&mut self.current);
         let Some(previous) = self.previous.as_mut() else {
@@ -357,28 +382,184 @@ impl ContactInput {
     }
 
     /// Rolls `ds` metres further and reads the inputs at track position `x`.
-    pub fn advance(&mut self, ds: f64, x: f64) -> ContactSample {
+    pub fn advance(&mut self, ds: f64, x: f64) -> Roll {
         self.theta += ds / self.radius;
-        let arc = crate::wrap::wrap(self.theta, TAU) * self.radius;
+        let (angle, revolutions) = crate::wrap::wrap_counted(self.theta, TAU);
+        let arc = angle * self.radius;
         let step = self.fade_step;
-        let (wheel, wheel_defect) = self.wheel.eval(step, |t| t.eval(arc));
+        let (wheel, wheel_defect) = self.wheel.eval(step, |t| t.eval(arc, RunTime));
         let (rail, rail_defect) = self.rail.eval(step, |t| t.eval(x));
         if self.onset_done < 1.0 {
             self.onset_done = (self.onset_done + self.onset_step).min(1.0);
             self.onset = 0.5 * (1.0 - (std::f64::consts::PI * self.onset_done).cos());
         }
-        ContactSample {
-            wheel: self.onset * wheel,
-            rail: self.onset * rail,
-            wheel_defect,
-            rail_defect,
+        Roll {
+            angle,
+            revolutions,
+            input: ContactSample {
+                wheel: self.onset * wheel,
+                rail: self.onset * rail,
+                wheel_defect,
+                rail_defect,
+            },
         }
+    }
+
+    /// Whether no cross-fade and no onset is in progress, so that [`Self::roll_ahead`] may
+    /// roll a block of steps.
+    pub fn is_steady(&self) -> bool {
+        self.wheel.previous.is_none() && self.rail.previous.is_none() && self.onset == 1.0
+    }
+
+    /// [`Self::advance`] for a block of steps of `ds` each, at the track positions
+    /// `positions[k] - lag`, into `out` (the same values as step by step; the onset's scale,
+    /// 1, is left out: `1 x` is exact). Only for a steady input ([`Self::is_steady`]); `d`
+    /// gives the floor (the same values on every dispatch).
+    #[inline(always)]
+    pub fn roll_ahead<D: Dispatch>(
+        &mut self,
+        ds: f64,
+        positions: &[f64],
+        lag: f64,
+        out: &mut [Roll],
+        d: D,
+    ) {
+        debug_assert!(self.is_steady());
+        let (radius, turn) = (self.radius, ds / self.radius);
+        let (wheel, rail) = (&self.wheel.current, &mut self.rail.current);
+        let mut theta = self.theta;
+        for (&x, roll) in positions.iter().zip(out) {
+            theta += turn;
+            let (angle, revolutions) = crate::wrap::wrap_counted_by(theta, TAU, |u| d.floor(u));
+            let (wheel, wheel_defect) = wheel.eval(angle * radius, d);
+            let (rail, rail_defect) = rail.eval(x - lag);
+            *roll = Roll {
+                angle,
+                revolutions,
+                input: ContactSample {
+                    wheel,
+                    rail,
+                    wheel_defect,
+                    rail_defect,
+                },
+            };
+        }
+        self.theta = theta;
+    }
+
+    /// Where a steady input stands.
+    pub fn mark(&self) -> RollMark {
+        RollMark {
+            theta: self.theta,
+            cursor: self.rail.current.cursor,
+        }
+    }
+
+    /// Back to `mark`, taken of this input when it was steady (before a block rolled ahead
+    /// whose steps were not all taken).
+    pub fn rewind(&mut self, mark: RollMark) {
+        self.theta = mark.theta;
+        self.rail.current.cursor = mark.cursor;
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A block rolled ahead gives the bits of the same steps rolled one by one, on every
+    /// dispatch (a flat's label, roughness and joints in use), and a rewind to the block's
+    /// start then the first steps again leave the input where those steps had.
+    #[test]
+    fn rolled_ahead_equals_step_by_step() {
+        let mut e = Excitation::new(vec![Harmonic {
+            order: 20,
+            amplitude: 1e-5,
+            phase: 0.3,
+        }])
+        .unwrap();
+        e.wheel.flats.push(Flat {
+            length: 0.05,
+            depth: 0.3e-3,
+            start: 1.0,
+            shape: FlatShape::Rounded,
+        });
+        e.rail.roughness.push(RoughnessSpec {
+            spectrum: Spectrum::Iso3095,
+            seed: 3,
+            offset_db: 0.0,
+        });
+        e.rail.defects = (0..6)
+            .map(|k| RailDefect {
+                kind: RailDefectKind::Joint,
+                position: 0.7 + 0.9 * k as f64,
+                depth: 0.5e-3,
+                length: 0.4,
+            })
+            .collect();
+        let (dt, ds, radius) = (5e-5, 62.0 * 5e-5, 0.46);
+        let filter = ContactFilter::None;
+        let positions: Vec<f64> = (1..=2000).map(|k| k as f64 * ds).collect();
+        let mut reference = ContactInput::new(&e, radius, filter, dt, 0.0);
+        let stepped: Vec<Roll> = positions
+            .iter()
+            .map(|&x| reference.advance(ds, x - 0.5))
+            .collect();
+        assert!(stepped.iter().any(|r| r.input.wheel_defect == 1));
+        assert!(stepped.iter().any(|r| r.input.rail_defect > 1));
+        /// `positions` rolled ahead 64 at a time.
+        fn in_blocks<D: Dispatch>(mut input: ContactInput, ds: f64, p: &[f64], d: D) -> Vec<Roll> {
+            let mut rolls = vec![Roll::default(); p.len()];
+            for (p, r) in p.chunks(64).zip(rolls.chunks_mut(64)) {
+                input.roll_ahead(ds, p, 0.5, r, d);
+            }
+            rolls
+        }
+        let fresh = || ContactInput::new(&e, radius, filter, dt, 0.0);
+        let mut ahead = vec![in_blocks(fresh(), ds, &positions, RunTime)];
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx2) = crate::kernel::Avx2::selected() {
+            ahead.push(in_blocks(fresh(), ds, &positions, avx2));
+        }
+        for rolls in ahead {
+            for (k, (a, b)) in rolls.iter().zip(&stepped).enumerate() {
+                assert_eq!(
+                    [a.angle, a.revolutions, a.input.wheel, a.input.rail].map(f64::to_bits),
+                    [b.angle, b.revolutions, b.input.wheel, b.input.rail].map(f64::to_bits),
+                    "step {k}"
+                );
+                assert_eq!(
+                    (a.input.wheel_defect, a.input.rail_defect),
+                    (b.input.wheel_defect, b.input.rail_defect)
+                );
+            }
+        }
+        // Rewound to the start of a block over joints, then five of its steps one by one.
+        let (mut ahead, mut stepwise) = (fresh(), fresh());
+        let mut scratch = vec![Roll::default(); 64];
+        for block in positions.chunks(64).take(20) {
+            let mark = ahead.mark();
+            ahead.roll_ahead(ds, block, 0.5, &mut scratch, RunTime);
+            ahead.rewind(mark);
+            for &x in &block[..5] {
+                ahead.advance(ds, x - 0.5);
+            }
+            for &x in &block[..5] {
+                stepwise.advance(ds, x - 0.5);
+            }
+            assert_eq!(
+                ahead.rolled_angle().to_bits(),
+                stepwise.rolled_angle().to_bits()
+            );
+            assert_eq!(ahead.rail.current.cursor, stepwise.rail.current.cursor);
+            // On to the block's end, both.
+            for &x in &block[5..] {
+                ahead.advance(ds, x - 0.5);
+                stepwise.advance(ds, x - 0.5);
+            }
+        }
+        assert!(stepwise.rail.current.cursor > 0);
+    }
 
     #[test]
     fn onset_and_cross_fade_have_no_step() {
@@ -398,7 +579,7 @@ mod tests {
             if n == 6000 {
                 input.set_wheel(&WheelDefects::harmonics(vec![]).unwrap(), 0.46);
             }
-            let s = input.advance(ds, n as f64 * ds);
+            let s = input.advance(ds, n as f64 * ds).input;
             worst = worst.max((s.wheel - last).abs());
             last = s.wheel;
         }

@@ -1025,7 +1025,15 @@ impl GreensMatrix {
     /// resolve it (the same for every matrix built from one grid).
     #[inline]
     pub fn bay_phase(&self, position: f64) -> BayPhase {
-        let phase = crate::wrap::wrap(position, self.spacing) / self.spacing * self.points as f64;
+        self.bay_phase_on(position, crate::kernel::RunTime)
+    }
+
+    /// [`Self::bay_phase`] with the floor of `dispatch` (the same values).
+    #[inline(always)]
+    pub fn bay_phase_on<D: crate::kernel::Dispatch>(&self, position: f64, dispatch: D) -> BayPhase {
+        let (wrapped, _) =
+            crate::wrap::wrap_counted_by(position, self.spacing, |x| dispatch.floor(x));
+        let phase = wrapped / self.spacing * self.points as f64;
         // Through i64: one conversion instruction (phase >= 0; a NaN gives 0 either way).
         let lower = (phase as i64 as usize).min(self.points - 1);
         BayPhase {
@@ -1108,7 +1116,7 @@ impl GreensMatrix {
 
 /// A wheel's place in its sleeper bay on a Green's matrix's receiver grid: the phases below
 /// and above it (the bay's first after its last) and the weight of the upper one.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct BayPhase {
     lower: usize,
     upper: usize,
