@@ -1,8 +1,15 @@
-//! `floor` and `rem_euclid` for the hot loop. The build targets baseline x86-64, which has no
+//! `floor`, `rem_euclid` and index conversions for the hot loop. The build targets baseline x86-64, which has no
 //! rounding instruction: `f64::floor` is a library call and `f64::rem_euclid` a software
 //! `fmod` (a loop over the exponent difference), and the solver needs five of them per step
 //! (wheel angle, wheel table, bay phase, output angle and revolution). These use the
 //! truncating conversion instead.
+
+/// A count or index as f64, exact below 2^53: through i64, one conversion instruction
+/// (`usize as f64` takes five on x86-64 without AVX-512).
+#[inline(always)]
+pub fn index_f64(n: usize) -> f64 {
+    n as i64 as f64
+}
 
 /// floor(x); exact for |x| < 2^52, the library's beyond (and for NaN).
 #[inline]
@@ -38,14 +45,39 @@ pub fn wrap_counted(x: f64, period: f64) -> (f64, f64) {
 /// AVX2 loops pass `kernel::Dispatch::floor`, a rounding instruction), so the same values.
 #[inline(always)]
 pub fn wrap_counted_by(x: f64, period: f64, floor: impl Fn(f64) -> f64) -> (f64, f64) {
-    let count = floor(x * (1.0 / period));
-    let r = x - period * count;
-    if r >= period {
-        (r - period, count + 1.0)
-    } else if r < 0.0 {
-        (r + period, count - 1.0)
-    } else {
-        (r, count)
+    Period::new(period).wrap_counted_by(x, floor)
+}
+
+/// A period with its reciprocal, taken once for the many values wrapped by it (a division
+/// per value otherwise, where the period is not a constant).
+#[derive(Debug, Clone, Copy)]
+pub struct Period {
+    length: f64,
+    inverse: f64,
+}
+
+impl Period {
+    #[inline(always)]
+    pub fn new(length: f64) -> Self {
+        Self {
+            length,
+            inverse: 1.0 / length,
+        }
+    }
+
+    /// [`wrap_counted_by`] by this period (the same values).
+    #[inline(always)]
+    pub fn wrap_counted_by(self, x: f64, floor: impl Fn(f64) -> f64) -> (f64, f64) {
+        let period = self.length;
+        let count = floor(x * self.inverse);
+        let r = x - period * count;
+        if r >= period {
+            (r - period, count + 1.0)
+        } else if r < 0.0 {
+            (r + period, count - 1.0)
+        } else {
+            (r, count)
+        }
     }
 }
 

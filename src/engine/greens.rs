@@ -422,9 +422,7 @@ impl GreensMatrixSolver {
             let lag = self.model.lag(i);
             ahead.marks[i] = input.mark();
             input.roll_ahead(ds, positions, lag, &mut ahead.rolls[i][..k], d);
-            for (phase, &x0) in ahead.phases[i][..k].iter_mut().zip(positions) {
-                *phase = matrix.bay_phase_on(x0 - lag, d);
-            }
+            matrix.bay_phases_on(positions, lag, &mut ahead.phases[i][..k], d);
         }
         k
     }

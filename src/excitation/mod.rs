@@ -26,6 +26,7 @@ pub use wheel::{
 
 use crate::contact::ContactFilter;
 use crate::kernel::{Dispatch, RunTime};
+use crate::wrap::Period;
 use std::f64::consts::TAU;
 
 /// Errors of the excitation input.
@@ -192,7 +193,7 @@ struct WheelTable {
     table: SampledProfile,
     /// Flats as (start arc, length) [m].
     flats: Vec<(f64, f64)>,
-    circumference: f64,
+    circumference: Period,
 }
 
 impl WheelTable {
@@ -202,7 +203,7 @@ impl WheelTable {
         Self {
             table,
             flats: defects.flats.iter().map(|f| (f.start, f.length)).collect(),
-            circumference: TAU * radius,
+            circumference: Period::new(TAU * radius),
         }
     }
 
@@ -212,8 +213,9 @@ impl WheelTable {
             .flats
             .iter()
             .position(|&(start, length)| {
-                let (u, _) =
-                    crate::wrap::wrap_counted_by(arc - start, self.circumference, |x| d.floor(x));
+                let (u, _) = self
+                    .circumference
+                    .wrap_counted_by(arc - start, |x| d.floor(x));
                 u < length
             })
             .map_or(0, |i| i as u16 + 1);
@@ -226,17 +228,24 @@ impl WheelTable {
 #[derive(Debug, Clone)]
 struct RailTable {
     tables: RailTables,
-    /// For each discrete table, 1 + its defect's index in `RailIrregularity::defects`.
-    labels: Vec<u16>,
+    /// For each discrete table: where it starts and ends [m] and 1 + its defect's index in
+    /// `RailIrregularity::defects`.
+    spans: Vec<(f64, f64, u16)>,
     cursor: usize,
 }
 
 impl RailTable {
     fn new(rail: &RailIrregularity, filter: &ContactFilter) -> Self {
         let (tables, order) = rail.tables(filter);
+        let spans = tables
+            .discrete
+            .iter()
+            .zip(&order)
+            .map(|(t, &i)| (t.origin, t.end(), i as u16 + 1))
+            .collect();
         Self {
             tables,
-            labels: order.iter().map(|&i| i as u16 + 1).collect(),
+            spans,
             cursor: 0,
         }
     }
@@ -248,18 +257,19 @@ impl RailTable {
             return (0.0, 0);
         }
         let mut h: f64 = self.tables.continuous.iter().map(|t| t.value_at(x)).sum();
-        while self.cursor < d.len() && d[self.cursor].end() < x {
+        let spans = &self.spans[..d.len()];
+        while self.cursor < spans.len() && spans[self.cursor].1 < x {
             self.cursor += 1;
         }
+        // The tables from the cursor that have begun (in order of their start).
         let mut label = 0;
-        for (t, &l) in d[self.cursor..].iter().zip(&self.labels[self.cursor..]) {
-            if t.origin > x {
-                break;
-            }
-            h += t.value_at(x);
+        let mut k = self.cursor;
+        while k < spans.len() && spans[k].0 <= x {
+            h += d[k].value_at(x);
             if label == 0 {
-                label = l;
+                label = spans[k].2;
             }
+            k += 1;
         }
         (h, label)
     }

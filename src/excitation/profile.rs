@@ -2,6 +2,8 @@
 //! which every excitation reaches the solvers (one table lookup per step, whatever the
 //! defect), and on which the contact filter acts.
 
+use crate::wrap::index_f64;
+
 /// Uniformly sampled profile. Periodic profiles repeat every `values.len() * spacing`;
 /// others are zero outside `[origin, origin + (len - 1) spacing]`.
 #[derive(Debug, Clone, PartialEq)]
@@ -33,9 +35,9 @@ impl SampledProfile {
     pub fn length(&self) -> f64 {
         let n = self.values.len();
         if self.periodic {
-            n as f64 * self.spacing
+            index_f64(n) * self.spacing
         } else {
-            n.saturating_sub(1) as f64 * self.spacing
+            index_f64(n.saturating_sub(1)) * self.spacing
         }
     }
 
@@ -53,15 +55,15 @@ impl SampledProfile {
         let mut u = (x - self.origin) / self.spacing;
         if self.periodic {
             // The wheel's arc comes in already within one revolution: no division then.
-            if !(0.0..n as f64).contains(&u) {
-                u = crate::wrap::wrap(u, n as f64);
+            if !(0.0..index_f64(n)).contains(&u) {
+                u = crate::wrap::wrap(u, index_f64(n));
             }
-        } else if !(0.0..=(n - 1) as f64).contains(&u) {
+        } else if !(0.0..=index_f64(n - 1)).contains(&u) {
             return 0.0;
         }
         // Through i64: one conversion instruction (u >= 0 here; a NaN gives 0 either way).
         let i = (u as i64 as usize).min(n - 1);
-        let f = u - i as f64;
+        let f = u - index_f64(i);
         let j = if i + 1 == n {
             if self.periodic {
                 0

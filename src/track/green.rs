@@ -1031,9 +1031,34 @@ impl GreensMatrix {
     /// [`Self::bay_phase`] with the floor of `dispatch` (the same values).
     #[inline(always)]
     pub fn bay_phase_on<D: crate::kernel::Dispatch>(&self, position: f64, dispatch: D) -> BayPhase {
-        let (wrapped, _) =
-            crate::wrap::wrap_counted_by(position, self.spacing, |x| dispatch.floor(x));
-        let phase = wrapped / self.spacing * self.points as f64;
+        self.bay_phase_by(crate::wrap::Period::new(self.spacing), position, dispatch)
+    }
+
+    /// [`Self::bay_phase_on`] for each of `positions` less `lag`, into `out` (the bay's
+    /// reciprocal taken once).
+    #[inline(always)]
+    pub fn bay_phases_on<D: crate::kernel::Dispatch>(
+        &self,
+        positions: &[f64],
+        lag: f64,
+        out: &mut [BayPhase],
+        dispatch: D,
+    ) {
+        let bay = crate::wrap::Period::new(self.spacing);
+        for (phase, &x) in out.iter_mut().zip(positions) {
+            *phase = self.bay_phase_by(bay, x - lag, dispatch);
+        }
+    }
+
+    #[inline(always)]
+    fn bay_phase_by<D: crate::kernel::Dispatch>(
+        &self,
+        bay: crate::wrap::Period,
+        position: f64,
+        dispatch: D,
+    ) -> BayPhase {
+        let (wrapped, _) = bay.wrap_counted_by(position, |x| dispatch.floor(x));
+        let phase = wrapped / self.spacing * crate::wrap::index_f64(self.points);
         // Through i64: one conversion instruction (phase >= 0; a NaN gives 0 either way).
         let lower = (phase as i64 as usize).min(self.points - 1);
         BayPhase {
@@ -1044,7 +1069,7 @@ impl GreensMatrix {
             } else {
                 lower + 1
             },
-            weight: phase - lower as f64,
+            weight: phase - crate::wrap::index_f64(lower),
         }
     }
 
