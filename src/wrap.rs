@@ -1,8 +1,9 @@
-//! `floor`, `rem_euclid` and index conversions for the hot loop. The build targets baseline x86-64, which has no
-//! rounding instruction: `f64::floor` is a library call and `f64::rem_euclid` a software
-//! `fmod` (a loop over the exponent difference), and the solver needs five of them per step
-//! (wheel angle, wheel table, bay phase, output angle and revolution). These use the
-//! truncating conversion instead.
+//! `floor`, `rem_euclid` and index conversions for the hot loop. The build targets baseline
+//! x86-64, which has no rounding instruction: `f64::floor` is a library call and
+//! `f64::rem_euclid` a software `fmod` (a loop over the exponent difference), and the solver
+//! needs several per step (wheel angle, flat labels, bay phase). These use the
+//! truncating conversion instead, or, in the solver's AVX2 loops, SSE4.1's rounding
+//! instruction (`kernel::Dispatch::floor`; the same values).
 
 /// A count or index as f64, exact below 2^53: through i64, one conversion instruction
 /// (`usize as f64` takes five on x86-64 without AVX-512).

@@ -12,6 +12,10 @@
 //!    travel time between wheels makes tiny);
 //! 5. histories and vehicle states move on.
 //!
+//! At constant speed, step 1 and what follows from it alone (each wheel's roll: its angle
+//! and what its tables give; its place in the sleeper bay) are worked out a block of steps
+//! ahead, since no force enters them; the steps then only read them.
+//!
 //! The start is the static equilibrium: histories of Q = Q0, the wheelsets at rest, each wheel
 //! centre placed so that its deflection is the static Hertz deflection; the excitation then
 //! fades in over the pre-roll. When the speed changes, the Green's matrices of the new speed
