@@ -882,15 +882,7 @@ mod tests {
             elastic.with_wheelsets(3, 2.5),
         ] {
             let axles = model.axles.len();
-            let solver = || {
-                GreensMatrixSolver::with_grid(
-                    model.clone(),
-                    grid.clone(),
-                    std::slice::from_ref(&excitation),
-                    55.0,
-                )
-                .unwrap()
-            };
+            let solver = || solver_on(&model, &grid, &excitation, 55.0);
             let (mut fast, mut general) = (solver(), solver());
             // 0.1 s of ramp at 1 m/s^2 (config/default.toml), then constant speed.
             fast.set_target_speed(55.1).unwrap();
@@ -924,15 +916,7 @@ mod tests {
         });
         let model = Model::from_config(&config);
         let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics).unwrap());
-        let solver = || {
-            GreensMatrixSolver::with_grid(
-                model.clone(),
-                grid.clone(),
-                std::slice::from_ref(&excitation),
-                62.0,
-            )
-            .unwrap()
-        };
+        let solver = || solver_on(&model, &grid, &excitation, 62.0);
         let (mut failing, mut stopped) = (solver(), solver());
         // Past the joint's end (1.2 m at 3.1 mm per step), so its table is passed over.
         failing.advance(500).unwrap();
@@ -975,15 +959,7 @@ mod tests {
         let excitation = excitation_from_config(&config, None, None).unwrap();
         let model = Model::from_config(&config).with_wheelsets(2, 2.5);
         let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics).unwrap());
-        let solver = || {
-            GreensMatrixSolver::with_grid(
-                model.clone(),
-                grid.clone(),
-                std::slice::from_ref(&excitation),
-                62.0,
-            )
-            .unwrap()
-        };
+        let solver = || solver_on(&model, &grid, &excitation, 62.0);
         let whole = solver().advance(3000).unwrap();
         let mut chunked = solver();
         let parts: Vec<Vec<Chunk>> = [1, 999, 2000]
@@ -1015,6 +991,17 @@ mod tests {
     }
 
     /// Every channel of every wheelset's chunk the same, to the bit.
+    /// A solver of `model` on the shared `grid` at `speed`, `excitation` on every wheelset.
+    fn solver_on(
+        model: &Model,
+        grid: &Arc<RailGreenGrid>,
+        excitation: &Excitation,
+        speed: f64,
+    ) -> GreensMatrixSolver {
+        let excitations = std::slice::from_ref(excitation);
+        GreensMatrixSolver::with_grid(model.clone(), grid.clone(), excitations, speed).unwrap()
+    }
+
     fn assert_same_bits(a: &[Chunk], b: &[Chunk], what: &str) {
         for (k, (a, b)) in a.iter().zip(b).enumerate() {
             for name in Chunk::CHANNELS {
