@@ -11,6 +11,9 @@
 //! load, so its values are small and f32 keeps them to 2 mN); each SIMD lane accumulates in
 //! f32 and the lanes are summed in f64 (the rows are short since the history went multi-rate,
 //! a few hundred taps, so the merge of the lanes is kept to a few vector instructions). The
+//! full-rate part of a response is a row of fixed length whose leading taps vary from step
+//! to step ([`dot2_from`]: the vector holding the first kept tap is masked, so there is no
+//! scalar tail whose length changes each step). The
 //! error against the plain reference (every product summed in f64, exact for f32 inputs) is
 //! bounded by `(n / lanes + lanes) * 2^-24 * sum |a_i h_i|` ([`error_bound`]; for [`dot`],
 //! [`dot_error_bound`] against a compensated reference); `tests/kernel.rs` pins every path the
@@ -95,6 +98,19 @@ pub fn dot2(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
     selected_dot2()(a, b, h)
 }
 
+/// [`dot2`] without the first `skip` taps: `(sum_{i >= skip} a_i h_i, sum_{i >= skip} b_i h_i)`.
+/// The vector paths start at the whole vector holding tap `skip` and mask the taps before it
+/// (a row of fixed length whose leading taps vary, without a scalar tail: the full-rate part
+/// of the multi-rate history, whose length changes by one each step).
+#[inline]
+pub fn dot2_from(a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64) {
+    assert!(
+        a.len() == h.len() && b.len() == h.len() && skip <= h.len(),
+        "equal lengths, skip within them"
+    );
+    selected_dot2_from()(a, b, h, skip)
+}
+
 /// How a hot loop reaches the SIMD code: through the run-time choice at every call
 /// ([`RunTime`]), or directly ([`Avx2`]: a loop compiled with AVX2 and FMA enabled, where the
 /// kernels inline into it). Both give the same bits on the same path.
@@ -104,6 +120,8 @@ pub trait Dispatch: Copy {
     const AVX2: bool;
     /// [`dot2`] on this dispatch's path.
     fn dot2(self, a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64);
+    /// [`dot2_from`] on this dispatch's path.
+    fn dot2_from(self, a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64);
     /// floor(x), exact: one rounding instruction where the caller runs with AVX2 (which
     /// implies SSE4.1), [`crate::wrap::floor`] otherwise (baseline x86-64 has no rounding
     /// instruction). The same value either way, NaN and |x| >= 2^52 included.
@@ -119,6 +137,10 @@ impl Dispatch for RunTime {
     #[inline(always)]
     fn dot2(self, a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
         dot2(a, b, h)
+    }
+    #[inline(always)]
+    fn dot2_from(self, a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64) {
+        dot2_from(a, b, h, skip)
     }
     #[inline(always)]
     fn floor(self, x: f64) -> f64 {
@@ -150,6 +172,15 @@ impl Dispatch for Avx2 {
         unsafe { x86::dot2_avx2(a, b, h) }
     }
     #[inline(always)]
+    fn dot2_from(self, a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64) {
+        assert!(
+            a.len() == h.len() && b.len() == h.len() && skip <= h.len(),
+            "equal lengths, skip within them"
+        );
+        // SAFETY: as above.
+        unsafe { x86::dot2_from_avx2(a, b, h, skip) }
+    }
+    #[inline(always)]
     fn floor(self, x: f64) -> f64 {
         // SAFETY: as above (AVX2 implies SSE4.1).
         unsafe { x86::floor_sse41(x) }
@@ -164,6 +195,43 @@ type Dot2 = fn(&[f32], &[f32], &[f32]) -> (f64, f64);
 fn selected_dot2() -> Dot2 {
     static DOT2: OnceLock<Dot2> = OnceLock::new();
     *DOT2.get_or_init(|| dot2_function(selected()))
+}
+
+/// [`dot2_from`]'s kernel behind its checks.
+type Dot2From = fn(&[f32], &[f32], &[f32], usize) -> (f64, f64);
+
+fn selected_dot2_from() -> Dot2From {
+    static DOT2: OnceLock<Dot2From> = OnceLock::new();
+    *DOT2.get_or_init(|| dot2_from_function(selected()))
+}
+
+/// [`dot2_from`] on a given path (falls back to scalar where the CPU lacks it).
+pub fn dot2_from_on(path: SimdPath, a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64) {
+    assert!(
+        a.len() == h.len() && b.len() == h.len() && skip <= h.len(),
+        "equal lengths, skip within them"
+    );
+    dot2_from_function(path)(a, b, h, skip)
+}
+
+fn dot2_from_function(path: SimdPath) -> Dot2From {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if path == SimdPath::Avx512 && is_x86_feature_detected!("avx512f") {
+            return |a, b, h, skip| {
+                // SAFETY: chosen only where the CPU reports AVX-512F.
+                unsafe { x86::dot2_from_avx512(a, b, h, skip) }
+            };
+        }
+        if path == SimdPath::Avx2 && avx2_fma() {
+            return |a, b, h, skip| {
+                // SAFETY: chosen only where the CPU reports AVX2 and FMA.
+                unsafe { x86::dot2_from_avx2(a, b, h, skip) }
+            };
+        }
+    }
+    let _ = path;
+    |a, b, h, skip| dot2_scalar(&a[skip..], &b[skip..], &h[skip..])
 }
 
 /// `(sum a_i h_i, sum b_i h_i)` on a given path (falls back to scalar where the CPU lacks it).
@@ -367,6 +435,28 @@ mod x86 {
     #[target_feature(enable = "avx2,fma")]
     #[inline]
     pub unsafe fn dot2_avx2(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
+        unsafe { dot2_avx2_body::<false>(a, b, h, 0) }
+    }
+
+    /// [`crate::kernel::dot2_from`]: [`dot2_avx2`] from the 8-tap vector that holds tap
+    /// `skip <= len`, its taps before `skip` masked.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn dot2_from_avx2(a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64) {
+        unsafe { dot2_avx2_body::<true>(a, b, h, skip) }
+    }
+
+    /// Lanes at or after lane k of an 8-lane vector: `&HEAD_MASKS[8 - k..][..8]`.
+    static HEAD_MASKS: [i32; 16] = [0, 0, 0, 0, 0, 0, 0, 0, -1, -1, -1, -1, -1, -1, -1, -1];
+
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    unsafe fn dot2_avx2_body<const MASKED: bool>(
+        a: &[f32],
+        b: &[f32],
+        h: &[f32],
+        skip: usize,
+    ) -> (f64, f64) {
         let len = h.len();
         let (pa, pb, ph) = (a.as_ptr(), b.as_ptr(), h.as_ptr());
         let (mut a0, mut a1, mut b0, mut b1) = (
@@ -376,8 +466,47 @@ mod x86 {
             _mm256_setzero_ps(),
         );
         let mut i = 0;
+        if MASKED {
+            // The masked head: the whole vector holding tap `skip`, the lanes before it
+            // zeroed in the history (0 * a = 0 exactly, for the finite rows of a kernel);
+            // from `skip` itself where that vector does not fit.
+            let start = skip / 8 * 8;
+            if start + 8 <= len {
+                // SAFETY: start + 8 <= len; the mask's 8 lanes lie within HEAD_MASKS.
+                unsafe {
+                    let mask = _mm256_loadu_si256(HEAD_MASKS.as_ptr().add(8 - skip % 8).cast());
+                    let h0 =
+                        _mm256_and_ps(_mm256_loadu_ps(ph.add(start)), _mm256_castsi256_ps(mask));
+                    a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(start)), h0, a0);
+                    b0 = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(start)), h0, b0);
+                }
+                i = start + 8;
+            } else {
+                i = skip;
+            }
+        }
         // SAFETY (every load below): i + width <= len, the length of all three slices.
-        while i + 16 <= len {
+        // 32 taps per iteration into the same two accumulators per row as 16 would (the
+        // compiler's own unrolling of a 16-tap loop, written out: it leaves a loop whose
+        // start varies rolled up).
+        while i + 32 <= len {
+            unsafe {
+                let h0 = _mm256_loadu_ps(ph.add(i));
+                let h1 = _mm256_loadu_ps(ph.add(i + 8));
+                let h2 = _mm256_loadu_ps(ph.add(i + 16));
+                let h3 = _mm256_loadu_ps(ph.add(i + 24));
+                a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), h0, a0);
+                a1 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i + 8)), h1, a1);
+                b0 = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(i)), h0, b0);
+                b1 = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(i + 8)), h1, b1);
+                a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i + 16)), h2, a0);
+                a1 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i + 24)), h3, a1);
+                b0 = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(i + 16)), h2, b0);
+                b1 = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(i + 24)), h3, b1);
+            }
+            i += 32;
+        }
+        if i + 16 <= len {
             unsafe {
                 let h0 = _mm256_loadu_ps(ph.add(i));
                 let h1 = _mm256_loadu_ps(ph.add(i + 8));
@@ -408,6 +537,7 @@ mod x86 {
             lanes_sum(_mm256_add_ps(a0, a1)),
             lanes_sum(_mm256_add_ps(b0, b1)),
         );
+        // The last < 8 taps.
         for k in i..len {
             sa += a[k] as f64 * h[k] as f64;
             sb += b[k] as f64 * h[k] as f64;
@@ -461,6 +591,24 @@ mod x86 {
     /// lanes summed in f64.
     #[target_feature(enable = "avx512f")]
     pub unsafe fn dot2_avx512(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
+        unsafe { dot2_avx512_body::<false>(a, b, h, 0) }
+    }
+
+    /// [`crate::kernel::dot2_from`]: [`dot2_avx512`] from the 16-tap vector that holds tap
+    /// `skip <= len`, its taps before `skip` masked.
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn dot2_from_avx512(a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64) {
+        unsafe { dot2_avx512_body::<true>(a, b, h, skip) }
+    }
+
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn dot2_avx512_body<const MASKED: bool>(
+        a: &[f32],
+        b: &[f32],
+        h: &[f32],
+        skip: usize,
+    ) -> (f64, f64) {
         let len = h.len();
         let (pa, pb, ph) = (a.as_ptr(), b.as_ptr(), h.as_ptr());
         let (mut a0, mut a1, mut b0, mut b1) = (
@@ -472,6 +620,21 @@ mod x86 {
         let mut i = 0;
         // SAFETY (every load below): i + width <= len, the length of all three slices; the
         // masked loads touch only the lanes below len.
+        if MASKED {
+            // The head: the vector holding tap `skip`, its lanes before `skip` (and from len
+            // on) masked.
+            i = skip / 16 * 16;
+            if i < len {
+                let n = (len - i).min(16);
+                let mask: __mmask16 = ((1u32 << n) - 1) as u16 & (u16::MAX << (skip % 16));
+                unsafe {
+                    let h0 = _mm512_maskz_loadu_ps(mask, ph.add(i));
+                    a0 = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(mask, pa.add(i)), h0, a0);
+                    b0 = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(mask, pb.add(i)), h0, b0);
+                }
+                i += n;
+            }
+        }
         while i + 32 <= len {
             unsafe {
                 let h0 = _mm512_loadu_ps(ph.add(i));

@@ -4,8 +4,8 @@
 
 use rand::{rngs::StdRng, RngExt, SeedableRng};
 use wheelrail::kernel::{
-    available, dot2_on, dot2_reference, dot_error_bound, dot_on, dot_reference, error_bound,
-    selected, Dispatch, RunTime, SimdPath,
+    available, dot2_from_on, dot2_on, dot2_reference, dot_error_bound, dot_on, dot_reference,
+    error_bound, selected, Dispatch, RunTime, SimdPath,
 };
 
 #[test]
@@ -43,6 +43,51 @@ fn every_path_matches_the_reference_within_its_bound() {
     }
 }
 
+/// `dot2_from` (a row of fixed length whose first `skip` taps are masked: the full-rate part
+/// of the multi-rate history) against the reference on the taps from `skip`, every path,
+/// every skip around and within the vectors' widths; the bound is that of the slices from
+/// the vector holding tap `skip` (its masked lanes add exact zeros).
+#[test]
+fn dot2_from_matches_the_reference_on_the_taps_it_keeps() {
+    let mut rng = StdRng::seed_from_u64(11);
+    for n in [0usize, 1, 7, 8, 9, 15, 16, 17, 31, 33, 203, 208, 1000] {
+        for skip in (0..=n.min(40)).chain([n / 2, n]) {
+            let a: Vec<f32> = (0..n)
+                .map(|_| (rng.random::<f64>() - 0.3) as f32 * 1e-9)
+                .collect();
+            let b: Vec<f32> = (0..n)
+                .map(|_| (rng.random::<f64>() - 0.7) as f32 * 1e-10)
+                .collect();
+            // Large values before `skip`: a lane that is not masked fails by far.
+            let h: Vec<f32> = (0..n)
+                .map(|i| {
+                    let v = ((rng.random::<f64>() - 0.5) * 3e4) as f32;
+                    if i < skip {
+                        v * 1e6
+                    } else {
+                        v
+                    }
+                })
+                .collect();
+            let (ra, rb) = dot2_reference(&a[skip..], &b[skip..], &h[skip..]);
+            let start = skip / 16 * 16;
+            for p in available() {
+                let (fa, fb) = dot2_from_on(p, &a, &b, &h, skip);
+                let ba = error_bound(p, &a[start..], &h[start..]);
+                let bb = error_bound(p, &b[start..], &h[start..]);
+                assert!(
+                    (fa - ra).abs() <= ba,
+                    "{p:?}, n {n}, skip {skip}: {fa} vs {ra} (bound {ba})"
+                );
+                assert!(
+                    (fb - rb).abs() <= bb,
+                    "{p:?}, n {n}, skip {skip}: {fb} vs {rb} (bound {bb})"
+                );
+            }
+        }
+    }
+}
+
 /// The hot loops' dispatch types reach the same kernels as the path they stand for, to the
 /// bit: `RunTime` the selected path, `Avx2` (where AVX2 is the selected path) the AVX2 one.
 #[test]
@@ -56,10 +101,25 @@ fn dispatch_types_give_the_bits_of_their_path() {
         let bits = |(x, y): (f64, f64)| (x.to_bits(), y.to_bits());
         let selected = bits(dot2_on(selected(), &a, &b, &h));
         assert_eq!(bits(RunTime.dot2(&a, &b, &h)), selected, "run time, n {n}");
+        let skip = n / 3;
+        let from = bits(dot2_from_on(
+            wheelrail::kernel::selected(),
+            &a,
+            &b,
+            &h,
+            skip,
+        ));
+        assert_eq!(
+            bits(RunTime.dot2_from(&a, &b, &h, skip)),
+            from,
+            "run time, n {n}"
+        );
         #[cfg(target_arch = "x86_64")]
         if let Some(avx2) = wheelrail::kernel::Avx2::selected() {
             assert_eq!(selected, bits(dot2_on(SimdPath::Avx2, &a, &b, &h)));
             assert_eq!(bits(avx2.dot2(&a, &b, &h)), selected, "avx2, n {n}");
+            assert_eq!(from, bits(dot2_from_on(SimdPath::Avx2, &a, &b, &h, skip)));
+            assert_eq!(bits(avx2.dot2_from(&a, &b, &h, skip)), from, "avx2, n {n}");
         }
     }
 }

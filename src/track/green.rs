@@ -928,8 +928,9 @@ pub struct GreensMatrix {
     /// `tests/bogie.rs`); not one 30 m away, whose waves arrive after 15 ms: the block error
     /// of its flat impacts, 136 N, was 18 times the coupling itself.
     multi_rate: bool,
-    /// Per receiver phase, the full-rate taps of lags `near + block - 1` .. 1 (multi-rate) or
-    /// `lags` .. 1, oldest first, f32 for the SIMD kernel.
+    /// Per receiver phase, the full-rate taps of lags `near + block - 1` .. 1 led by zeros to
+    /// [`HistoryLayout::near_row`] (multi-rate; the taps beyond `near + r` are masked per
+    /// step) or `lags` .. 1, oldest first, f32 for the SIMD kernel.
     near: Vec<f32>,
     /// Per receiver phase and phase r within a block, the mean of the taps of each block
     /// beyond the `near + r` full-rate lags (oldest first; it multiplies the block's force
@@ -956,10 +957,11 @@ impl GreensMatrix {
         let taps = kernels.len() / points;
         let lags = taps - 1;
         let (block, blocks) = (layout.block, layout.blocks);
-        let window = if multi_rate {
-            layout.near_window()
+        // A full-rate row: its window of taps (oldest first), led by zeros to whole vectors.
+        let (window, lead) = if multi_rate {
+            (layout.near_row(), layout.near_row() - layout.near_window())
         } else {
-            lags
+            (lags, 0)
         };
         let mut near = Vec::with_capacity(points * window);
         let mut far = Vec::with_capacity(if multi_rate {
@@ -973,8 +975,9 @@ impl GreensMatrix {
         let mut sums = vec![0.0; padded.len() - block + 1];
         for row in kernels.chunks_exact(taps) {
             padded[..taps].copy_from_slice(row);
-            // Oldest first: lags window ..= 1.
-            near.extend(padded[1..=window].iter().rev().map(|&w| w as f32));
+            // Oldest first: lags window - lead ..= 1.
+            near.extend(std::iter::repeat_n(0.0, lead));
+            near.extend(padded[1..=window - lead].iter().rev().map(|&w| w as f32));
             if !multi_rate {
                 continue;
             }
@@ -1109,12 +1112,14 @@ impl GreensMatrix {
         } = phase;
         let (dynamic_lower, dynamic_upper) = if self.multi_rate {
             let r = history.filled();
-            let (window, blocks) = (self.layout.near_window(), self.layout.blocks);
-            let skip = self.layout.block - 1 - r;
-            let (nl, nu) = dispatch.dot2(
-                &self.near[a * window + skip..(a + 1) * window],
-                &self.near[next * window + skip..(next + 1) * window],
-                history.recent(),
+            let (window, blocks) = (self.layout.near_row(), self.layout.blocks);
+            // The row's taps before the `near + r` full-rate ones are masked.
+            let (recent, skip) = history.recent_row();
+            let (nl, nu) = dispatch.dot2_from(
+                &self.near[a * window..(a + 1) * window],
+                &self.near[next * window..(next + 1) * window],
+                recent,
+                skip,
             );
             let row = |p: usize| (p * self.layout.block + r) * blocks;
             let (fl, fu) = dispatch.dot2(

@@ -9,7 +9,9 @@
 //! to the static load exact, and costs `near + memory / block` multiply-adds per row instead
 //! of one per tap. Blocks are aligned with absolute sample indices, so a block is summed once,
 //! when it completes; the `r` forces of the block in progress and the `near` lags before them
-//! are read one by one (`near + r` taps at full rate, `r` = 0 .. block - 1).
+//! are read one by one (`near + r` taps at full rate, `r` = 0 .. block - 1; the Green's
+//! matrix reads them in a window of a fixed length, [`ForceHistory::recent_row`], and masks
+//! the taps before them).
 //!
 //! Measured against every tap at full rate (the defaults: blocks of 4 beyond 10 ms): the
 //! contact-force extremes, effective force and lines of the paper's case, a rigid wheelset,
@@ -45,6 +47,13 @@ impl HistoryLayout {
     /// Length of the full-rate window (`near + block - 1` forces, oldest first).
     pub fn near_window(&self) -> usize {
         self.near + self.block - 1
+    }
+
+    /// Length of a full-rate kernel row as the Green's matrix stores it: the window rounded
+    /// up to whole 8-lane vectors ([`ForceHistory::recent_row`]), so that its dot products
+    /// have no scalar tail.
+    pub fn near_row(&self) -> usize {
+        self.near_window().next_multiple_of(8)
     }
 }
 
@@ -112,7 +121,7 @@ impl ForceHistory {
     pub fn new(layout: HistoryLayout) -> Self {
         Self {
             layout,
-            forces: Ring::new(layout.lags.max(layout.near_window())),
+            forces: Ring::new(layout.lags.max(layout.near_row())),
             sums: Ring::new(layout.blocks + layout.near / layout.block),
             partial: 0.0,
             filled: 0,
@@ -124,6 +133,7 @@ impl ForceHistory {
     }
 
     /// Appends the newest force deviation [N].
+    #[inline(always)]
     pub fn push(&mut self, deviation: f64) {
         self.forces.push(deviation as f32);
         self.partial += deviation;
@@ -144,6 +154,18 @@ impl ForceHistory {
     pub fn recent(&self) -> &[f32] {
         let window = self.forces.window();
         &window[window.len() - self.layout.near - self.filled..]
+    }
+
+    /// The last [`HistoryLayout::near_row`] forces, oldest first, and how many of them lead
+    /// the full-rate ones of [`Self::recent`] (`near_row - near - r`; those are in the block
+    /// sums or beyond the memory): the full-rate forces in a window of fixed length.
+    pub fn recent_row(&self) -> (&[f32], usize) {
+        let window = self.forces.window();
+        let row = self.layout.near_row();
+        (
+            &window[window.len() - row..],
+            row - self.layout.near - self.filled,
+        )
     }
 
     /// Every force of the memory: lags `lags` .. 1, oldest first.
@@ -188,6 +210,8 @@ mod tests {
                 h.push(step as f64);
                 let r = h.filled();
                 assert_eq!(h.recent().len(), layout.near + r);
+                let (row, lead) = h.recent_row();
+                assert_eq!((row.len(), &row[lead..]), (layout.near_row(), h.recent()));
                 // The full-rate forces are the last near + r (or all), in order.
                 assert_eq!(h.all().len(), lags);
                 for recent in [h.recent(), h.all()] {
