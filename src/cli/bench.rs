@@ -387,16 +387,16 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
             let _ = solver.advance(2000)?;
             Ok(solver)
         };
-    let per_step = |excitation: wheelrail::excitation::Excitation| -> Result<f64> {
-        seconds_per_step(&mut solver_for(&excitation)?, 200_000)
-    };
-    let plain = per_step(excitation.clone())?;
+    let plain_times = seconds_per_step(&mut solver_for(&excitation)?, 200_000)?;
+    let plain = plain_times.mean;
     let rtf = |s: f64| 1.0 / (s * model.numerics.sample_rate);
     println!(
-        "  Green's-matrix solver: {:6.3} us/step = {:7.1} x real time at {} Hz (target >= 500 x){}",
+        "  Green's-matrix solver: {:6.3} us/step = {:7.1} x real time at {} Hz (target >= 500 x; the median block of {STREAM_BLOCK} steps {:.3} us/step = {:.1} x){}",
         plain * 1e6,
         rtf(plain),
         model.numerics.sample_rate,
+        plain_times.median * 1e6,
+        rtf(plain_times.median),
         fe_ratio(plain, fe_single)
     );
     let mut defective = excitation.clone();
@@ -424,17 +424,19 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
         .collect();
     // Against the plain solver block by block, so that both see the same drifts of the
     // machine's speed (two separate timings of 30 ms each measured -13 .. +25 % in one hour).
-    let (plain_paired, with_defects) = paired_seconds_per_step(
+    let (plain_paired, with_defects, block_ratio) = paired_seconds_per_step(
         &mut solver_for(&excitation)?,
         &mut solver_for(&defective)?,
         200_000,
     )?;
+    let (plain_paired, with_defects) = (plain_paired.mean, with_defects.mean);
     println!(
-        "    with a flat, ISO 3095 roughness and a joint every 15 m: {:6.3} us/step = {:7.1} x real time ({:+.1} % against the plain solver timed in alternate blocks, {:.3} us/step; target < +10 %)",
+        "    with a flat, ISO 3095 roughness and a joint every 15 m: {:6.3} us/step = {:7.1} x real time ({:+.1} % against the plain solver timed in alternate blocks, {:.3} us/step; the median pair of blocks {:+.1} %; target < +10 %)",
         with_defects * 1e6,
         rtf(with_defects),
         100.0 * (with_defects / plain_paired - 1.0),
-        plain_paired * 1e6
+        plain_paired * 1e6,
+        100.0 * (block_ratio - 1.0)
     );
 
     // Two wheelsets 2.5 m apart (a bogie), on a grid that reaches between them.
@@ -452,19 +454,22 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
     )?;
     let set_s = bogie.build_seconds;
     let _ = bogie.advance(2000)?;
-    let bogie_step = seconds_per_step(&mut bogie, 100_000)?;
+    let bogie_times = seconds_per_step(&mut bogie, 100_000)?;
+    let bogie_step = bogie_times.mean;
     let fe_bogie = (!args.no_fe)
         .then(|| fe_step(bogie.model(), 200))
         .transpose()?;
     println!(
         "  bogie (2 wheelsets, 2.5 m): grid {:.2} s ({} bays, {:.0} MB), Green's matrices for a speed {:.1} ms (target < 500 ms), \
-         solver {:6.3} us/step = {:7.1} x real time = {:.2} of one wheelset's speed (target >= 0.25, >= 150 x){}",
+         solver {:6.3} us/step = {:7.1} x real time (the median block {:.3} us/step = {:.1} x) = {:.2} of one wheelset's speed (target >= 0.25, >= 150 x){}",
         bogie_grid_s,
         bogie_grid.bays(),
         bogie_grid.memory_bytes() as f64 / 1e6,
         set_s * 1e3,
         bogie_step * 1e6,
         rtf(bogie_step),
+        bogie_times.median * 1e6,
+        rtf(bogie_times.median),
         plain / bogie_step,
         fe_ratio(bogie_step, fe_bogie)
     );
@@ -497,7 +502,7 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
     let mut ratios = Vec::with_capacity(rounds);
     let (mut dataset_total, mut matrix_total) = (0.0, 0.0);
     for round in 0..rounds {
-        let solver_rtf = rtf(per_step(excitation.clone())?);
+        let solver_rtf = rtf(seconds_per_step(&mut solver_for(&excitation)?, 200_000)?.mean);
         let (seconds, matrix_s) =
             one_core(|| dataset_seconds(config, &grid, samples, round as u64 + 1))?;
         ratios.push(samples as f64 / seconds / solver_rtf);
@@ -566,36 +571,73 @@ pub fn run(config: &Config, args: &BenchArgs) -> Result<()> {
 /// dataset and the node (in smaller chunks still) solve them. One call for all `steps` would
 /// time the page faults of its chunk too (every channel of 200 000 samples: 27 MB of new
 /// memory; 30-40 % of the figure on the EPYC).
-fn seconds_per_step(solver: &mut GreensMatrixSolver, steps: usize) -> Result<f64> {
-    let t = Instant::now();
+fn seconds_per_step(solver: &mut GreensMatrixSolver, steps: usize) -> Result<StepTimes> {
+    let mut blocks = Vec::new();
     let mut left = steps;
     while left > 0 {
         let block = left.min(STREAM_BLOCK);
+        let t = Instant::now();
         std::hint::black_box(solver.advance(block)?);
+        blocks.push((t.elapsed().as_secs_f64(), block));
         left -= block;
     }
-    Ok(t.elapsed().as_secs_f64() / steps as f64)
+    Ok(StepTimes::of(&blocks))
+}
+
+/// Seconds per step over a timing done in blocks: the mean (every block's time over every
+/// step) and the median of the blocks' own seconds per step (what a block takes when the
+/// machine's other work does not land in it: on the 2-vCPU machine here single timings of
+/// 30 ms have differed by -13 .. +25 % within an hour, the median of 50 blocks by a few %).
+#[derive(Debug, Clone, Copy)]
+struct StepTimes {
+    mean: f64,
+    median: f64,
+}
+
+impl StepTimes {
+    fn of(blocks: &[(f64, usize)]) -> Self {
+        let seconds: f64 = blocks.iter().map(|b| b.0).sum();
+        let steps: usize = blocks.iter().map(|b| b.1).sum();
+        Self {
+            mean: seconds / steps as f64,
+            median: median(blocks.iter().map(|&(t, n)| t / n as f64).collect()),
+        }
+    }
+}
+
+fn median(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values[values.len() / 2]
 }
 
 /// Seconds per step of two solvers, `steps` steps each, timed in alternate blocks of
-/// [`STREAM_BLOCK`] steps (one block of `a`, one of `b`, ...).
+/// [`STREAM_BLOCK`] steps (one block of `a`, one of `b`, ...), and the median of the blocks'
+/// ratios b / a.
 fn paired_seconds_per_step(
     a: &mut GreensMatrixSolver,
     b: &mut GreensMatrixSolver,
     steps: usize,
-) -> Result<(f64, f64)> {
-    let mut seconds = [0.0; 2];
+) -> Result<(StepTimes, StepTimes, f64)> {
+    let mut blocks = [Vec::new(), Vec::new()];
     let mut left = steps;
     while left > 0 {
         let block = left.min(STREAM_BLOCK);
-        for (solver, total) in [&mut *a, &mut *b].into_iter().zip(&mut seconds) {
+        for (solver, times) in [&mut *a, &mut *b].into_iter().zip(&mut blocks) {
             let t = Instant::now();
             std::hint::black_box(solver.advance(block)?);
-            *total += t.elapsed().as_secs_f64();
+            times.push((t.elapsed().as_secs_f64(), block));
         }
         left -= block;
     }
-    Ok((seconds[0] / steps as f64, seconds[1] / steps as f64))
+    // The median of each pair's ratio: the two blocks of a pair ran within milliseconds.
+    let ratio = median(
+        blocks[0]
+            .iter()
+            .zip(&blocks[1])
+            .map(|(&(ta, _), &(tb, _))| tb / ta)
+            .collect(),
+    );
+    Ok((StepTimes::of(&blocks[0]), StepTimes::of(&blocks[1]), ratio))
 }
 
 /// Seconds for `samples` one-second dataset samples drawn with `seed` (after one sample that
