@@ -8,6 +8,21 @@ use wheelrail::kernel::{
     error_bound, selected, Dispatch, RunTime, SimdPath,
 };
 
+/// Two kernel-like rows (1e-12 .. 1e-9 m/N, both signs) and a history of force deviations
+/// (kN), `n` values each.
+fn kernel_rows(rng: &mut StdRng, n: usize) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let a = (0..n)
+        .map(|_| (rng.random::<f64>() - 0.3) as f32 * 1e-9)
+        .collect();
+    let b = (0..n)
+        .map(|_| (rng.random::<f64>() - 0.7) as f32 * 1e-10)
+        .collect();
+    let h = (0..n)
+        .map(|_| ((rng.random::<f64>() - 0.5) * 3e4) as f32)
+        .collect();
+    (a, b, h)
+}
+
 #[test]
 fn every_path_matches_the_reference_within_its_bound() {
     let paths = available();
@@ -16,16 +31,7 @@ fn every_path_matches_the_reference_within_its_bound() {
     let mut rng = StdRng::seed_from_u64(42);
     for n in [0usize, 1, 7, 15, 16, 17, 31, 33, 100, 999, 1000, 1999, 4096] {
         for _ in 0..20 {
-            // Kernel-like values (1e-12 .. 1e-9 m/N, both signs) and force deviations (kN).
-            let a: Vec<f32> = (0..n)
-                .map(|_| (rng.random::<f64>() - 0.3) as f32 * 1e-9)
-                .collect();
-            let b: Vec<f32> = (0..n)
-                .map(|_| (rng.random::<f64>() - 0.7) as f32 * 1e-10)
-                .collect();
-            let h: Vec<f32> = (0..n)
-                .map(|_| ((rng.random::<f64>() - 0.5) * 3e4) as f32)
-                .collect();
+            let (a, b, h) = kernel_rows(&mut rng, n);
             let (ra, rb) = dot2_reference(&a, &b, &h);
             for &p in &paths {
                 let (fa, fb) = dot2_on(p, &a, &b, &h);
@@ -52,23 +58,9 @@ fn dot2_from_matches_the_reference_on_the_taps_it_keeps() {
     let mut rng = StdRng::seed_from_u64(11);
     for n in [0usize, 1, 7, 8, 9, 15, 16, 17, 31, 33, 203, 208, 1000] {
         for skip in (0..=n.min(40)).chain([n / 2, n]) {
-            let a: Vec<f32> = (0..n)
-                .map(|_| (rng.random::<f64>() - 0.3) as f32 * 1e-9)
-                .collect();
-            let b: Vec<f32> = (0..n)
-                .map(|_| (rng.random::<f64>() - 0.7) as f32 * 1e-10)
-                .collect();
+            let (a, b, mut h) = kernel_rows(&mut rng, n);
             // Large values before `skip`: a lane that is not masked fails by far.
-            let h: Vec<f32> = (0..n)
-                .map(|i| {
-                    let v = ((rng.random::<f64>() - 0.5) * 3e4) as f32;
-                    if i < skip {
-                        v * 1e6
-                    } else {
-                        v
-                    }
-                })
-                .collect();
+            h[..skip].iter_mut().for_each(|v| *v *= 1e6);
             let (ra, rb) = dot2_reference(&a[skip..], &b[skip..], &h[skip..]);
             let start = skip / 16 * 16;
             for p in available() {
