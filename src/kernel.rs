@@ -104,11 +104,17 @@ pub fn dot2(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
 /// of the multi-rate history, whose length changes by one each step).
 #[inline]
 pub fn dot2_from(a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64) {
+    check_from(a, b, h, skip);
+    selected_dot2_from()(a, b, h, skip)
+}
+
+/// What [`dot2_from`]'s kernels rely on: rows as long as the history, `skip` within it.
+#[inline(always)]
+fn check_from(a: &[f32], b: &[f32], h: &[f32], skip: usize) {
     assert!(
         a.len() == h.len() && b.len() == h.len() && skip <= h.len(),
         "equal lengths, skip within them"
     );
-    selected_dot2_from()(a, b, h, skip)
 }
 
 /// How a hot loop reaches the SIMD code: through the run-time choice at every call
@@ -173,10 +179,7 @@ impl Dispatch for Avx2 {
     }
     #[inline(always)]
     fn dot2_from(self, a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64) {
-        assert!(
-            a.len() == h.len() && b.len() == h.len() && skip <= h.len(),
-            "equal lengths, skip within them"
-        );
+        check_from(a, b, h, skip);
         // SAFETY: as above.
         unsafe { x86::dot2_from_avx2(a, b, h, skip) }
     }
@@ -207,10 +210,7 @@ fn selected_dot2_from() -> Dot2From {
 
 /// [`dot2_from`] on a given path (falls back to scalar where the CPU lacks it).
 pub fn dot2_from_on(path: SimdPath, a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64) {
-    assert!(
-        a.len() == h.len() && b.len() == h.len() && skip <= h.len(),
-        "equal lengths, skip within them"
-    );
+    check_from(a, b, h, skip);
     dot2_from_function(path)(a, b, h, skip)
 }
 

@@ -990,7 +990,6 @@ mod tests {
         }
     }
 
-    /// Every channel of every wheelset's chunk the same, to the bit.
     /// A solver of `model` on the shared `grid` at `speed`, `excitation` on every wheelset.
     fn solver_on(
         model: &Model,
@@ -1002,6 +1001,7 @@ mod tests {
         GreensMatrixSolver::with_grid(model.clone(), grid.clone(), excitations, speed).unwrap()
     }
 
+    /// Every channel of every wheelset's chunk the same, to the bit.
     fn assert_same_bits(a: &[Chunk], b: &[Chunk], what: &str) {
         for (k, (a, b)) in a.iter().zip(b).enumerate() {
             for name in Chunk::CHANNELS {
