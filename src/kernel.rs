@@ -117,6 +117,21 @@ fn check_from(a: &[f32], b: &[f32], h: &[f32], skip: usize) {
     );
 }
 
+/// `sum a_i h_i`: one kernel row against the history on the selected path (the parts of a
+/// response read at one receiver phase); the same lanes and error bound as [`dot2`]'s rows.
+#[inline]
+pub fn dot1(a: &[f32], h: &[f32]) -> f64 {
+    assert_eq!(a.len(), h.len(), "equal lengths");
+    selected_dot1()(a, h)
+}
+
+/// [`dot1`] without the first `skip` taps (masked as in [`dot2_from`]).
+#[inline]
+pub fn dot1_from(a: &[f32], h: &[f32], skip: usize) -> f64 {
+    check_from(a, a, h, skip);
+    selected_dot1_from()(a, h, skip)
+}
+
 /// How a hot loop reaches the SIMD code: through the run-time choice at every call
 /// ([`RunTime`]), or directly ([`Avx2`]: a loop compiled with AVX2 and FMA enabled, where the
 /// kernels inline into it). Both give the same bits on the same path.
@@ -128,6 +143,10 @@ pub trait Dispatch: Copy {
     fn dot2(self, a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64);
     /// [`dot2_from`] on this dispatch's path.
     fn dot2_from(self, a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64);
+    /// [`dot1`] on this dispatch's path.
+    fn dot1(self, a: &[f32], h: &[f32]) -> f64;
+    /// [`dot1_from`] on this dispatch's path.
+    fn dot1_from(self, a: &[f32], h: &[f32], skip: usize) -> f64;
     /// floor(x), exact: one rounding instruction where the caller runs with AVX2 (which
     /// implies SSE4.1), [`crate::wrap::floor`] otherwise (baseline x86-64 has no rounding
     /// instruction). The same value either way, NaN and |x| >= 2^52 included.
@@ -147,6 +166,14 @@ impl Dispatch for RunTime {
     #[inline(always)]
     fn dot2_from(self, a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64) {
         dot2_from(a, b, h, skip)
+    }
+    #[inline(always)]
+    fn dot1(self, a: &[f32], h: &[f32]) -> f64 {
+        dot1(a, h)
+    }
+    #[inline(always)]
+    fn dot1_from(self, a: &[f32], h: &[f32], skip: usize) -> f64 {
+        dot1_from(a, h, skip)
     }
     #[inline(always)]
     fn floor(self, x: f64) -> f64 {
@@ -182,6 +209,18 @@ impl Dispatch for Avx2 {
         check_from(a, b, h, skip);
         // SAFETY: as above.
         unsafe { x86::dot2_from_avx2(a, b, h, skip) }
+    }
+    #[inline(always)]
+    fn dot1(self, a: &[f32], h: &[f32]) -> f64 {
+        assert_eq!(a.len(), h.len(), "equal lengths");
+        // SAFETY: as above.
+        unsafe { x86::dot1_avx2(a, h) }
+    }
+    #[inline(always)]
+    fn dot1_from(self, a: &[f32], h: &[f32], skip: usize) -> f64 {
+        check_from(a, a, h, skip);
+        // SAFETY: as above.
+        unsafe { x86::dot1_from_avx2(a, h, skip) }
     }
     #[inline(always)]
     fn floor(self, x: f64) -> f64 {
@@ -261,6 +300,66 @@ fn dot2_function(path: SimdPath) -> Dot2 {
     dot2_scalar
 }
 
+/// [`dot1`]'s kernel behind its length check.
+type Dot1 = fn(&[f32], &[f32]) -> f64;
+
+/// [`dot1_from`]'s kernel behind its checks.
+type Dot1From = fn(&[f32], &[f32], usize) -> f64;
+
+fn selected_dot1() -> Dot1 {
+    static DOT1: OnceLock<Dot1> = OnceLock::new();
+    *DOT1.get_or_init(|| dot1_function(selected()))
+}
+
+fn selected_dot1_from() -> Dot1From {
+    static DOT1: OnceLock<Dot1From> = OnceLock::new();
+    *DOT1.get_or_init(|| dot1_from_function(selected()))
+}
+
+/// [`dot1`] on a given path (falls back to scalar where the CPU lacks it).
+pub fn dot1_on(path: SimdPath, a: &[f32], h: &[f32]) -> f64 {
+    assert_eq!(a.len(), h.len(), "equal lengths");
+    dot1_function(path)(a, h)
+}
+
+/// [`dot1_from`] on a given path (falls back to scalar where the CPU lacks it).
+pub fn dot1_from_on(path: SimdPath, a: &[f32], h: &[f32], skip: usize) -> f64 {
+    check_from(a, a, h, skip);
+    dot1_from_function(path)(a, h, skip)
+}
+
+fn dot1_function(path: SimdPath) -> Dot1 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if path == SimdPath::Avx512 && is_x86_feature_detected!("avx512f") {
+            // SAFETY: chosen only where the CPU reports AVX-512F.
+            return |a, h| unsafe { x86::dot1_avx512(a, h) };
+        }
+        if path == SimdPath::Avx2 && avx2_fma() {
+            // SAFETY: chosen only where the CPU reports AVX2 and FMA.
+            return |a, h| unsafe { x86::dot1_avx2(a, h) };
+        }
+    }
+    let _ = path;
+    dot1_scalar
+}
+
+fn dot1_from_function(path: SimdPath) -> Dot1From {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if path == SimdPath::Avx512 && is_x86_feature_detected!("avx512f") {
+            // SAFETY: chosen only where the CPU reports AVX-512F.
+            return |a, h, skip| unsafe { x86::dot1_from_avx512(a, h, skip) };
+        }
+        if path == SimdPath::Avx2 && avx2_fma() {
+            // SAFETY: chosen only where the CPU reports AVX2 and FMA.
+            return |a, h, skip| unsafe { x86::dot1_from_avx2(a, h, skip) };
+        }
+    }
+    let _ = path;
+    |a, h, skip| dot1_scalar(&a[skip..], &h[skip..])
+}
+
 /// Whether the selected path is not the scalar one and the CPU has AVX2 and FMA: what the
 /// other hand-vectorised parts of the hot loop (the modal stepper) need.
 pub fn avx2_selected() -> bool {
@@ -313,6 +412,24 @@ fn dot2_scalar(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
         }
     }
     finish(&acc_a, &acc_b, a, b, h, n)
+}
+
+/// The plain reference of [`dot1`]: every product in f64, summed in order.
+pub fn dot1_reference(a: &[f32], h: &[f32]) -> f64 {
+    a.iter().zip(h).map(|(&x, &y)| x as f64 * y as f64).sum()
+}
+
+fn dot1_scalar(a: &[f32], h: &[f32]) -> f64 {
+    const LANES: usize = 8;
+    let mut acc = [0.0f32; LANES];
+    let n = h.len() / LANES * LANES;
+    for i in (0..n).step_by(LANES) {
+        let (x, z) = (&a[i..i + LANES], &h[i..i + LANES]);
+        for k in 0..LANES {
+            acc[k] += x[k] * z[k];
+        }
+    }
+    finish(&acc, &acc, a, a, h, n).0
 }
 
 /// Sums the lanes in f64 and adds the tail `n..` in f64.
@@ -525,17 +642,9 @@ mod x86 {
             }
             i += 8;
         }
-        let lanes_sum = |v: __m256| -> f64 {
-            let wide = _mm256_add_pd(
-                _mm256_cvtps_pd(_mm256_castps256_ps128(v)),
-                _mm256_cvtps_pd(_mm256_extractf128_ps(v, 1)),
-            );
-            let pair = _mm_add_pd(_mm256_castpd256_pd128(wide), _mm256_extractf128_pd(wide, 1));
-            _mm_cvtsd_f64(_mm_add_sd(pair, _mm_unpackhi_pd(pair, pair)))
-        };
         let (mut sa, mut sb) = (
-            lanes_sum(_mm256_add_ps(a0, a1)),
-            lanes_sum(_mm256_add_ps(b0, b1)),
+            lanes_sum_avx2(_mm256_add_ps(a0, a1)),
+            lanes_sum_avx2(_mm256_add_ps(b0, b1)),
         );
         // The last < 8 taps.
         for k in i..len {
@@ -543,6 +652,86 @@ mod x86 {
             sb += b[k] as f64 * h[k] as f64;
         }
         (sa, sb)
+    }
+
+    /// The 8 f32 lanes of `v` summed in f64.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    fn lanes_sum_avx2(v: __m256) -> f64 {
+        let wide = _mm256_add_pd(
+            _mm256_cvtps_pd(_mm256_castps256_ps128(v)),
+            _mm256_cvtps_pd(_mm256_extractf128_ps(v, 1)),
+        );
+        let pair = _mm_add_pd(_mm256_castpd256_pd128(wide), _mm256_extractf128_pd(wide, 1));
+        _mm_cvtsd_f64(_mm_add_sd(pair, _mm_unpackhi_pd(pair, pair)))
+    }
+
+    /// One row, four 8-lane accumulators (32 taps per iteration: the same multiply-adds in
+    /// flight as [`dot2_avx2`]'s two rows), 8-tap steps into the first, the last < 8 taps in
+    /// f64; the accumulators are merged in f32 and the lanes summed in f64.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn dot1_avx2(a: &[f32], h: &[f32]) -> f64 {
+        unsafe { dot1_avx2_body::<false>(a, h, 0) }
+    }
+
+    /// [`crate::kernel::dot1_from`]: [`dot1_avx2`] from the 8-tap vector that holds tap
+    /// `skip <= len`, its taps before `skip` masked.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn dot1_from_avx2(a: &[f32], h: &[f32], skip: usize) -> f64 {
+        unsafe { dot1_avx2_body::<true>(a, h, skip) }
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    unsafe fn dot1_avx2_body<const MASKED: bool>(a: &[f32], h: &[f32], skip: usize) -> f64 {
+        let len = h.len();
+        let (pa, ph) = (a.as_ptr(), h.as_ptr());
+        let z = _mm256_setzero_ps();
+        let (mut a0, mut a1, mut a2, mut a3) = (z, z, z, z);
+        let mut i = 0;
+        if MASKED {
+            // The masked head, as in `dot2_avx2_body`.
+            let start = skip / 8 * 8;
+            if start + 8 <= len {
+                // SAFETY: start + 8 <= len; the mask's 8 lanes lie within HEAD_MASKS.
+                unsafe {
+                    let mask = _mm256_loadu_si256(HEAD_MASKS.as_ptr().add(8 - skip % 8).cast());
+                    let h0 =
+                        _mm256_and_ps(_mm256_loadu_ps(ph.add(start)), _mm256_castsi256_ps(mask));
+                    a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(start)), h0, a0);
+                }
+                i = start + 8;
+            } else {
+                i = skip;
+            }
+        }
+        // SAFETY (every load below): i + width <= len, the length of both slices.
+        while i + 32 <= len {
+            unsafe {
+                a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(ph.add(i)), a0);
+                let (x, y) = (pa.add(i + 8), ph.add(i + 8));
+                a1 = _mm256_fmadd_ps(_mm256_loadu_ps(x), _mm256_loadu_ps(y), a1);
+                let (x, y) = (pa.add(i + 16), ph.add(i + 16));
+                a2 = _mm256_fmadd_ps(_mm256_loadu_ps(x), _mm256_loadu_ps(y), a2);
+                let (x, y) = (pa.add(i + 24), ph.add(i + 24));
+                a3 = _mm256_fmadd_ps(_mm256_loadu_ps(x), _mm256_loadu_ps(y), a3);
+            }
+            i += 32;
+        }
+        while i + 8 <= len {
+            unsafe {
+                a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(ph.add(i)), a0);
+            }
+            i += 8;
+        }
+        let mut sum = lanes_sum_avx2(_mm256_add_ps(_mm256_add_ps(a0, a1), _mm256_add_ps(a2, a3)));
+        // The last < 8 taps.
+        for k in i..len {
+            sum += a[k] as f64 * h[k] as f64;
+        }
+        sum
     }
 
     /// Four 4-lane f64 accumulators (16 products per iteration), then 4-wide steps into the
@@ -662,17 +851,79 @@ mod x86 {
                 b1 = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(mask, pb.add(i)), h1, b1);
             }
         }
-        let lanes_sum = |v: __m512| -> f64 {
-            let low = _mm512_cvtps_pd(_mm512_castps512_ps256(v));
-            let high = _mm512_cvtps_pd(_mm256_castpd_ps(_mm512_extractf64x4_pd(
-                _mm512_castps_pd(v),
-                1,
-            )));
-            _mm512_reduce_add_pd(_mm512_add_pd(low, high))
-        };
         (
-            lanes_sum(_mm512_add_ps(a0, a1)),
-            lanes_sum(_mm512_add_ps(b0, b1)),
+            lanes_sum_avx512(_mm512_add_ps(a0, a1)),
+            lanes_sum_avx512(_mm512_add_ps(b0, b1)),
         )
+    }
+
+    /// The 16 f32 lanes of `v` summed in f64.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    fn lanes_sum_avx512(v: __m512) -> f64 {
+        let low = _mm512_cvtps_pd(_mm512_castps512_ps256(v));
+        let high = _mm512_cvtps_pd(_mm256_castpd_ps(_mm512_extractf64x4_pd(
+            _mm512_castps_pd(v),
+            1,
+        )));
+        _mm512_reduce_add_pd(_mm512_add_pd(low, high))
+    }
+
+    /// One row, two 16-lane accumulators (32 taps per iteration), the last < 16 taps by a
+    /// masked load: [`dot2_avx512`] for one row.
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn dot1_avx512(a: &[f32], h: &[f32]) -> f64 {
+        unsafe { dot1_avx512_body::<false>(a, h, 0) }
+    }
+
+    /// [`crate::kernel::dot1_from`]: [`dot1_avx512`] from the 16-tap vector that holds tap
+    /// `skip <= len`, its taps before `skip` masked.
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn dot1_from_avx512(a: &[f32], h: &[f32], skip: usize) -> f64 {
+        unsafe { dot1_avx512_body::<true>(a, h, skip) }
+    }
+
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn dot1_avx512_body<const MASKED: bool>(a: &[f32], h: &[f32], skip: usize) -> f64 {
+        let len = h.len();
+        let (pa, ph) = (a.as_ptr(), h.as_ptr());
+        let (mut a0, mut a1) = (_mm512_setzero_ps(), _mm512_setzero_ps());
+        let mut i = 0;
+        // SAFETY (every load below): as in `dot2_avx512_body`.
+        if MASKED {
+            i = skip / 16 * 16;
+            if i < len {
+                let n = (len - i).min(16);
+                let mask: __mmask16 = ((1u32 << n) - 1) as u16 & (u16::MAX << (skip % 16));
+                unsafe {
+                    let h0 = _mm512_maskz_loadu_ps(mask, ph.add(i));
+                    a0 = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(mask, pa.add(i)), h0, a0);
+                }
+                i += n;
+            }
+        }
+        while i + 32 <= len {
+            unsafe {
+                a0 = _mm512_fmadd_ps(_mm512_loadu_ps(pa.add(i)), _mm512_loadu_ps(ph.add(i)), a0);
+                let (x, y) = (pa.add(i + 16), ph.add(i + 16));
+                a1 = _mm512_fmadd_ps(_mm512_loadu_ps(x), _mm512_loadu_ps(y), a1);
+            }
+            i += 32;
+        }
+        if i + 16 <= len {
+            unsafe {
+                a0 = _mm512_fmadd_ps(_mm512_loadu_ps(pa.add(i)), _mm512_loadu_ps(ph.add(i)), a0);
+            }
+            i += 16;
+        }
+        if i < len {
+            let mask: __mmask16 = (1u16 << (len - i)) - 1;
+            unsafe {
+                let h1 = _mm512_maskz_loadu_ps(mask, ph.add(i));
+                a1 = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(mask, pa.add(i)), h1, a1);
+            }
+        }
+        lanes_sum_avx512(_mm512_add_ps(a0, a1))
     }
 }

@@ -309,18 +309,21 @@ fn one_wheelset_is_reproduced_exactly() {
 
 /// The cross Green's matrices of wheelsets 2.5 m apart act on block sums beyond the
 /// full-rate memory, as each wheel's own matrix does (the shear front from the neighbour
-/// arrives after ~1.2 ms, inside the 10 ms at full rate): against every tap at full rate,
-/// each wheel's force extremes and effective force move by less than 0.1 % (the bar every
-/// multi-rate change is held to, `tests/solver.rs`), a polygon on both wheels at 62 and
-/// 76 m/s and a flat on the leading wheel at 30 and 80 m/s. (30 m apart they keep every tap:
-/// the test above.)
+/// arrives after ~1.2 ms, inside the 10 ms at full rate), and read at the nearest half phase
+/// (the neighbour's force lands no nearer than 1.5 m within the full-rate memory): against
+/// every tap at full rate, interpolated between the receiver phases, each wheel's force
+/// extremes and effective force move by less than 0.1 % (the bar every multi-rate change is
+/// held to, `tests/solver.rs`), a polygon on both wheels at 20, 62 and 76 m/s and a flat on
+/// the leading wheel at 30 and 80 m/s. (30 m apart they keep every tap: the test above.)
 #[test]
 fn cross_matrices_on_block_sums_match_every_tap() {
     let blocks = bogie(2, 2.5);
     assert!(blocks.numerics.tail_block > 1, "the default is multi-rate");
     let mut every_tap = blocks.clone();
     every_tap.numerics.tail_block = 1;
+    every_tap.numerics.full_rate_memory = every_tap.numerics.memory;
     let cases = [
+        (polygon(), polygon(), 20.0),
         (polygon(), polygon(), 62.0),
         (polygon(), polygon(), 76.0),
         (flat(), Excitation::round(), 30.0),

@@ -1,11 +1,12 @@
 //! The SIMD dot products against the plain reference kernels, on random inputs, on every path
 //! this CPU has (each called directly; `WHEELRAIL_SIMD` forces one for whole runs), within the
-//! bounds the kernel states: the f32 pair of the solver and the f64 dot of the anti-alias FIR.
+//! bounds the kernel states: the solver's f32 pair and single row, and the f64 dot of the
+//! anti-alias FIR.
 
 use rand::{rngs::StdRng, RngExt, SeedableRng};
 use wheelrail::kernel::{
-    available, dot2_from_on, dot2_on, dot2_reference, dot_error_bound, dot_on, dot_reference,
-    error_bound, selected, Dispatch, RunTime, SimdPath,
+    available, dot1_from_on, dot1_on, dot1_reference, dot2_from_on, dot2_on, dot2_reference,
+    dot_error_bound, dot_on, dot_reference, error_bound, selected, Dispatch, RunTime, SimdPath,
 };
 
 /// Two kernel-like rows (1e-12 .. 1e-9 m/N, both signs) and a history of force deviations
@@ -44,13 +45,20 @@ fn every_path_matches_the_reference_within_its_bound() {
                     (fb - rb).abs() <= bb,
                     "{p:?}, n {n}: {fb} vs {rb} (bound {bb})"
                 );
+                // One row: the same lanes, the same bound.
+                let (one, reference) = (dot1_on(p, &b, &h), dot1_reference(&b, &h));
+                assert_eq!(reference, rb, "the references agree");
+                assert!(
+                    (one - rb).abs() <= bb,
+                    "{p:?}, n {n}, one row: {one} vs {rb} (bound {bb})"
+                );
             }
         }
     }
 }
 
-/// `dot2_from` (a row of fixed length whose first `skip` taps are masked: the full-rate part
-/// of the multi-rate history) against the reference on the taps from `skip`, every path,
+/// `dot2_from` and `dot1_from` (rows of fixed length whose first `skip` taps are masked: the
+/// full-rate part of the multi-rate history) against the reference on the taps from `skip`, every path,
 /// every skip around and within the vectors' widths; the bound is that of the slices from
 /// the vector holding tap `skip` (its masked lanes add exact zeros).
 #[test]
@@ -74,6 +82,11 @@ fn dot2_from_matches_the_reference_on_the_taps_it_keeps() {
                 assert!(
                     (fb - rb).abs() <= bb,
                     "{p:?}, n {n}, skip {skip}: {fb} vs {rb} (bound {bb})"
+                );
+                let one = dot1_from_on(p, &a, &h, skip);
+                assert!(
+                    (one - ra).abs() <= ba,
+                    "{p:?}, n {n}, skip {skip}, one row: {one} vs {ra} (bound {ba})"
                 );
             }
         }
@@ -106,8 +119,21 @@ fn dispatch_types_give_the_bits_of_their_path() {
             from,
             "run time, n {n}"
         );
+        let one = dot1_on(wheelrail::kernel::selected(), &a, &h).to_bits();
+        assert_eq!(
+            RunTime.dot1(&a, &h).to_bits(),
+            one,
+            "run time, one row, n {n}"
+        );
+        let one_from = dot1_from_on(wheelrail::kernel::selected(), &b, &h, skip).to_bits();
+        let got = RunTime.dot1_from(&b, &h, skip).to_bits();
+        assert_eq!(got, one_from, "run time, one row, n {n}");
         #[cfg(target_arch = "x86_64")]
         if let Some(avx2) = wheelrail::kernel::Avx2::selected() {
+            assert_eq!(one, dot1_on(SimdPath::Avx2, &a, &h).to_bits());
+            assert_eq!(avx2.dot1(&a, &h).to_bits(), one, "avx2, one row, n {n}");
+            let got = avx2.dot1_from(&b, &h, skip).to_bits();
+            assert_eq!(got, one_from, "avx2, one row, n {n}");
             assert_eq!(selected, bits(dot2_on(SimdPath::Avx2, &a, &b, &h)));
             assert_eq!(bits(avx2.dot2(&a, &b, &h)), selected, "avx2, n {n}");
             assert_eq!(from, bits(dot2_from_on(SimdPath::Avx2, &a, &b, &h, skip)));

@@ -200,20 +200,24 @@ fn greens_matrix_converges() {
 }
 
 /// The multi-rate force history (taps beyond `numerics.full_rate_memory` on block sums of
-/// `numerics.tail_block` samples) against every tap at full rate: extremes, effective force
-/// and the main lines within 0.1 % (measured when it was introduced: at most 0.03 % here,
-/// 0.085 % for the rigid wheelset's minimum, 0.08 % for lines at 95 m/s).
+/// `numerics.tail_block` samples, read at the nearest half phase) against every tap at full
+/// rate, interpolated between the receiver phases: extremes, effective force and the main
+/// lines within 0.1 % (measured when the blocks were introduced: at most 0.03 % here, 0.085 %
+/// for the rigid wheelset's minimum, 0.08 % for lines at 95 m/s; 20 m/s added with the half
+/// phases, where the blocks' sources lie within the bay).
 #[test]
 fn multi_rate_history_matches_every_tap_at_full_rate() {
     let base = Model::from_config(&Config::paper_default());
     assert!(base.numerics.tail_block > 1, "the default is multi-rate");
     for (name, model, speed) in [
+        ("elastic, 20 m/s", base.clone(), 20.0),
         ("elastic, 62 m/s", base.clone(), 62.0),
         ("rigid, 62 m/s", base.clone().with_rigid_wheelset(), 62.0),
         ("elastic, 95 m/s", base.clone(), 95.0),
     ] {
         let mut full_rate = model.clone();
         full_rate.numerics.tail_block = 1;
+        full_rate.numerics.full_rate_memory = full_rate.numerics.memory;
         let s = run(&model, SolverKind::GreensMatrix, speed, 100e-6, 0.6, None);
         let r = run(
             &full_rate,
@@ -256,6 +260,7 @@ fn multi_rate_history_under_flat_impacts() {
     let model = Model::from_config(&Config::paper_default());
     let mut full_rate = model.clone();
     full_rate.numerics.tail_block = 1;
+    full_rate.numerics.full_rate_memory = full_rate.numerics.memory;
     let mut flat = Excitation::new(Vec::new()).unwrap();
     flat.wheel.flats.push(Flat {
         length: 0.05,

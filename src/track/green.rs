@@ -26,7 +26,17 @@
 //! `x - V j dt`. For every receiver phase `a h` the kernel `K_a[j]` interpolates the grid
 //! linearly in the source position within its bay (the stencil never straddles a support,
 //! where g is kinked in the source position), so every tap is exact in time. Between two
-//! receiver phases the solver interpolates the two kernels linearly.
+//! receiver phases the solver interpolates the two kernels linearly where the response
+//! depends on where the wheel stands in the bay: the full-rate taps of its own force (and of
+//! a neighbour's that lands within a bay of it). The rest (the block sums of the older
+//! forces, a distant neighbour's taps) is read from one row, that of the nearest half phase
+//! (the rows midway between two phases are the mean of theirs, what the interpolation gives
+//! there): one dot product instead of two. Against the interpolation of every row, the
+//! extremes, effective force and lines of >= 5 % of the largest moved by at most 0.04 %
+//! (one wheelset and a bogie, 20-95 m/s, flats, ISO 3095 roughness, joints); a bogie's lines
+//! under ISO 3095 roughness by 0.11-0.15 %, towards every tap at full rate (its worst line
+//! 0.50 % off that before, 0.43 % after: the blocks' own error there). The nearest whole
+//! phase instead of the half moved a bogie's 20 m/s axle-box line by 0.12 %.
 
 use super::history::{ForceHistory, HistoryLayout};
 use super::periodic::{FloquetWaves, PeriodicError};
@@ -761,13 +771,22 @@ impl RailGreenGrid {
         // matrix; a neighbour up to ~10 m away at the defaults).
         let front = offset.abs() / (self.track.rail.shear_wave_speed() - speed);
         let multi_rate = front <= 0.5 * self.settings.full_rate_memory;
+        // The source's nearest approach to the receiver over the full-rate lags (a wheel
+        // ahead, offset < 0, comes nearer as the lag grows).
+        let rolled = speed * self.settings.full_rate_memory;
+        let nearest = if offset >= 0.0 {
+            offset
+        } else {
+            (-offset - rolled).max(0.0)
+        };
+        let interpolated = nearest < self.track.spacing;
         Ok(GreensMatrix::from_kernels(
             speed,
             offset,
             self.track.spacing,
             self.points,
             layout,
-            multi_rate,
+            (multi_rate, interpolated),
             &self.kernels(speed, offset),
         ))
     }
@@ -928,11 +947,18 @@ pub struct GreensMatrix {
     /// `tests/bogie.rs`); not one 30 m away, whose waves arrive after 15 ms: the block error
     /// of its flat impacts, 136 N, was 18 times the coupling itself.
     multi_rate: bool,
-    /// Per receiver phase, the full-rate taps of lags `near + block - 1` .. 1 led by zeros to
-    /// [`HistoryLayout::near_row`] (multi-rate; the taps beyond `near + r` are masked per
-    /// step) or `lags` .. 1, oldest first, f32 for the SIMD kernel.
+    /// Whether the full-rate taps are interpolated between the two receiver phases around
+    /// the wheel (its own matrix, and a neighbour whose force lands within a sleeper bay of
+    /// it during the full-rate memory), or read at the nearest half phase, like the block
+    /// rows: the response to a force a bay or more away, or older than the full-rate
+    /// memory, varies little along the bay (see [`GreensMatrix::response_on`]).
+    interpolated: bool,
+    /// Per receiver phase (`interpolated`) or half phase, the full-rate taps of lags
+    /// `near + block - 1` .. 1 led by zeros to [`HistoryLayout::near_row`] (multi-rate; the
+    /// taps beyond `near + r` are masked per step) or `lags` .. 1, oldest first, f32 for the
+    /// SIMD kernel.
     near: Vec<f32>,
-    /// Per receiver phase and phase r within a block, the mean of the taps of each block
+    /// Per half phase and phase r within a block, the mean of the taps of each block
     /// beyond the `near + r` full-rate lags (oldest first; it multiplies the block's force
     /// sum).
     far: Vec<f32>,
@@ -944,61 +970,54 @@ pub struct GreensMatrix {
 
 impl GreensMatrix {
     /// From the full kernels (`taps` per receiver phase, W_0 the current step first), split
-    /// as `layout` says.
+    /// as `layout` says; the full-rate rows on the receiver phases if `interpolated`, else
+    /// (like the block rows) on the half phases.
+    #[allow(clippy::too_many_arguments)]
     fn from_kernels(
         speed: f64,
         offset: f64,
         spacing: f64,
         points: usize,
         layout: HistoryLayout,
-        multi_rate: bool,
+        (multi_rate, interpolated): (bool, bool),
         kernels: &[f64],
     ) -> Self {
         let taps = kernels.len() / points;
         let lags = taps - 1;
         let (block, blocks) = (layout.block, layout.blocks);
+        let row = |p: usize| &kernels[p % points * taps..][..taps];
         // A full-rate row: its window of taps (oldest first), led by zeros to whole vectors.
         let (window, lead) = if multi_rate {
             (layout.near_row(), layout.near_row() - layout.near_window())
         } else {
             (lags, 0)
         };
-        let mut near = Vec::with_capacity(points * window);
-        let mut far = Vec::with_capacity(if multi_rate {
-            points * block * blocks
-        } else {
-            0
-        });
-        // One row's taps by lag, zero beyond the memory (the last block may reach past it),
-        // and the sums of `block` taps from each lag on.
+        let near_rows = if interpolated { points } else { 2 * points };
+        let mut near = Vec::with_capacity(near_rows * window);
+        // One row's taps by lag, zero beyond the memory (the last block may reach past it).
         let mut padded = vec![0.0; (layout.near + (blocks + 1) * block + 1).max(taps)];
-        let mut sums = vec![0.0; padded.len() - block + 1];
-        for row in kernels.chunks_exact(taps) {
-            padded[..taps].copy_from_slice(row);
+        let mut push_near = |padded: &[f64]| {
             // Oldest first: lags window - lead ..= 1.
             near.extend(std::iter::repeat_n(0.0, lead));
             near.extend(padded[1..=window - lead].iter().rev().map(|&w| w as f32));
-            if !multi_rate {
-                continue;
-            }
-            // Lag by lag over all windows at once (vectorised; each window's sum in the order
-            // of its lags, as the plain sum of a window would take it).
-            sums.fill(-0.0);
-            for b in 0..block {
-                for (sum, &w) in sums.iter_mut().zip(&padded[b..]) {
-                    *sum += w;
+        };
+        for p in 0..points {
+            padded[..taps].copy_from_slice(row(p));
+            push_near(&padded);
+            if !interpolated {
+                // Half phase 2 p + 1: midway to the next phase (the bay's first after its
+                // last), the mean of the two rows, as the linear interpolation gives there.
+                for (w, (x, y)) in padded.iter_mut().zip(row(p).iter().zip(row(p + 1))) {
+                    *w = 0.5 * (x + y);
                 }
-            }
-            let mean = 1.0 / block as f64;
-            for r in 0..block {
-                // Oldest first: block j (0 nearest) holds lags near + r + 1 + j block ...
-                far.extend(
-                    (0..blocks)
-                        .rev()
-                        .map(|j| (sums[layout.near + r + 1 + j * block] * mean) as f32),
-                );
+                push_near(&padded);
             }
         }
+        let far = if multi_rate {
+            block_rows(layout, points, &row, &mut padded)
+        } else {
+            Vec::new()
+        };
         let rows = || kernels.chunks_exact(taps);
         Self {
             speed,
@@ -1008,6 +1027,7 @@ impl GreensMatrix {
             taps,
             layout,
             multi_rate,
+            interpolated,
             near,
             far,
             past_sum: rows().map(|r| sum(&r[1..])).collect(),
@@ -1064,6 +1084,10 @@ impl GreensMatrix {
         let phase = wrapped / self.spacing * crate::wrap::index_f64(self.points);
         // Through i64: one conversion instruction (phase >= 0; a NaN gives 0 either way).
         let lower = (phase as i64 as usize).min(self.points - 1);
+        let weight = phase - crate::wrap::index_f64(lower);
+        // 2 lower, 2 lower + 1 or 2 lower + 2 (the bay's first after its last): the weight
+        // rounded to halves (weight < 1, so the three cases are exhaustive).
+        let half = 2 * lower + (weight >= 0.25) as usize + (weight >= 0.75) as usize;
         BayPhase {
             lower,
             // The next phase, the bay's first after its last (no integer division per step).
@@ -1072,7 +1096,8 @@ impl GreensMatrix {
             } else {
                 lower + 1
             },
-            weight: phase - crate::wrap::index_f64(lower),
+            weight,
+            half: if half == 2 * self.points { 0 } else { half },
         }
     }
 
@@ -1109,36 +1134,42 @@ impl GreensMatrix {
             lower: a,
             upper: next,
             weight: f,
+            half,
         } = phase;
-        let (dynamic_lower, dynamic_upper) = if self.multi_rate {
-            let r = history.filled();
+        // The full-rate taps: interpolated, or at the nearest half phase (then `single`).
+        let mut single = 0.0;
+        let (mut dynamic_lower, mut dynamic_upper) = (0.0, 0.0);
+        if self.multi_rate {
             let (window, blocks) = (self.layout.near_row(), self.layout.blocks);
             // The row's taps before the `near + r` full-rate ones are masked.
             let (recent, skip) = history.recent_row();
-            let (nl, nu) = dispatch.dot2_from(
-                &self.near[a * window..(a + 1) * window],
-                &self.near[next * window..(next + 1) * window],
-                recent,
-                skip,
-            );
-            let row = |p: usize| (p * self.layout.block + r) * blocks;
-            let (fl, fu) = dispatch.dot2(
-                &self.far[row(a)..row(a) + blocks],
-                &self.far[row(next)..row(next) + blocks],
-                history.blocks(),
-            );
-            (nl + fl, nu + fu)
-        } else {
+            if self.interpolated {
+                (dynamic_lower, dynamic_upper) = dispatch.dot2_from(
+                    &self.near[a * window..(a + 1) * window],
+                    &self.near[next * window..(next + 1) * window],
+                    recent,
+                    skip,
+                );
+            } else {
+                let row = &self.near[half * window..(half + 1) * window];
+                single = dispatch.dot1_from(row, recent, skip);
+            }
+            let far = (half * self.layout.block + history.filled()) * blocks;
+            single += dispatch.dot1(&self.far[far..far + blocks], history.blocks());
+        } else if self.interpolated {
             let lags = self.layout.lags;
-            dispatch.dot2(
+            (dynamic_lower, dynamic_upper) = dispatch.dot2(
                 &self.near[a * lags..(a + 1) * lags],
                 &self.near[next * lags..(next + 1) * lags],
                 history.all(),
-            )
-        };
+            );
+        } else {
+            let lags = self.layout.lags;
+            single = dispatch.dot1(&self.near[half * lags..(half + 1) * lags], history.all());
+        }
         let lower = self.past_sum[a] * static_load + dynamic_lower;
         let upper = self.past_sum[next] * static_load + dynamic_upper;
-        let past = (1.0 - f) * lower + f * upper;
+        let past = (1.0 - f) * lower + f * upper + single;
         let current = (1.0 - f) * self.current[a] + f * self.current[next];
         (past, current)
     }
@@ -1151,6 +1182,67 @@ pub struct BayPhase {
     lower: usize,
     upper: usize,
     weight: f64,
+    /// The nearest of the 2 P half phases (k: phase k/2; 2 lower + 1 lies midway between
+    /// the two phases), where the rows without interpolation are read.
+    half: usize,
+}
+
+/// The block rows of a multi-rate matrix on the 2 P half phases (phase k/2; the odd ones
+/// midway between two phases, the bay's last and first for k = 2 P - 1), from the kernel
+/// `row` of each phase: per half phase and phase r within a block, the mean of the taps of
+/// each block beyond the `near + r` full-rate lags, oldest first. A half phase's means are
+/// the mean of its two phases' (what the mean of the two kernel rows would give, the block
+/// sums being linear), so the block sums are formed once per phase. `padded` is scratch of
+/// at least `near + (blocks + 1) block + 1` taps.
+fn block_rows<'k>(
+    layout: HistoryLayout,
+    points: usize,
+    row: &impl Fn(usize) -> &'k [f64],
+    padded: &mut [f64],
+) -> Vec<f32> {
+    let (block, blocks) = (layout.block, layout.blocks);
+    let taps = row(0).len();
+    let per_phase = block * blocks;
+    // The sums of `block` taps from each lag on.
+    let mut sums = vec![0.0; padded.len() - block + 1];
+    let mut means = |p: usize, out: &mut Vec<f64>| {
+        padded[..taps].copy_from_slice(row(p));
+        padded[taps..].fill(0.0);
+        // Lag by lag over all windows at once (vectorised; each window's sum in the order of
+        // its lags, as the plain sum of a window would take it).
+        sums.fill(-0.0);
+        for b in 0..block {
+            for (sum, &w) in sums.iter_mut().zip(&padded[b..]) {
+                *sum += w;
+            }
+        }
+        let mean = 1.0 / block as f64;
+        out.clear();
+        for r in 0..block {
+            // Oldest first: block j (0 nearest) holds lags near + r + 1 + j block ...
+            out.extend(
+                (0..blocks)
+                    .rev()
+                    .map(|j| sums[layout.near + r + 1 + j * block] * mean),
+            );
+        }
+    };
+    let mut far = Vec::with_capacity(2 * points * per_phase);
+    let (mut first, mut previous, mut current) = (Vec::new(), Vec::new(), Vec::new());
+    means(0, &mut first);
+    far.extend(first.iter().map(|&m| m as f32));
+    previous.clone_from(&first);
+    let midway = |far: &mut Vec<f32>, x: &[f64], y: &[f64]| {
+        far.extend(x.iter().zip(y).map(|(a, b)| (0.5 * (a + b)) as f32));
+    };
+    for p in 1..points {
+        means(p, &mut current);
+        midway(&mut far, &previous, &current);
+        far.extend(current.iter().map(|&m| m as f32));
+        std::mem::swap(&mut previous, &mut current);
+    }
+    midway(&mut far, &previous, &first);
+    far
 }
 
 /// Sum with eight independent accumulators (a single running sum is a serial chain).
