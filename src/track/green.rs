@@ -972,7 +972,6 @@ impl GreensMatrix {
     /// From the full kernels (`taps` per receiver phase, W_0 the current step first), split
     /// as `layout` says; the full-rate rows on the receiver phases if `interpolated`, else
     /// (like the block rows) on the half phases.
-    #[allow(clippy::too_many_arguments)]
     fn from_kernels(
         speed: f64,
         offset: f64,
@@ -1120,7 +1119,10 @@ impl GreensMatrix {
     }
 
     /// [`Self::response_at`] with the dot products of dispatch `D` (inlined into a loop
-    /// compiled for its path).
+    /// compiled for its path). The full-rate taps of an interpolated matrix are dotted with
+    /// the rows of the two receiver phases around the wheel and interpolated; the block sums,
+    /// and every tap of a matrix that is not interpolated, with the row of the nearest half
+    /// phase (see the module's doc).
     #[inline(always)]
     pub fn response_on<D: crate::kernel::Dispatch>(
         &self,
@@ -1445,6 +1447,44 @@ mod tests {
             let mut in_loops = vec![Complex64::new(9.0, -9.0); n / 2 + 1];
             fold_weighted_with(&mut in_loops, n, spectrum.len(), &weights, |k| spectrum[k]);
             assert_eq!(in_loops, by_bin, "{len} bins");
+        }
+    }
+
+    /// The rows read at the nearest half phase give, midway between two receiver phases, what
+    /// the interpolation of those phases' rows gives (the odd half phases are the mean of
+    /// their neighbours' rows; the bay's last phase and the next bay's first included): the
+    /// response midway equals the mean of the responses at the two phases, to the f32
+    /// rounding of the rows, for a wheel's own matrix (its block rows) and a neighbour's
+    /// 2.5 m ahead and behind (every row), and the phase just past a quarter reads the odd row.
+    #[test]
+    fn half_phase_rows_give_the_interpolation_midway() {
+        let mut model = Model::from_config(&Config::paper_default()).with_wheelsets(2, 2.5);
+        model.numerics.memory = 0.02;
+        let grid = RailGreenGrid::build(&model.track, model.numerics).unwrap();
+        let h = grid.track.spacing / grid.points as f64;
+        for offset in [0.0, 2.5, -2.5] {
+            let matrix = grid.greens_matrix(62.0, offset).unwrap();
+            assert!(matrix.multi_rate && matrix.layout.blocks > 0);
+            assert_eq!(matrix.interpolated, offset == 0.0, "{offset} m");
+            let mut history = ForceHistory::new(matrix.layout());
+            for k in 0..1000 {
+                history.push(5e3 * (0.013 * k as f64).sin() + 2e3 * (0.41 * k as f64).cos());
+            }
+            let response = |x: f64| matrix.response(x, &history, 7e4);
+            for a in 0..grid.points {
+                let at = |w: f64| (a as f64 + w) * h;
+                let (lower, upper) = (response(at(0.0)), response(at(1.0)));
+                let mid = response(at(0.5));
+                let scale = lower.0.abs().max(upper.0.abs());
+                let mean = 0.5 * (lower.0 + upper.0);
+                assert!(
+                    (mid.0 - mean).abs() <= 1e-6 * scale,
+                    "{offset} m, phase {a}: {} vs {mean}",
+                    mid.0
+                );
+                assert_eq!(matrix.bay_phase(at(0.26)).half, 2 * a + 1);
+                assert_eq!(matrix.bay_phase(at(0.24)).half, 2 * a);
+            }
         }
     }
 
