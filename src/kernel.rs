@@ -1,5 +1,6 @@
-//! The hot loop's arithmetic: the two dot products of eq 20 per wheel pair and step (the
-//! kernel rows of the two receiver phases around the wheel, against the force history), with
+//! The hot loop's arithmetic: the dot products of eq 20 per wheel pair and step (the kernel
+//! rows of the two receiver phases around the wheel, [`dot2`], or the row of the nearest half
+//! phase, [`dot1`], against the force history), with
 //! the fastest SIMD path of the CPU chosen at run time; and the f64 dot product of the node's
 //! anti-alias FIR ([`dot`]; ~1000 taps per decimated output sample). The build targets
 //! baseline x86-64, so the AVX2+FMA and AVX-512 paths are compiled with `target_feature` and
