@@ -585,23 +585,15 @@ mod x86 {
         );
         let mut i = 0;
         if MASKED {
-            // The masked head: the whole vector holding tap `skip`, the lanes before it
-            // zeroed in the history (0 * a = 0 exactly, for the finite rows of a kernel);
-            // from `skip` itself where that vector does not fit.
-            let start = skip / 8 * 8;
-            if start + 8 <= len {
-                // SAFETY: start + 8 <= len; the mask's 8 lanes lie within HEAD_MASKS.
+            let (head, next) = masked_head_avx2(h, skip);
+            if let Some((start, h0)) = head {
+                // SAFETY: start + 8 <= len (`masked_head_avx2`).
                 unsafe {
-                    let mask = _mm256_loadu_si256(HEAD_MASKS.as_ptr().add(8 - skip % 8).cast());
-                    let h0 =
-                        _mm256_and_ps(_mm256_loadu_ps(ph.add(start)), _mm256_castsi256_ps(mask));
                     a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(start)), h0, a0);
                     b0 = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(start)), h0, b0);
                 }
-                i = start + 8;
-            } else {
-                i = skip;
             }
+            i = next;
         }
         // SAFETY (every load below): i + width <= len, the length of all three slices.
         // 32 taps per iteration into the same two accumulators per row as 16 would (the
@@ -655,6 +647,28 @@ mod x86 {
         (sa, sb)
     }
 
+    /// The masked head of the `*_from` kernels: the history's whole vector holding tap `skip`
+    /// with its lanes before `skip` zeroed (0 * a = 0 exactly, for the finite rows of a
+    /// kernel) and where it starts, and where the loops go on: after it, or from `skip`
+    /// itself where that vector does not fit (then no head).
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    fn masked_head_avx2(h: &[f32], skip: usize) -> (Option<(usize, __m256)>, usize) {
+        let start = skip / 8 * 8;
+        if start + 8 > h.len() {
+            return (None, skip);
+        }
+        // SAFETY: start + 8 <= len; the mask's 8 lanes lie within HEAD_MASKS.
+        let h0 = unsafe {
+            let mask = _mm256_loadu_si256(HEAD_MASKS.as_ptr().add(8 - skip % 8).cast());
+            _mm256_and_ps(
+                _mm256_loadu_ps(h.as_ptr().add(start)),
+                _mm256_castsi256_ps(mask),
+            )
+        };
+        (Some((start, h0)), start + 8)
+    }
+
     /// The 8 f32 lanes of `v` summed in f64.
     #[target_feature(enable = "avx2,fma")]
     #[inline]
@@ -693,20 +707,12 @@ mod x86 {
         let (mut a0, mut a1, mut a2, mut a3) = (z, z, z, z);
         let mut i = 0;
         if MASKED {
-            // The masked head, as in `dot2_avx2_body`.
-            let start = skip / 8 * 8;
-            if start + 8 <= len {
-                // SAFETY: start + 8 <= len; the mask's 8 lanes lie within HEAD_MASKS.
-                unsafe {
-                    let mask = _mm256_loadu_si256(HEAD_MASKS.as_ptr().add(8 - skip % 8).cast());
-                    let h0 =
-                        _mm256_and_ps(_mm256_loadu_ps(ph.add(start)), _mm256_castsi256_ps(mask));
-                    a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(start)), h0, a0);
-                }
-                i = start + 8;
-            } else {
-                i = skip;
+            let (head, next) = masked_head_avx2(h, skip);
+            if let Some((start, h0)) = head {
+                // SAFETY: start + 8 <= len (`masked_head_avx2`).
+                unsafe { a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(start)), h0, a0) };
             }
+            i = next;
         }
         // SAFETY (every load below): i + width <= len, the length of both slices.
         while i + 32 <= len {
