@@ -598,8 +598,10 @@ mod x86 {
         // SAFETY (every load below): i + width <= len, the length of all three slices.
         // 32 taps per iteration into the same two accumulators per row as 16 would (the
         // compiler's own unrolling of a 16-tap loop, written out: it leaves a loop whose
-        // start varies rolled up).
-        while i + 32 <= len {
+        // start varies rolled up); `i < end32` is `i + 32 <= len` with one induction
+        // variable (the compiler kept `i + 32` in a second one).
+        let end32 = len.saturating_sub(31);
+        while i < end32 {
             unsafe {
                 let h0 = _mm256_loadu_ps(ph.add(i));
                 let h1 = _mm256_loadu_ps(ph.add(i + 8));
@@ -714,8 +716,10 @@ mod x86 {
             }
             i = next;
         }
-        // SAFETY (every load below): i + width <= len, the length of both slices.
-        while i + 32 <= len {
+        // SAFETY (every load below): i + width <= len, the length of both slices
+        // (`end32` as in `dot2_avx2_body`).
+        let end32 = len.saturating_sub(31);
+        while i < end32 {
             unsafe {
                 a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(ph.add(i)), a0);
                 let (x, y) = (pa.add(i + 8), ph.add(i + 8));

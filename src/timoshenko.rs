@@ -46,6 +46,18 @@ impl BeamSection {
         (self.shear_stiffness() / self.mass_per_length).sqrt()
     }
 
+    /// Speed of the rotation (bending-moment) wave, sqrt(E I / rho I) [m/s]: the other
+    /// characteristic speed of eq 4 (the bar speed sqrt(E / rho) for a rotary inertia rho I).
+    pub fn rotation_wave_speed(&self) -> f64 {
+        (self.bending_stiffness() / self.rotary_inertia).sqrt()
+    }
+
+    /// The faster of the two wave fronts [m/s]: nothing a force does reaches a point `d`
+    /// away along the beam before `d` over this speed.
+    pub fn fastest_front(&self) -> f64 {
+        self.shear_wave_speed().max(self.rotation_wave_speed())
+    }
+
     /// Shear-wave impedance of an infinite beam seen by a point force, 2 sqrt(m kappa G S)
     /// [N s/m]: the point receptance tends to 1/(i omega Z_s) at high frequency.
     pub fn shear_impedance(&self) -> f64 {

@@ -7,9 +7,10 @@
 //! 3. rail under wheel i: w_i = sum over every wheel j of its past forces through the cross
 //!    Green's matrix of their distance, plus the current-step weights C_ij Q_j (eq 20);
 //! 4. deflections z_delta,i = z_i - w_i + (r - R0)_i + eta_i, and the forces Q_i from the
-//!    Hertz law (eq 15): implicit in the current forces (one scalar Halley solve per wheel; with
-//!    several wheels, Gauss-Seidel sweeps over the cross weights C_ij, which the shear-wave
-//!    travel time between wheels makes tiny);
+//!    Hertz law (eq 15): implicit in the current forces (one scalar Halley solve per wheel; the
+//!    cross weights C_ij are zero for wheels further apart than two steps' travel of the
+//!    rail's fastest wave, 0.52 m at 20 kHz, so a bogie's wheels are solved apart; closer
+//!    wheels go through Gauss-Seidel sweeps over them);
 //! 5. histories and vehicle states move on.
 //!
 //! At constant speed, step 1 and what follows from it alone (each wheel's roll: its angle
@@ -491,12 +492,23 @@ impl GreensMatrixSolver {
         // Kinematics::step at its target speed.
         let v = self.kinematics.speed;
         let ds = 0.5 * (v + v) * self.kinematics.dt;
+        let matrices = Arc::clone(&self.matrices);
+        let own = self.model.axles.len() - 1;
+        let apart = matrices
+            .iter()
+            .enumerate()
+            .all(|(m, matrix)| m == own || !matrix.acts_within_step());
         let mut done = 0;
         while done < n {
             let k = self.roll_ahead(ds, n - done, &mut b.ahead, dispatch);
             for at in 0..k {
                 self.kinematics.position = b.ahead.positions[at];
-                if let Err(e) = self.solve_step::<AXLES, _>(at, chunks, b, dispatch) {
+                let step = if apart {
+                    self.solve_step_apart::<AXLES, _>(&matrices, at, chunks, b, dispatch)
+                } else {
+                    self.solve_step::<AXLES, _>(at, chunks, b, dispatch)
+                };
+                if let Err(e) = step {
                     self.unroll(ds, at, &b.ahead);
                     return Err(e);
                 }
@@ -565,6 +577,71 @@ impl GreensMatrixSolver {
                     .sum::<f64>();
             let roll = b.ahead.rolls[i][at];
             self.record(chunk, i, x0 - self.model.lag(i), q, rail, roll)?;
+        }
+        self.index += 1;
+        Ok(())
+    }
+
+    /// [`Self::solve_step`] for wheels whose contacts do not act on each other within a step
+    /// (no current weight between them: [`Self::solve_contacts`]), at constant speed (the
+    /// matrices of the speed, no blend): each wheel's response, contact and sample as one
+    /// wheelset's. The Gauss-Seidel sweeps' first sweep is their solution then, and this is
+    /// its arithmetic in its order, so the same bits.
+    #[inline(always)]
+    fn solve_step_apart<const AXLES: usize, D: Dispatch>(
+        &mut self,
+        matrices: &MatrixSet,
+        at: usize,
+        chunks: &mut [ChunkWriter],
+        b: &mut StepBuffers,
+        dispatch: D,
+    ) -> Result<(), EngineError> {
+        let axles = if AXLES == 0 {
+            self.model.axles.len()
+        } else {
+            AXLES
+        };
+        let contact = self.model.contact;
+        let (forces, rails) = (&mut b.forces[..axles], &mut b.rail_past[..axles]);
+        for i in 0..axles {
+            let phase = b.ahead.phases[i][at];
+            let (mut past, mut current) = (0.0, 0.0);
+            for j in 0..axles {
+                let matrix = &matrices[j + axles - 1 - i];
+                let q0 = self.model.axles[j].static_load;
+                let (p, c) = matrix.response_on(phase, &self.histories[j], q0, dispatch);
+                past += p;
+                if j == i {
+                    current = c;
+                }
+            }
+            let stepper = &self.vehicle.steppers[i];
+            let alpha = stepper.compliance();
+            let q0 = self.model.axles[i].static_load;
+            let z_free = self.wheel_offsets[i] + stepper.free_displacement() + alpha * q0;
+            let input = b.ahead.rolls[i][at].input;
+            let free = z_free - past + input.wheel + input.rail;
+            let roots = self.roots[i];
+            let (q, d, s) =
+                contact.solve_step_from_root(free, alpha + current, predicted_root(&roots));
+            forces[i] = q;
+            self.deflections[i] = d;
+            self.roots[i] = [roots[1], s];
+            rails[i] = past + current * q;
+        }
+        for (w, (a, q)) in b.wheel_forces[..axles]
+            .iter_mut()
+            .zip(self.model.axles[..axles].iter().zip(forces.iter()))
+        {
+            *w = a.static_load - q;
+        }
+        self.vehicle.advance(&b.wheel_forces[..axles], dispatch);
+        let x0 = self.kinematics.position;
+        for (i, chunk) in chunks[..axles].iter_mut().enumerate() {
+            let q = forces[i];
+            self.histories[i].push(q - self.model.axles[i].static_load);
+            let roll = b.ahead.rolls[i][at];
+            self.record(chunk, i, x0 - self.model.lag(i), q, rails[i], roll)?;
         }
         self.index += 1;
         Ok(())
@@ -731,6 +808,10 @@ impl GreensMatrixSolver {
         for (root, history) in roots.iter_mut().zip(&self.roots) {
             *root = predicted_root(history);
         }
+        // Wheels further apart than two steps' travel of the rail's fastest wave have no
+        // current weight on each other (`RailGreenGrid::greens_matrix`): then the first sweep
+        // is the solution.
+        let coupled = (0..n * n).any(|k| k % (n + 1) != 0 && current[k] != 0.0);
         for sweep in 0..MAX_SWEEPS {
             let mut change: f64 = 0.0;
             for i in 0..n {
@@ -753,7 +834,7 @@ impl GreensMatrixSolver {
                 deflections[i] = d;
                 roots[i] = s;
             }
-            if sweep > 0 && change <= tolerance {
+            if !coupled || (sweep > 0 && change <= tolerance) {
                 break;
             }
         }
@@ -845,7 +926,9 @@ mod tests {
     /// The constant-speed loops take the general step's arithmetic in the same order, so every
     /// channel of every sample has the same bits: a polygon with a flat and a dipped joint
     /// where the loops run (every table of the contact input in use); one wheelset elastic
-    /// and rigid, two on a bogie frame, three on the rail alone; advanced in chunks of uneven
+    /// and rigid, two on a bogie frame, three on the rail alone (the loops' contacts solved
+    /// apart: `solve_step_apart`), two 0.3 m apart (coupled within a step: the Gauss-Seidel
+    /// sweeps in the loops too); advanced in chunks of uneven
     /// length (the channels are gathered in blocks of 64), after a speed ramp. Where AVX2 is
     /// the selected path the loops are their AVX2-compiled copies and the general step goes
     /// through the run-time dispatch, so this also pins the one to the other.
@@ -879,7 +962,9 @@ mod tests {
             elastic.clone(),
             elastic.clone().with_rigid_wheelset(),
             framed.with_wheelsets(2, 2.5),
-            elastic.with_wheelsets(3, 2.5),
+            elastic.clone().with_wheelsets(3, 2.5),
+            // Within a step's reach of each other: the Gauss-Seidel sweeps in every loop.
+            elastic.with_wheelsets(2, 0.3),
         ] {
             let axles = model.axles.len();
             let solver = || solver_on(&model, &grid, &excitation, 55.0);

@@ -780,6 +780,18 @@ impl RailGreenGrid {
             (-offset - rolled).max(0.0)
         };
         let interpolated = nearest < self.track.spacing;
+        let mut kernels = self.kernels(speed, offset);
+        // Causality: the current weight W_0 holds what a force does within the step it acts
+        // in; a force more than two steps' travel of the fastest front away does nothing
+        // there (what the band-limited kernel leaves, 2e-14 m/N at a bogie's 2.5 m against
+        // 1e-10 for the wheel's own, is the band limit's ringing ahead of the front). So a
+        // neighbour's W_0 is 0, and the wheels' contacts are solved apart within a step.
+        let reach = 2.0 * self.settings.time_step() * self.track.rail.fastest_front();
+        if offset.abs() > reach {
+            for row in kernels.chunks_exact_mut(self.taps) {
+                row[0] = 0.0;
+            }
+        }
         Ok(GreensMatrix::from_kernels(
             speed,
             offset,
@@ -787,7 +799,7 @@ impl RailGreenGrid {
             self.points,
             layout,
             (multi_rate, interpolated),
-            &self.kernels(speed, offset),
+            &kernels,
         ))
     }
 
@@ -1038,6 +1050,13 @@ impl GreensMatrix {
         self.taps
     }
 
+    /// Whether a force acts on the receiver within its own step (a non-zero current
+    /// weight at some phase; not so for a neighbour beyond a step's reach of the fastest
+    /// wave, [`RailGreenGrid::greens_matrix`]).
+    pub fn acts_within_step(&self) -> bool {
+        self.current.iter().any(|&c| c != 0.0)
+    }
+
     /// How the force history must be kept for this matrix.
     pub fn layout(&self) -> HistoryLayout {
         self.layout
@@ -1131,13 +1150,27 @@ impl GreensMatrix {
         static_load: f64,
         dispatch: D,
     ) -> (f64, f64) {
-        debug_assert_eq!(history.layout(), self.layout);
         let BayPhase {
             lower: a,
             upper: next,
             weight: f,
             half,
         } = phase;
+        // The reads below are unchecked (their bounds checks were 3 % of a step's
+        // instructions): a phase of this grid and a history of this layout keep them within
+        // the rows laid out in `from_kernels`, and this one test makes sure of both.
+        assert!(
+            a < self.points
+                && next < self.points
+                && half < 2 * self.points
+                && history.layout() == self.layout,
+            "a bay phase or a force history of another Green's matrix layout"
+        );
+        let near_row = |k: usize, len: usize| {
+            // SAFETY: `near` holds `points` rows of `len` taps (2 points where not
+            // interpolated), and k < points (half < 2 points) by the test above.
+            unsafe { self.near.get_unchecked(k * len..(k + 1) * len) }
+        };
         // The full-rate taps: interpolated, or at the nearest half phase (then `single`).
         let mut single = 0.0;
         let (mut dynamic_lower, mut dynamic_upper) = (0.0, 0.0);
@@ -1146,33 +1179,40 @@ impl GreensMatrix {
             // The row's taps before the `near + r` full-rate ones are masked.
             let (recent, skip) = history.recent_row();
             if self.interpolated {
-                (dynamic_lower, dynamic_upper) = dispatch.dot2_from(
-                    &self.near[a * window..(a + 1) * window],
-                    &self.near[next * window..(next + 1) * window],
-                    recent,
-                    skip,
-                );
+                (dynamic_lower, dynamic_upper) =
+                    dispatch.dot2_from(near_row(a, window), near_row(next, window), recent, skip);
             } else {
-                let row = &self.near[half * window..(half + 1) * window];
-                single = dispatch.dot1_from(row, recent, skip);
+                single = dispatch.dot1_from(near_row(half, window), recent, skip);
             }
             let far = (half * self.layout.block + history.filled()) * blocks;
-            single += dispatch.dot1(&self.far[far..far + blocks], history.blocks());
+            // SAFETY: `far` holds 2 points x block rows of `blocks` (`block_rows`), half <
+            // 2 points and filled < block (the history's layout is this matrix's).
+            let far_row = unsafe { self.far.get_unchecked(far..far + blocks) };
+            single += dispatch.dot1(far_row, history.blocks());
         } else if self.interpolated {
             let lags = self.layout.lags;
-            (dynamic_lower, dynamic_upper) = dispatch.dot2(
-                &self.near[a * lags..(a + 1) * lags],
-                &self.near[next * lags..(next + 1) * lags],
-                history.all(),
-            );
+            (dynamic_lower, dynamic_upper) =
+                dispatch.dot2(near_row(a, lags), near_row(next, lags), history.all());
         } else {
-            let lags = self.layout.lags;
-            single = dispatch.dot1(&self.near[half * lags..(half + 1) * lags], history.all());
+            single = dispatch.dot1(near_row(half, self.layout.lags), history.all());
         }
-        let lower = self.past_sum[a] * static_load + dynamic_lower;
-        let upper = self.past_sum[next] * static_load + dynamic_upper;
+        // SAFETY: `past_sum` and `current` hold one value per phase, and a, next < points.
+        let (past_sum, current) = unsafe {
+            (
+                [
+                    *self.past_sum.get_unchecked(a),
+                    *self.past_sum.get_unchecked(next),
+                ],
+                [
+                    *self.current.get_unchecked(a),
+                    *self.current.get_unchecked(next),
+                ],
+            )
+        };
+        let lower = past_sum[0] * static_load + dynamic_lower;
+        let upper = past_sum[1] * static_load + dynamic_upper;
         let past = (1.0 - f) * lower + f * upper + single;
-        let current = (1.0 - f) * self.current[a] + f * self.current[next];
+        let current = (1.0 - f) * current[0] + f * current[1];
         (past, current)
     }
 }
@@ -1484,6 +1524,50 @@ mod tests {
                 );
                 assert_eq!(matrix.bay_phase(at(0.26)).half, 2 * a + 1);
                 assert_eq!(matrix.bay_phase(at(0.24)).half, 2 * a);
+            }
+        }
+    }
+
+    /// Causality: nothing reaches a point 2.45 m or more along the rail before the fastest
+    /// front (the rotation wave, sqrt(E I / rho I) = 5.2 km/s: 0.47 ms, 9.5 steps), so a
+    /// neighbour's first taps, W_0 .. W_8, hold only the band limit's ringing (below 1e-3 of
+    /// the kernel's peak, at every phase and speed), and its current weight is zero; the
+    /// wheel's own and a neighbour within two steps' reach of that wave (0.52 m) keep theirs.
+    #[test]
+    fn a_neighbour_beyond_a_steps_reach_has_no_current_weight() {
+        let mut model = Model::from_config(&Config::paper_default()).with_wheelsets(2, 2.5);
+        model.numerics.memory = 0.02;
+        let grid = RailGreenGrid::build(&model.track, model.numerics).unwrap();
+        let dt = grid.settings.time_step();
+        let front = grid.track.rail.fastest_front();
+        assert_eq!(front, grid.track.rail.rotation_wave_speed());
+        for speed in [20.0, 62.0, 100.0] {
+            for offset in [2.5_f64, -2.5] {
+                // The nearest source of taps 0 ..= 8 (the wheel ahead comes nearer).
+                let nearest = offset.abs() - speed * 8.0 * dt;
+                assert!(8.0 * dt * front < nearest, "tap 8 is before the front");
+                for (phase, row) in grid
+                    .kernels(speed, offset)
+                    .chunks_exact(grid.taps)
+                    .enumerate()
+                {
+                    let peak = row.iter().fold(0.0_f64, |m, w| m.max(w.abs()));
+                    for (j, w) in row[..=8].iter().enumerate() {
+                        assert!(
+                            w.abs() <= 1e-3 * peak,
+                            "{speed} m/s, {offset} m, phase {phase}: W_{j} = {w:e} (peak {peak:e})"
+                        );
+                    }
+                }
+                assert!(!grid
+                    .greens_matrix(speed, offset)
+                    .unwrap()
+                    .acts_within_step());
+            }
+            for offset in [0.0, 0.3, -0.3] {
+                assert!(0.3 < 2.0 * dt * front);
+                let matrix = grid.greens_matrix(speed, offset).unwrap();
+                assert!(matrix.acts_within_step(), "{speed} m/s, {offset} m");
             }
         }
     }

@@ -93,7 +93,9 @@ impl Ring {
 
     /// All values, oldest first.
     fn window(&self) -> &[f32] {
-        &self.values[self.head..self.head + self.len()]
+        // SAFETY: head < len and `values` holds 2 len (`new`, `push`); unchecked because
+        // every response of every step reads it.
+        unsafe { self.values.get_unchecked(self.head..self.head + self.len()) }
     }
 
     fn clear(&mut self) {
@@ -163,7 +165,8 @@ impl ForceHistory {
         let window = self.forces.window();
         let row = self.layout.near_row();
         (
-            &window[window.len() - row..],
+            // SAFETY: the ring of forces holds at least near_row of them (`new`).
+            unsafe { window.get_unchecked(window.len() - row..) },
             row - self.layout.near - self.filled,
         )
     }
@@ -176,7 +179,8 @@ impl ForceHistory {
 
     /// The block sums beyond the full-rate part, oldest first (`blocks` values).
     pub fn blocks(&self) -> &[f32] {
-        &self.sums.window()[..self.layout.blocks]
+        // SAFETY: the ring of sums holds blocks + near / block of them (`new`).
+        unsafe { self.sums.window().get_unchecked(..self.layout.blocks) }
     }
 
     /// Back to the static load.
