@@ -1,6 +1,8 @@
 //! The hot loop's arithmetic: the dot products of eq 20 per wheel pair and step (the kernel
 //! rows of the two receiver phases around the wheel, [`dot2`], or the row of the nearest half
-//! phase, [`dot1`], against the force history), with
+//! phase, [`dot1`], against the force history; for a bogie, [`Dispatch::dot1_pair`] and
+//! [`Dispatch::dot2_dot1_from`] read one history once for a wheel's own rows and its
+//! neighbour's, each row with its own kernel's bits), with
 //! the fastest SIMD path of the CPU chosen at run time; and the f64 dot product of the node's
 //! anti-alias FIR ([`dot`]; ~1000 taps per decimated output sample). The build targets
 //! baseline x86-64, so the AVX2+FMA and AVX-512 paths are compiled with `target_feature` and
@@ -148,6 +150,24 @@ pub trait Dispatch: Copy {
     fn dot1(self, a: &[f32], h: &[f32]) -> f64;
     /// [`dot1_from`] on this dispatch's path.
     fn dot1_from(self, a: &[f32], h: &[f32], skip: usize) -> f64;
+    /// `(dot1(a, h), dot1(b, h))` with the same bits, in one pass over `h` where the path
+    /// has a kernel for it (AVX2: two rows against one history, each summed in `dot1`'s
+    /// order); else the two calls.
+    #[inline(always)]
+    fn dot1_pair(self, a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
+        (self.dot1(a, h), self.dot1(b, h))
+    }
+    /// `(dot2_from(a, b, h, skip), dot1_from(c, h, skip))` with the same bits, in one pass
+    /// over `h` where the path has a kernel for it (AVX2); else the two calls.
+    #[inline(always)]
+    fn dot2_dot1_from(
+        self,
+        (a, b, c): (&[f32], &[f32], &[f32]),
+        h: &[f32],
+        skip: usize,
+    ) -> ((f64, f64), f64) {
+        (self.dot2_from(a, b, h, skip), self.dot1_from(c, h, skip))
+    }
     /// floor(x), exact: one rounding instruction where the caller runs with AVX2 (which
     /// implies SSE4.1), [`crate::wrap::floor`] otherwise (baseline x86-64 has no rounding
     /// instruction). The same value either way, NaN and |x| >= 2^52 included.
@@ -222,6 +242,24 @@ impl Dispatch for Avx2 {
         check_from(a, a, h, skip);
         // SAFETY: as above.
         unsafe { x86::dot1_from_avx2(a, h, skip) }
+    }
+    #[inline(always)]
+    fn dot1_pair(self, a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
+        assert!(a.len() == h.len() && b.len() == h.len(), "equal lengths");
+        // SAFETY: as above.
+        unsafe { x86::dot1_pair_avx2(a, b, h) }
+    }
+    #[inline(always)]
+    fn dot2_dot1_from(
+        self,
+        (a, b, c): (&[f32], &[f32], &[f32]),
+        h: &[f32],
+        skip: usize,
+    ) -> ((f64, f64), f64) {
+        check_from(a, b, h, skip);
+        check_from(c, c, h, skip);
+        // SAFETY: as above.
+        unsafe { x86::dot2_dot1_from_avx2((a, b, c), h, skip) }
     }
     #[inline(always)]
     fn floor(self, x: f64) -> f64 {
@@ -743,6 +781,118 @@ mod x86 {
             sum += a[k] as f64 * h[k] as f64;
         }
         sum
+    }
+
+    /// [`dot1_avx2`] of two rows against one history in one pass (the history loaded once
+    /// for both): each row's accumulators, their order and their merge as `dot1_avx2`'s, so
+    /// the same bits.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn dot1_pair_avx2(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
+        let len = h.len();
+        let (pa, pb, ph) = (a.as_ptr(), b.as_ptr(), h.as_ptr());
+        let z = _mm256_setzero_ps();
+        let (mut ra, mut rb) = ([z; 4], [z; 4]);
+        let mut i = 0;
+        // SAFETY (every load below): i + width <= len, the length of all three slices.
+        let end32 = len.saturating_sub(31);
+        while i < end32 {
+            for k in 0..4 {
+                unsafe {
+                    let hk = _mm256_loadu_ps(ph.add(i + 8 * k));
+                    ra[k] = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i + 8 * k)), hk, ra[k]);
+                    rb[k] = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(i + 8 * k)), hk, rb[k]);
+                }
+            }
+            i += 32;
+        }
+        while i + 8 <= len {
+            unsafe {
+                let h0 = _mm256_loadu_ps(ph.add(i));
+                ra[0] = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), h0, ra[0]);
+                rb[0] = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(i)), h0, rb[0]);
+            }
+            i += 8;
+        }
+        let merge = |r: [__m256; 4]| {
+            lanes_sum_avx2(_mm256_add_ps(
+                _mm256_add_ps(r[0], r[1]),
+                _mm256_add_ps(r[2], r[3]),
+            ))
+        };
+        let (mut sa, mut sb) = (merge(ra), merge(rb));
+        for k in i..len {
+            sa += a[k] as f64 * h[k] as f64;
+            sb += b[k] as f64 * h[k] as f64;
+        }
+        (sa, sb)
+    }
+
+    /// [`dot2_from_avx2`] of rows `a`, `b` and [`dot1_from_avx2`] of row `c` against one
+    /// history in one pass (the history loaded once for the three): each row's
+    /// accumulators, their order and their merge as in its own kernel, so the same bits.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn dot2_dot1_from_avx2(
+        (a, b, c): (&[f32], &[f32], &[f32]),
+        h: &[f32],
+        skip: usize,
+    ) -> ((f64, f64), f64) {
+        let len = h.len();
+        let (pa, pb, pc, ph) = (a.as_ptr(), b.as_ptr(), c.as_ptr(), h.as_ptr());
+        let z = _mm256_setzero_ps();
+        // dot2's two accumulators per row, dot1's four.
+        let (mut ra, mut rb, mut rc) = ([z; 2], [z; 2], [z; 4]);
+        let (head, mut i) = masked_head_avx2(h, skip);
+        if let Some((start, h0)) = head {
+            // SAFETY: start + 8 <= len (`masked_head_avx2`).
+            unsafe {
+                ra[0] = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(start)), h0, ra[0]);
+                rb[0] = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(start)), h0, rb[0]);
+                rc[0] = _mm256_fmadd_ps(_mm256_loadu_ps(pc.add(start)), h0, rc[0]);
+            }
+        }
+        // SAFETY (every load below): i + width <= len, the length of all four slices.
+        let end32 = len.saturating_sub(31);
+        while i < end32 {
+            for k in 0..4 {
+                unsafe {
+                    let hk = _mm256_loadu_ps(ph.add(i + 8 * k));
+                    // dot2: taps i and i + 16 into the first, i + 8 and i + 24 the second.
+                    ra[k % 2] = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i + 8 * k)), hk, ra[k % 2]);
+                    rb[k % 2] = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(i + 8 * k)), hk, rb[k % 2]);
+                    rc[k] = _mm256_fmadd_ps(_mm256_loadu_ps(pc.add(i + 8 * k)), hk, rc[k]);
+                }
+            }
+            i += 32;
+        }
+        // The last < 32 taps in 8-tap vectors: dot2 takes 16 then 8 (first, second, first
+        // accumulator), dot1 all of them into its first.
+        let mut k = 0;
+        while i + 8 <= len {
+            unsafe {
+                let h0 = _mm256_loadu_ps(ph.add(i));
+                ra[k % 2] = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), h0, ra[k % 2]);
+                rb[k % 2] = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(i)), h0, rb[k % 2]);
+                rc[0] = _mm256_fmadd_ps(_mm256_loadu_ps(pc.add(i)), h0, rc[0]);
+            }
+            i += 8;
+            k += 1;
+        }
+        let (mut sa, mut sb) = (
+            lanes_sum_avx2(_mm256_add_ps(ra[0], ra[1])),
+            lanes_sum_avx2(_mm256_add_ps(rb[0], rb[1])),
+        );
+        let mut sc = lanes_sum_avx2(_mm256_add_ps(
+            _mm256_add_ps(rc[0], rc[1]),
+            _mm256_add_ps(rc[2], rc[3]),
+        ));
+        for k in i..len {
+            sa += a[k] as f64 * h[k] as f64;
+            sb += b[k] as f64 * h[k] as f64;
+            sc += c[k] as f64 * h[k] as f64;
+        }
+        ((sa, sb), sc)
     }
 
     /// Four 4-lane f64 accumulators (16 products per iteration), then 4-wide steps into the

@@ -1,7 +1,7 @@
 //! The SIMD dot products against the plain reference kernels, on random inputs, on every path
 //! this CPU has (each called directly; `WHEELRAIL_SIMD` forces one for whole runs), within the
-//! bounds the kernel states: the solver's f32 pair and single row, and the f64 dot of the
-//! anti-alias FIR.
+//! bounds the kernel states: the solver's f32 pair and single row (and the one-pass kernels
+//! to those, bit for bit), and the f64 dot of the anti-alias FIR.
 
 use rand::{rngs::StdRng, RngExt, SeedableRng};
 use wheelrail::kernel::{
@@ -138,6 +138,52 @@ fn dispatch_types_give_the_bits_of_their_path() {
             assert_eq!(bits(avx2.dot2(&a, &b, &h)), selected, "avx2, n {n}");
             assert_eq!(from, bits(dot2_from_on(SimdPath::Avx2, &a, &b, &h, skip)));
             assert_eq!(bits(avx2.dot2_from(&a, &b, &h, skip)), from, "avx2, n {n}");
+        }
+    }
+}
+
+/// The one-pass kernels (several rows against one history, the bogie's own and cross rows)
+/// give each row the bits of its own kernel on the same dispatch, for lengths around the
+/// vector widths and every kind of masked head: the solver's results do not depend on which
+/// is used.
+#[test]
+fn one_pass_kernels_give_the_bits_of_the_separate_ones() {
+    let mut rng = StdRng::seed_from_u64(11);
+    fn check<D: Dispatch>(d: D, what: &str, rows: (&[f32], &[f32], &[f32]), h: &[f32]) {
+        let bits = |(x, y): (f64, f64)| (x.to_bits(), y.to_bits());
+        let (a, b, c) = rows;
+        let n = h.len();
+        let pair = bits(d.dot1_pair(a, b, h));
+        assert_eq!(
+            pair,
+            bits((d.dot1(a, h), d.dot1(b, h))),
+            "{what}, pair, n {n}"
+        );
+        for skip in [0, 1, 7, 8, 9, n / 3, n.saturating_sub(1), n] {
+            let skip = skip.min(n);
+            let (two, one) = d.dot2_dot1_from((a, b, c), h, skip);
+            let (two_alone, one_alone) = (d.dot2_from(a, b, h, skip), d.dot1_from(c, h, skip));
+            assert_eq!(
+                bits(two),
+                bits(two_alone),
+                "{what}, rows a b, n {n}, skip {skip}"
+            );
+            assert_eq!(
+                one.to_bits(),
+                one_alone.to_bits(),
+                "{what}, row c, n {n}, skip {skip}"
+            );
+        }
+    }
+    for n in [
+        0usize, 1, 7, 8, 15, 16, 24, 31, 32, 33, 40, 48, 56, 63, 64, 200, 203, 208, 1000,
+    ] {
+        let (a, b, h) = kernel_rows(&mut rng, n);
+        let (c, _, _) = kernel_rows(&mut rng, n);
+        check(RunTime, "run time", (&a, &b, &c), &h);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx2) = wheelrail::kernel::Avx2::selected() {
+            check(avx2, "avx2", (&a, &b, &c), &h);
         }
     }
 }

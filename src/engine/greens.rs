@@ -603,13 +603,38 @@ impl GreensMatrixSolver {
         };
         let contact = self.model.contact;
         let (forces, rails) = (&mut b.forces[..axles], &mut b.rail_past[..axles]);
+        // Two wheelsets: each history read once for the wheel's own response and the other
+        // wheel's (`GreensMatrix::response_pair_on`); `pairs[i][j]` is wheel i's from wheel j.
+        let two = axles == 2;
+        let mut pairs = [[(0.0, 0.0); 2]; 2];
+        if two {
+            let phases = [b.ahead.phases[0][at], b.ahead.phases[1][at]];
+            for j in 0..2 {
+                let other = 1 - j;
+                let cross = (&matrices[j + 1 - other], phases[other]);
+                let q0 = self.model.axles[j].static_load;
+                let (own, from_j) = matrices[1].response_pair_on(
+                    phases[j],
+                    cross,
+                    &self.histories[j],
+                    q0,
+                    dispatch,
+                );
+                pairs[j][j] = own;
+                pairs[other][j] = from_j;
+            }
+        }
         for i in 0..axles {
             let phase = b.ahead.phases[i][at];
             let (mut past, mut current) = (0.0, 0.0);
             for j in 0..axles {
-                let matrix = &matrices[j + axles - 1 - i];
-                let q0 = self.model.axles[j].static_load;
-                let (p, c) = matrix.response_on(phase, &self.histories[j], q0, dispatch);
+                let (p, c) = if two {
+                    pairs[i][j]
+                } else {
+                    let matrix = &matrices[j + axles - 1 - i];
+                    let q0 = self.model.axles[j].static_load;
+                    matrix.response_on(phase, &self.histories[j], q0, dispatch)
+                };
                 past += p;
                 if j == i {
                     current = c;

@@ -1150,52 +1150,136 @@ impl GreensMatrix {
         static_load: f64,
         dispatch: D,
     ) -> (f64, f64) {
-        let BayPhase {
-            lower: a,
-            upper: next,
-            weight: f,
-            half,
-        } = phase;
-        // The reads below are unchecked (their bounds checks were 3 % of a step's
-        // instructions): a phase of this grid and a history of this layout keep them within
-        // the rows laid out in `from_kernels`, and this one test makes sure of both.
-        assert!(
-            a < self.points
-                && next < self.points
-                && half < 2 * self.points
-                && history.layout() == self.layout,
-            "a bay phase or a force history of another Green's matrix layout"
-        );
-        let near_row = |k: usize, len: usize| {
-            // SAFETY: `near` holds `points` rows of `len` taps (2 points where not
-            // interpolated), and k < points (half < 2 points) by the test above.
-            unsafe { self.near.get_unchecked(k * len..(k + 1) * len) }
-        };
+        self.check(phase, history);
         // The full-rate taps: interpolated, or at the nearest half phase (then `single`).
         let mut single = 0.0;
         let (mut dynamic_lower, mut dynamic_upper) = (0.0, 0.0);
         if self.multi_rate {
-            let (window, blocks) = (self.layout.near_row(), self.layout.blocks);
+            let window = self.layout.near_row();
             // The row's taps before the `near + r` full-rate ones are masked.
             let (recent, skip) = history.recent_row();
             if self.interpolated {
-                (dynamic_lower, dynamic_upper) =
-                    dispatch.dot2_from(near_row(a, window), near_row(next, window), recent, skip);
+                (dynamic_lower, dynamic_upper) = dispatch.dot2_from(
+                    self.near_row(phase.lower, window),
+                    self.near_row(phase.upper, window),
+                    recent,
+                    skip,
+                );
             } else {
-                single = dispatch.dot1_from(near_row(half, window), recent, skip);
+                single = dispatch.dot1_from(self.near_row(phase.half, window), recent, skip);
             }
-            let far = (half * self.layout.block + history.filled()) * blocks;
-            // SAFETY: `far` holds 2 points x block rows of `blocks` (`block_rows`), half <
-            // 2 points and filled < block (the history's layout is this matrix's).
-            let far_row = unsafe { self.far.get_unchecked(far..far + blocks) };
-            single += dispatch.dot1(far_row, history.blocks());
+            single += dispatch.dot1(self.far_row(phase, history), history.blocks());
         } else if self.interpolated {
             let lags = self.layout.lags;
-            (dynamic_lower, dynamic_upper) =
-                dispatch.dot2(near_row(a, lags), near_row(next, lags), history.all());
+            (dynamic_lower, dynamic_upper) = dispatch.dot2(
+                self.near_row(phase.lower, lags),
+                self.near_row(phase.upper, lags),
+                history.all(),
+            );
         } else {
-            single = dispatch.dot1(near_row(half, self.layout.lags), history.all());
+            single = dispatch.dot1(self.near_row(phase.half, self.layout.lags), history.all());
         }
+        self.finish(phase, static_load, (dynamic_lower, dynamic_upper), single)
+    }
+
+    /// [`Self::response_on`] of a wheel's own matrix (`self`, at its phase `own`) and of a
+    /// neighbour's matrix (`cross`, at the neighbour's phase) from the same history, the
+    /// same bits: with both multi-rate, `self` interpolated and `cross` not (a bogie's own
+    /// and cross matrices), the history is read once for both (its full-rate window for the
+    /// three rows, its block sums for the two far rows); otherwise the two responses.
+    #[inline(always)]
+    pub fn response_pair_on<D: crate::kernel::Dispatch>(
+        &self,
+        own: BayPhase,
+        (cross, neighbour): (&Self, BayPhase),
+        history: &ForceHistory,
+        static_load: f64,
+        dispatch: D,
+    ) -> ((f64, f64), (f64, f64)) {
+        let fused = self.multi_rate
+            && cross.multi_rate
+            && self.interpolated
+            && !cross.interpolated
+            && self.layout == cross.layout;
+        if !fused {
+            return (
+                self.response_on(own, history, static_load, dispatch),
+                cross.response_on(neighbour, history, static_load, dispatch),
+            );
+        }
+        self.check(own, history);
+        cross.check(neighbour, history);
+        let window = self.layout.near_row();
+        let (recent, skip) = history.recent_row();
+        let rows = (
+            self.near_row(own.lower, window),
+            self.near_row(own.upper, window),
+            cross.near_row(neighbour.half, window),
+        );
+        let (dynamic, cross_near) = dispatch.dot2_dot1_from(rows, recent, skip);
+        let (own_far, cross_far) = dispatch.dot1_pair(
+            self.far_row(own, history),
+            cross.far_row(neighbour, history),
+            history.blocks(),
+        );
+        // In `response_on`'s order: `single` from 0 (own) or from the full-rate part.
+        let mut own_single = 0.0;
+        own_single += own_far;
+        let mut cross_single = cross_near;
+        cross_single += cross_far;
+        (
+            self.finish(own, static_load, dynamic, own_single),
+            cross.finish(neighbour, static_load, (0.0, 0.0), cross_single),
+        )
+    }
+
+    /// The reads of [`Self::near_row`], [`Self::far_row`] and [`Self::finish`] are
+    /// unchecked (their bounds checks were 3 % of a step's instructions): a phase of this
+    /// grid and a history of this layout keep them within the rows laid out in
+    /// `from_kernels`, and this one test makes sure of both.
+    #[inline(always)]
+    fn check(&self, phase: BayPhase, history: &ForceHistory) {
+        assert!(
+            phase.lower < self.points
+                && phase.upper < self.points
+                && phase.half < 2 * self.points
+                && history.layout() == self.layout,
+            "a bay phase or a force history of another Green's matrix layout"
+        );
+    }
+
+    /// Row k of `near` (`len` taps), after [`Self::check`] (k a phase, or a half phase where
+    /// not interpolated).
+    #[inline(always)]
+    fn near_row(&self, k: usize, len: usize) -> &[f32] {
+        // SAFETY: `near` holds `points` rows of `len` taps (2 points where not interpolated),
+        // and k < points (half < 2 points) by `check`.
+        unsafe { self.near.get_unchecked(k * len..(k + 1) * len) }
+    }
+
+    /// The block row of `phase`'s half phase for the history's block in progress, after
+    /// [`Self::check`].
+    #[inline(always)]
+    fn far_row(&self, phase: BayPhase, history: &ForceHistory) -> &[f32] {
+        let blocks = self.layout.blocks;
+        let far = (phase.half * self.layout.block + history.filled()) * blocks;
+        // SAFETY: `far` holds 2 points x block rows of `blocks` (`block_rows`), half <
+        // 2 points and filled < block (the history's layout is this matrix's, `check`).
+        unsafe { self.far.get_unchecked(far..far + blocks) }
+    }
+
+    /// The response from its dot products (the interpolated full-rate parts at the two
+    /// phases, and what is read at the half phase), with the static load's part and the
+    /// current weight interpolated between the phases; after [`Self::check`].
+    #[inline(always)]
+    fn finish(
+        &self,
+        phase: BayPhase,
+        static_load: f64,
+        (dynamic_lower, dynamic_upper): (f64, f64),
+        single: f64,
+    ) -> (f64, f64) {
+        let (a, next, f) = (phase.lower, phase.upper, phase.weight);
         // SAFETY: `past_sum` and `current` hold one value per phase, and a, next < points.
         let (past_sum, current) = unsafe {
             (
