@@ -721,6 +721,17 @@ mod x86 {
         _mm_cvtsd_f64(_mm_add_sd(pair, _mm_unpackhi_pd(pair, pair)))
     }
 
+    /// A row's four accumulators merged pairwise in f32, then their lanes summed in f64
+    /// (`dot1`'s merge, shared by the kernels that must give its bits).
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    fn lanes_sum4_avx2(r: [__m256; 4]) -> f64 {
+        lanes_sum_avx2(_mm256_add_ps(
+            _mm256_add_ps(r[0], r[1]),
+            _mm256_add_ps(r[2], r[3]),
+        ))
+    }
+
     /// One row, four 8-lane accumulators (32 taps per iteration: the same multiply-adds in
     /// flight as [`dot2_avx2`]'s two rows), 8-tap steps into the first, the last < 8 taps in
     /// f64; the accumulators are merged in f32 and the lanes summed in f64.
@@ -775,7 +786,7 @@ mod x86 {
             }
             i += 8;
         }
-        let mut sum = lanes_sum_avx2(_mm256_add_ps(_mm256_add_ps(a0, a1), _mm256_add_ps(a2, a3)));
+        let mut sum = lanes_sum4_avx2([a0, a1, a2, a3]);
         // The last < 8 taps.
         for k in i..len {
             sum += a[k] as f64 * h[k] as f64;
@@ -814,13 +825,7 @@ mod x86 {
             }
             i += 8;
         }
-        let merge = |r: [__m256; 4]| {
-            lanes_sum_avx2(_mm256_add_ps(
-                _mm256_add_ps(r[0], r[1]),
-                _mm256_add_ps(r[2], r[3]),
-            ))
-        };
-        let (mut sa, mut sb) = (merge(ra), merge(rb));
+        let (mut sa, mut sb) = (lanes_sum4_avx2(ra), lanes_sum4_avx2(rb));
         for k in i..len {
             sa += a[k] as f64 * h[k] as f64;
             sb += b[k] as f64 * h[k] as f64;
@@ -883,10 +888,7 @@ mod x86 {
             lanes_sum_avx2(_mm256_add_ps(ra[0], ra[1])),
             lanes_sum_avx2(_mm256_add_ps(rb[0], rb[1])),
         );
-        let mut sc = lanes_sum_avx2(_mm256_add_ps(
-            _mm256_add_ps(rc[0], rc[1]),
-            _mm256_add_ps(rc[2], rc[3]),
-        ));
+        let mut sc = lanes_sum4_avx2(rc);
         for k in i..len {
             sa += a[k] as f64 * h[k] as f64;
             sb += b[k] as f64 * h[k] as f64;
