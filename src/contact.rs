@@ -64,14 +64,19 @@ impl HertzContact {
         }
         // In s = sqrt(z_delta): h(s) = s^2 (1 + compliance C_H s) - free, increasing and
         // convex for s > 0, with its root in (0, sqrt(free)]; a polynomial, so no square root
-        // per iteration. Halley's iteration (one division, like Newton's) converges cubically:
-        // once a step is below 1e-4 s the root is within ~1e-12 s (Q within 3e-12 of itself,
-        // far below the 1e-8 resolution of the f32 force history), so no further step is
-        // taken: from the solver's extrapolated guess that is 1.18 steps per sample on average
-        // (measured at 62 m/s; 2.0 with a 2e-6 threshold). From a poor guess
-        // it takes Newton's steps while Halley's denominator is not safely positive.
+        // per iteration.
         let c = compliance * self.constant;
-        let mut s = if root_guess > 0.0 && root_guess * root_guess <= free {
+        let guess_usable = root_guess > 0.0 && root_guess * root_guess <= free;
+        if guess_usable {
+            if let Some(s) = one_step_root(c, free, root_guess) {
+                let d = s * s;
+                return (self.constant * d * s, d, s);
+            }
+        }
+        // From a guess further off: Halley's iteration (one division, like Newton's; cubic),
+        // Newton's steps while Halley's denominator is not safely positive, until a step is
+        // below 1e-4 s (the root then within ~1e-12 s).
+        let mut s = if guess_usable {
             root_guess
         } else {
             upper_root(free)
@@ -95,6 +100,33 @@ impl HertzContact {
         (self.constant * d * s, d, s)
     }
 }
+
+/// The root of h(s) = s^2 (1 + c s) - free from a guess g near it, in one step: with the
+/// Newton step t = h(g) / h'(g), the root is g - t - a t^2 - b t^3 + O(t^4) (the inverse
+/// series of the cubic about g; a = h'' / 2 h', b = 2 a^2 - h''' / 6 h'), within
+/// K (t / g)^4 g of it, K = 0.64 at c s = 0, 0.86 at c s = 0.14 (the largest the runs here
+/// reach), 3.4 as c s grows without bound: where |t| = [`ONE_STEP_REACH`] g that is 9e-9 g,
+/// the force within 3e-8 of itself (the f32 force history keeps 6e-8), 1e-7 at worst (unit
+/// test `one_step_root_is_the_root_within_its_reach`). Its one division, 1 / h'(g), needs
+/// the guess alone, not the step's free deflection, so it is off the chain from one step's
+/// force to the next, where each of Halley's iterations has its division (1.18 iterations
+/// per step at 62 m/s from the solver's extrapolated guess, 1.97 under ISO 3095 roughness).
+/// `None` for a guess further off (then Halley's iteration).
+#[inline(always)]
+fn one_step_root(c: f64, free: f64, g: f64) -> Option<f64> {
+    let reciprocal_slope = 1.0 / (g * (2.0 + 3.0 * c * g));
+    let a = (1.0 + 3.0 * c * g) * reciprocal_slope;
+    let b = 2.0 * a * a - c * reciprocal_slope;
+    let t = (g * g * (1.0 + c * g) - free) * reciprocal_slope;
+    if t.abs() <= ONE_STEP_REACH * g {
+        Some(g - t * (1.0 + t * (a + t * b)))
+    } else {
+        None
+    }
+}
+
+/// The largest Newton step, relative to the guess, that [`one_step_root`] takes.
+const ONE_STEP_REACH: f64 = 1e-2;
 
 /// sqrt(free), the root's upper bound: the first guess where the caller's is unusable (at
 /// the start, after a loss of contact). Out of line and cold, so that the hot path branches
@@ -248,6 +280,49 @@ mod tests {
         // The linearised stiffness at 70 kN: 1.5 C_H^(2/3) Q^(1/3) = 1.28 GN/m.
         let k = h.stiffness(70e3);
         assert!((k - 1.28e9).abs() < 0.01e9, "{k}");
+    }
+
+    /// The one-step root against the root converged by Newton's iteration, for c s from 0
+    /// (no compliance) to 2 (the runs measured here stay below 0.14) and guesses on both
+    /// sides: within the bound its doc states wherever it takes the step (without the t^3
+    /// term of the series it would be ~4e-7 s at the reach), the force as close to the
+    /// converged one, and the solve as precise where the guess is too far off for one step
+    /// (Halley's iteration then).
+    #[test]
+    fn one_step_root_is_the_root_within_its_reach() {
+        let h = HertzContact { constant: 9.38e10 };
+        let free: f64 = 1e-4;
+        for x in [0.0f64, 0.05, 0.14, 0.5, 2.0] {
+            // c s = x at the root: s^2 (1 + x) = free.
+            let root = (free / (1.0 + x)).sqrt();
+            let c = x / root;
+            let compliance = c / h.constant;
+            let mut exact = root;
+            for _ in 0..8 {
+                let g = exact;
+                exact -= (g * g * (1.0 + c * g) - free) / (g * (2.0 + 3.0 * c * g));
+            }
+            let exact_force = h.constant * exact.powi(3);
+            let mut one_step = 0;
+            for k in -30..=30 {
+                let guess = exact * (1.0 + 4e-4 * k as f64);
+                // K (t / g)^4 at the reach, K = 0.86 up to c s = 0.14 and 3.4 beyond (the
+                // doc's figures, from the series evaluated in 60-digit decimals).
+                let bound = if x <= 0.14 { 9e-9 } else { 3.5e-8 };
+                if let Some(s) = one_step_root(c, free, guess) {
+                    one_step += 1;
+                    assert!(
+                        (s - exact).abs() <= bound * exact,
+                        "c s {x}, guess {guess:e}"
+                    );
+                }
+                let (q, _, _) = h.solve_step_from_root(free, compliance, guess);
+                let error = (q - exact_force).abs() / exact_force;
+                assert!(error <= 3.0 * bound + 1e-15, "c s {x}, {k}: {error:e}");
+            }
+            // Guesses within 0.8 % take the one step, those 1.2 % off do not.
+            assert!((41..61).contains(&one_step), "c s {x}: {one_step} of 61");
+        }
     }
 
     /// The patch of the default wheel (R 0.458 m) on a 0.30 m crown at 70 kN: from the

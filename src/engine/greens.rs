@@ -7,7 +7,7 @@
 //! 3. rail under wheel i: w_i = sum over every wheel j of its past forces through the cross
 //!    Green's matrix of their distance, plus the current-step weights C_ij Q_j (eq 20);
 //! 4. deflections z_delta,i = z_i - w_i + (r - R0)_i + eta_i, and the forces Q_i from the
-//!    Hertz law (eq 15): implicit in the current forces (one scalar Halley solve per wheel; the
+//!    Hertz law (eq 15): implicit in the current forces (one scalar solve per wheel; the
 //!    cross weights C_ij are zero for wheels further apart than two steps' travel of the
 //!    rail's fastest wave, 0.52 m at 20 kHz, so a bogie's wheels are solved apart; closer
 //!    wheels go through Gauss-Seidel sweeps over them);
@@ -870,7 +870,8 @@ impl GreensMatrixSolver {
 }
 
 /// A wheel's first guess of the contact solve: its root extrapolated linearly from the last
-/// two steps (1.18 Halley steps per solve on average at 62 m/s, see
+/// two steps (near enough for the solve's one step at every step of the default case and at
+/// ~95 % of them under ISO 3095 roughness with a flat and joints; see
 /// `HertzContact::solve_step_from_root`).
 fn predicted_root(&[older, last]: &[f64; 2]) -> f64 {
     if older > 0.0 && last > 0.0 {
