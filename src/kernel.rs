@@ -1,7 +1,7 @@
 //! The hot loop's arithmetic: the dot products of eq 20 per wheel pair and step (the kernel
 //! rows of the two receiver phases around the wheel, [`dot2`], or the row of the nearest half
 //! phase, [`dot1`], against the force history; for a bogie, [`Dispatch::dot1_pair`] and
-//! [`Dispatch::dot2_dot1_from`] read one history once for a wheel's own rows and its
+//! [`Dispatch::dot2_dot1`] read one history once for a wheel's own rows and its
 //! neighbour's, each row with its own kernel's bits), with
 //! the fastest SIMD path of the CPU chosen at run time; and the f64 dot product of the node's
 //! anti-alias FIR ([`dot`]; ~1000 taps per decimated output sample). The build targets
@@ -14,9 +14,6 @@
 //! load, so its values are small and f32 keeps them to 2 mN); each SIMD lane accumulates in
 //! f32 and the lanes are summed in f64 (the rows are short since the history went multi-rate,
 //! a few hundred taps, so the merge of the lanes is kept to a few vector instructions). The
-//! full-rate part of a response is a row of fixed length whose leading taps vary from step
-//! to step ([`dot2_from`]: the vector holding the first kept tap is masked, so there is no
-//! scalar tail whose length changes each step). The
 //! error against the plain reference (every product summed in f64, exact for f32 inputs) is
 //! bounded by `(n / lanes + lanes) * 2^-24 * sum |a_i h_i|` ([`error_bound`]; for [`dot`],
 //! [`dot_error_bound`] against a compensated reference); `tests/kernel.rs` pins every path the
@@ -101,38 +98,12 @@ pub fn dot2(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
     selected_dot2()(a, b, h)
 }
 
-/// [`dot2`] without the first `skip` taps: `(sum_{i >= skip} a_i h_i, sum_{i >= skip} b_i h_i)`.
-/// The vector paths start at the whole vector holding tap `skip` and mask the taps before it
-/// (a row of fixed length whose leading taps vary, without a scalar tail: the full-rate part
-/// of the multi-rate history, whose length changes by one each step).
-#[inline]
-pub fn dot2_from(a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64) {
-    check_from(a, b, h, skip);
-    selected_dot2_from()(a, b, h, skip)
-}
-
-/// What [`dot2_from`]'s kernels rely on: rows as long as the history, `skip` within it.
-#[inline(always)]
-fn check_from(a: &[f32], b: &[f32], h: &[f32], skip: usize) {
-    assert!(
-        a.len() == h.len() && b.len() == h.len() && skip <= h.len(),
-        "equal lengths, skip within them"
-    );
-}
-
 /// `sum a_i h_i`: one kernel row against the history on the selected path (the parts of a
 /// response read at one receiver phase); the same lanes and error bound as [`dot2`]'s rows.
 #[inline]
 pub fn dot1(a: &[f32], h: &[f32]) -> f64 {
     assert_eq!(a.len(), h.len(), "equal lengths");
     selected_dot1()(a, h)
-}
-
-/// [`dot1`] without the first `skip` taps (masked as in [`dot2_from`]).
-#[inline]
-pub fn dot1_from(a: &[f32], h: &[f32], skip: usize) -> f64 {
-    check_from(a, a, h, skip);
-    selected_dot1_from()(a, h, skip)
 }
 
 /// How a hot loop reaches the SIMD code: through the run-time choice at every call
@@ -144,12 +115,8 @@ pub trait Dispatch: Copy {
     const AVX2: bool;
     /// [`dot2`] on this dispatch's path.
     fn dot2(self, a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64);
-    /// [`dot2_from`] on this dispatch's path.
-    fn dot2_from(self, a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64);
     /// [`dot1`] on this dispatch's path.
     fn dot1(self, a: &[f32], h: &[f32]) -> f64;
-    /// [`dot1_from`] on this dispatch's path.
-    fn dot1_from(self, a: &[f32], h: &[f32], skip: usize) -> f64;
     /// `(dot1(a, h), dot1(b, h))` with the same bits, in one pass over `h` where the path
     /// has a kernel for it (AVX2: two rows against one history, each summed in `dot1`'s
     /// order); else the two calls.
@@ -157,16 +124,11 @@ pub trait Dispatch: Copy {
     fn dot1_pair(self, a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
         (self.dot1(a, h), self.dot1(b, h))
     }
-    /// `(dot2_from(a, b, h, skip), dot1_from(c, h, skip))` with the same bits, in one pass
-    /// over `h` where the path has a kernel for it (AVX2); else the two calls.
+    /// `(dot2(a, b, h), dot1(c, h))` with the same bits, in one pass over `h` where the path
+    /// has a kernel for it (AVX2); else the two calls.
     #[inline(always)]
-    fn dot2_dot1_from(
-        self,
-        (a, b, c): (&[f32], &[f32], &[f32]),
-        h: &[f32],
-        skip: usize,
-    ) -> ((f64, f64), f64) {
-        (self.dot2_from(a, b, h, skip), self.dot1_from(c, h, skip))
+    fn dot2_dot1(self, (a, b, c): (&[f32], &[f32], &[f32]), h: &[f32]) -> ((f64, f64), f64) {
+        (self.dot2(a, b, h), self.dot1(c, h))
     }
     /// floor(x), exact: one rounding instruction where the caller runs with AVX2 (which
     /// implies SSE4.1), [`crate::wrap::floor`] otherwise (baseline x86-64 has no rounding
@@ -185,16 +147,8 @@ impl Dispatch for RunTime {
         dot2(a, b, h)
     }
     #[inline(always)]
-    fn dot2_from(self, a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64) {
-        dot2_from(a, b, h, skip)
-    }
-    #[inline(always)]
     fn dot1(self, a: &[f32], h: &[f32]) -> f64 {
         dot1(a, h)
-    }
-    #[inline(always)]
-    fn dot1_from(self, a: &[f32], h: &[f32], skip: usize) -> f64 {
-        dot1_from(a, h, skip)
     }
     #[inline(always)]
     fn floor(self, x: f64) -> f64 {
@@ -226,22 +180,10 @@ impl Dispatch for Avx2 {
         unsafe { x86::dot2_avx2(a, b, h) }
     }
     #[inline(always)]
-    fn dot2_from(self, a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64) {
-        check_from(a, b, h, skip);
-        // SAFETY: as above.
-        unsafe { x86::dot2_from_avx2(a, b, h, skip) }
-    }
-    #[inline(always)]
     fn dot1(self, a: &[f32], h: &[f32]) -> f64 {
         assert_eq!(a.len(), h.len(), "equal lengths");
         // SAFETY: as above.
         unsafe { x86::dot1_avx2(a, h) }
-    }
-    #[inline(always)]
-    fn dot1_from(self, a: &[f32], h: &[f32], skip: usize) -> f64 {
-        check_from(a, a, h, skip);
-        // SAFETY: as above.
-        unsafe { x86::dot1_from_avx2(a, h, skip) }
     }
     #[inline(always)]
     fn dot1_pair(self, a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
@@ -250,16 +192,13 @@ impl Dispatch for Avx2 {
         unsafe { x86::dot1_pair_avx2(a, b, h) }
     }
     #[inline(always)]
-    fn dot2_dot1_from(
-        self,
-        (a, b, c): (&[f32], &[f32], &[f32]),
-        h: &[f32],
-        skip: usize,
-    ) -> ((f64, f64), f64) {
-        check_from(a, b, h, skip);
-        check_from(c, c, h, skip);
+    fn dot2_dot1(self, (a, b, c): (&[f32], &[f32], &[f32]), h: &[f32]) -> ((f64, f64), f64) {
+        assert!(
+            a.len() == h.len() && b.len() == h.len() && c.len() == h.len(),
+            "equal lengths"
+        );
         // SAFETY: as above.
-        unsafe { x86::dot2_dot1_from_avx2((a, b, c), h, skip) }
+        unsafe { x86::dot2_dot1_avx2((a, b, c), h) }
     }
     #[inline(always)]
     fn floor(self, x: f64) -> f64 {
@@ -276,40 +215,6 @@ type Dot2 = fn(&[f32], &[f32], &[f32]) -> (f64, f64);
 fn selected_dot2() -> Dot2 {
     static DOT2: OnceLock<Dot2> = OnceLock::new();
     *DOT2.get_or_init(|| dot2_function(selected()))
-}
-
-/// [`dot2_from`]'s kernel behind its checks.
-type Dot2From = fn(&[f32], &[f32], &[f32], usize) -> (f64, f64);
-
-fn selected_dot2_from() -> Dot2From {
-    static DOT2: OnceLock<Dot2From> = OnceLock::new();
-    *DOT2.get_or_init(|| dot2_from_function(selected()))
-}
-
-/// [`dot2_from`] on a given path (falls back to scalar where the CPU lacks it).
-pub fn dot2_from_on(path: SimdPath, a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64) {
-    check_from(a, b, h, skip);
-    dot2_from_function(path)(a, b, h, skip)
-}
-
-fn dot2_from_function(path: SimdPath) -> Dot2From {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if path == SimdPath::Avx512 && is_x86_feature_detected!("avx512f") {
-            return |a, b, h, skip| {
-                // SAFETY: chosen only where the CPU reports AVX-512F.
-                unsafe { x86::dot2_from_avx512(a, b, h, skip) }
-            };
-        }
-        if path == SimdPath::Avx2 && avx2_fma() {
-            return |a, b, h, skip| {
-                // SAFETY: chosen only where the CPU reports AVX2 and FMA.
-                unsafe { x86::dot2_from_avx2(a, b, h, skip) }
-            };
-        }
-    }
-    let _ = path;
-    |a, b, h, skip| dot2_scalar(&a[skip..], &b[skip..], &h[skip..])
 }
 
 /// `(sum a_i h_i, sum b_i h_i)` on a given path (falls back to scalar where the CPU lacks it).
@@ -342,29 +247,15 @@ fn dot2_function(path: SimdPath) -> Dot2 {
 /// [`dot1`]'s kernel behind its length check.
 type Dot1 = fn(&[f32], &[f32]) -> f64;
 
-/// [`dot1_from`]'s kernel behind its checks.
-type Dot1From = fn(&[f32], &[f32], usize) -> f64;
-
 fn selected_dot1() -> Dot1 {
     static DOT1: OnceLock<Dot1> = OnceLock::new();
     *DOT1.get_or_init(|| dot1_function(selected()))
-}
-
-fn selected_dot1_from() -> Dot1From {
-    static DOT1: OnceLock<Dot1From> = OnceLock::new();
-    *DOT1.get_or_init(|| dot1_from_function(selected()))
 }
 
 /// [`dot1`] on a given path (falls back to scalar where the CPU lacks it).
 pub fn dot1_on(path: SimdPath, a: &[f32], h: &[f32]) -> f64 {
     assert_eq!(a.len(), h.len(), "equal lengths");
     dot1_function(path)(a, h)
-}
-
-/// [`dot1_from`] on a given path (falls back to scalar where the CPU lacks it).
-pub fn dot1_from_on(path: SimdPath, a: &[f32], h: &[f32], skip: usize) -> f64 {
-    check_from(a, a, h, skip);
-    dot1_from_function(path)(a, h, skip)
 }
 
 fn dot1_function(path: SimdPath) -> Dot1 {
@@ -381,22 +272,6 @@ fn dot1_function(path: SimdPath) -> Dot1 {
     }
     let _ = path;
     dot1_scalar
-}
-
-fn dot1_from_function(path: SimdPath) -> Dot1From {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if path == SimdPath::Avx512 && is_x86_feature_detected!("avx512f") {
-            // SAFETY: chosen only where the CPU reports AVX-512F.
-            return |a, h, skip| unsafe { x86::dot1_from_avx512(a, h, skip) };
-        }
-        if path == SimdPath::Avx2 && avx2_fma() {
-            // SAFETY: chosen only where the CPU reports AVX2 and FMA.
-            return |a, h, skip| unsafe { x86::dot1_from_avx2(a, h, skip) };
-        }
-    }
-    let _ = path;
-    |a, h, skip| dot1_scalar(&a[skip..], &h[skip..])
 }
 
 /// Whether the selected path is not the scalar one and the CPU has AVX2 and FMA: what the
@@ -591,28 +466,12 @@ mod x86 {
     #[target_feature(enable = "avx2,fma")]
     #[inline]
     pub unsafe fn dot2_avx2(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
-        unsafe { dot2_avx2_body::<false>(a, b, h, 0) }
+        unsafe { dot2_avx2_body(a, b, h) }
     }
-
-    /// [`crate::kernel::dot2_from`]: [`dot2_avx2`] from the 8-tap vector that holds tap
-    /// `skip <= len`, its taps before `skip` masked.
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
-    pub unsafe fn dot2_from_avx2(a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64) {
-        unsafe { dot2_avx2_body::<true>(a, b, h, skip) }
-    }
-
-    /// Lanes at or after lane k of an 8-lane vector: `&HEAD_MASKS[8 - k..][..8]`.
-    static HEAD_MASKS: [i32; 16] = [0, 0, 0, 0, 0, 0, 0, 0, -1, -1, -1, -1, -1, -1, -1, -1];
 
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    unsafe fn dot2_avx2_body<const MASKED: bool>(
-        a: &[f32],
-        b: &[f32],
-        h: &[f32],
-        skip: usize,
-    ) -> (f64, f64) {
+    unsafe fn dot2_avx2_body(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
         let len = h.len();
         let (pa, pb, ph) = (a.as_ptr(), b.as_ptr(), h.as_ptr());
         let (mut a0, mut a1, mut b0, mut b1) = (
@@ -622,17 +481,6 @@ mod x86 {
             _mm256_setzero_ps(),
         );
         let mut i = 0;
-        if MASKED {
-            let (head, next) = masked_head_avx2(h, skip);
-            if let Some((start, h0)) = head {
-                // SAFETY: start + 8 <= len (`masked_head_avx2`).
-                unsafe {
-                    a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(start)), h0, a0);
-                    b0 = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(start)), h0, b0);
-                }
-            }
-            i = next;
-        }
         // SAFETY (every load below): i + width <= len, the length of all three slices.
         // 32 taps per iteration into the same two accumulators per row as 16 would (the
         // compiler's own unrolling of a 16-tap loop, written out: it leaves a loop whose
@@ -687,28 +535,6 @@ mod x86 {
         (sa, sb)
     }
 
-    /// The masked head of the `*_from` kernels: the history's whole vector holding tap `skip`
-    /// with its lanes before `skip` zeroed (0 * a = 0 exactly, for the finite rows of a
-    /// kernel) and where it starts, and where the loops go on: after it, or from `skip`
-    /// itself where that vector does not fit (then no head).
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
-    fn masked_head_avx2(h: &[f32], skip: usize) -> (Option<(usize, __m256)>, usize) {
-        let start = skip / 8 * 8;
-        if start + 8 > h.len() {
-            return (None, skip);
-        }
-        // SAFETY: start + 8 <= len; the mask's 8 lanes lie within HEAD_MASKS.
-        let h0 = unsafe {
-            let mask = _mm256_loadu_si256(HEAD_MASKS.as_ptr().add(8 - skip % 8).cast());
-            _mm256_and_ps(
-                _mm256_loadu_ps(h.as_ptr().add(start)),
-                _mm256_castsi256_ps(mask),
-            )
-        };
-        (Some((start, h0)), start + 8)
-    }
-
     /// The 8 f32 lanes of `v` summed in f64.
     #[target_feature(enable = "avx2,fma")]
     #[inline]
@@ -738,33 +564,17 @@ mod x86 {
     #[target_feature(enable = "avx2,fma")]
     #[inline]
     pub unsafe fn dot1_avx2(a: &[f32], h: &[f32]) -> f64 {
-        unsafe { dot1_avx2_body::<false>(a, h, 0) }
-    }
-
-    /// [`crate::kernel::dot1_from`]: [`dot1_avx2`] from the 8-tap vector that holds tap
-    /// `skip <= len`, its taps before `skip` masked.
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
-    pub unsafe fn dot1_from_avx2(a: &[f32], h: &[f32], skip: usize) -> f64 {
-        unsafe { dot1_avx2_body::<true>(a, h, skip) }
+        unsafe { dot1_avx2_body(a, h) }
     }
 
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    unsafe fn dot1_avx2_body<const MASKED: bool>(a: &[f32], h: &[f32], skip: usize) -> f64 {
+    unsafe fn dot1_avx2_body(a: &[f32], h: &[f32]) -> f64 {
         let len = h.len();
         let (pa, ph) = (a.as_ptr(), h.as_ptr());
         let z = _mm256_setzero_ps();
         let (mut a0, mut a1, mut a2, mut a3) = (z, z, z, z);
         let mut i = 0;
-        if MASKED {
-            let (head, next) = masked_head_avx2(h, skip);
-            if let Some((start, h0)) = head {
-                // SAFETY: start + 8 <= len (`masked_head_avx2`).
-                unsafe { a0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(start)), h0, a0) };
-            }
-            i = next;
-        }
         // SAFETY (every load below): i + width <= len, the length of both slices
         // (`end32` as in `dot2_avx2_body`).
         let end32 = len.saturating_sub(31);
@@ -833,30 +643,21 @@ mod x86 {
         (sa, sb)
     }
 
-    /// [`dot2_from_avx2`] of rows `a`, `b` and [`dot1_from_avx2`] of row `c` against one
-    /// history in one pass (the history loaded once for the three): each row's
-    /// accumulators, their order and their merge as in its own kernel, so the same bits.
+    /// [`dot2_avx2`] of rows `a`, `b` and [`dot1_avx2`] of row `c` against one history in
+    /// one pass (the history loaded once for the three): each row's accumulators, their
+    /// order and their merge as in its own kernel, so the same bits.
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    pub unsafe fn dot2_dot1_from_avx2(
+    pub unsafe fn dot2_dot1_avx2(
         (a, b, c): (&[f32], &[f32], &[f32]),
         h: &[f32],
-        skip: usize,
     ) -> ((f64, f64), f64) {
         let len = h.len();
         let (pa, pb, pc, ph) = (a.as_ptr(), b.as_ptr(), c.as_ptr(), h.as_ptr());
         let z = _mm256_setzero_ps();
         // dot2's two accumulators per row, dot1's four.
         let (mut ra, mut rb, mut rc) = ([z; 2], [z; 2], [z; 4]);
-        let (head, mut i) = masked_head_avx2(h, skip);
-        if let Some((start, h0)) = head {
-            // SAFETY: start + 8 <= len (`masked_head_avx2`).
-            unsafe {
-                ra[0] = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(start)), h0, ra[0]);
-                rb[0] = _mm256_fmadd_ps(_mm256_loadu_ps(pb.add(start)), h0, rb[0]);
-                rc[0] = _mm256_fmadd_ps(_mm256_loadu_ps(pc.add(start)), h0, rc[0]);
-            }
-        }
+        let mut i = 0;
         // SAFETY (every load below): i + width <= len, the length of all four slices.
         let end32 = len.saturating_sub(31);
         while i < end32 {
@@ -943,24 +744,12 @@ mod x86 {
     /// lanes summed in f64.
     #[target_feature(enable = "avx512f")]
     pub unsafe fn dot2_avx512(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
-        unsafe { dot2_avx512_body::<false>(a, b, h, 0) }
-    }
-
-    /// [`crate::kernel::dot2_from`]: [`dot2_avx512`] from the 16-tap vector that holds tap
-    /// `skip <= len`, its taps before `skip` masked.
-    #[target_feature(enable = "avx512f")]
-    pub unsafe fn dot2_from_avx512(a: &[f32], b: &[f32], h: &[f32], skip: usize) -> (f64, f64) {
-        unsafe { dot2_avx512_body::<true>(a, b, h, skip) }
+        unsafe { dot2_avx512_body(a, b, h) }
     }
 
     #[target_feature(enable = "avx512f")]
     #[inline]
-    unsafe fn dot2_avx512_body<const MASKED: bool>(
-        a: &[f32],
-        b: &[f32],
-        h: &[f32],
-        skip: usize,
-    ) -> (f64, f64) {
+    unsafe fn dot2_avx512_body(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
         let len = h.len();
         let (pa, pb, ph) = (a.as_ptr(), b.as_ptr(), h.as_ptr());
         let (mut a0, mut a1, mut b0, mut b1) = (
@@ -972,21 +761,6 @@ mod x86 {
         let mut i = 0;
         // SAFETY (every load below): i + width <= len, the length of all three slices; the
         // masked loads touch only the lanes below len.
-        if MASKED {
-            // The head: the vector holding tap `skip`, its lanes before `skip` (and from len
-            // on) masked.
-            i = skip / 16 * 16;
-            if i < len {
-                let n = (len - i).min(16);
-                let mask: __mmask16 = ((1u32 << n) - 1) as u16 & (u16::MAX << (skip % 16));
-                unsafe {
-                    let h0 = _mm512_maskz_loadu_ps(mask, ph.add(i));
-                    a0 = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(mask, pa.add(i)), h0, a0);
-                    b0 = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(mask, pb.add(i)), h0, b0);
-                }
-                i += n;
-            }
-        }
         while i + 32 <= len {
             unsafe {
                 let h0 = _mm512_loadu_ps(ph.add(i));
@@ -1036,36 +810,17 @@ mod x86 {
     /// masked load: [`dot2_avx512`] for one row.
     #[target_feature(enable = "avx512f")]
     pub unsafe fn dot1_avx512(a: &[f32], h: &[f32]) -> f64 {
-        unsafe { dot1_avx512_body::<false>(a, h, 0) }
-    }
-
-    /// [`crate::kernel::dot1_from`]: [`dot1_avx512`] from the 16-tap vector that holds tap
-    /// `skip <= len`, its taps before `skip` masked.
-    #[target_feature(enable = "avx512f")]
-    pub unsafe fn dot1_from_avx512(a: &[f32], h: &[f32], skip: usize) -> f64 {
-        unsafe { dot1_avx512_body::<true>(a, h, skip) }
+        unsafe { dot1_avx512_body(a, h) }
     }
 
     #[target_feature(enable = "avx512f")]
     #[inline]
-    unsafe fn dot1_avx512_body<const MASKED: bool>(a: &[f32], h: &[f32], skip: usize) -> f64 {
+    unsafe fn dot1_avx512_body(a: &[f32], h: &[f32]) -> f64 {
         let len = h.len();
         let (pa, ph) = (a.as_ptr(), h.as_ptr());
         let (mut a0, mut a1) = (_mm512_setzero_ps(), _mm512_setzero_ps());
         let mut i = 0;
         // SAFETY (every load below): as in `dot2_avx512_body`.
-        if MASKED {
-            i = skip / 16 * 16;
-            if i < len {
-                let n = (len - i).min(16);
-                let mask: __mmask16 = ((1u32 << n) - 1) as u16 & (u16::MAX << (skip % 16));
-                unsafe {
-                    let h0 = _mm512_maskz_loadu_ps(mask, ph.add(i));
-                    a0 = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(mask, pa.add(i)), h0, a0);
-                }
-                i += n;
-            }
-        }
         while i + 32 <= len {
             unsafe {
                 a0 = _mm512_fmadd_ps(_mm512_loadu_ps(pa.add(i)), _mm512_loadu_ps(ph.add(i)), a0);

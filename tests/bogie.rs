@@ -307,8 +307,8 @@ fn one_wheelset_is_reproduced_exactly() {
     );
 }
 
-/// The cross Green's matrices of wheelsets 2.5 m apart act on block sums beyond the
-/// full-rate memory, as each wheel's own matrix does (the shear front from the neighbour
+/// The cross Green's matrices of wheelsets 2.5 m apart act through the history's nodes
+/// beyond the full-rate memory, as each wheel's own matrix does (the shear front from the neighbour
 /// arrives after ~1.2 ms, inside the 10 ms at full rate), and read at the nearest half phase
 /// (the neighbour's force lands no nearer than 1.5 m within the full-rate memory): against
 /// every tap at full rate, interpolated between the receiver phases, each wheel's force
@@ -316,7 +316,7 @@ fn one_wheelset_is_reproduced_exactly() {
 /// held to, `tests/solver.rs`), a polygon on both wheels at 20, 62 and 76 m/s and a flat on
 /// the leading wheel at 30 and 80 m/s. (30 m apart they keep every tap: the test above.)
 #[test]
-fn cross_matrices_on_block_sums_match_every_tap() {
+fn cross_matrices_on_nodes_match_every_tap() {
     let blocks = bogie(2, 2.5);
     assert!(blocks.numerics.tail_block > 1, "the default is multi-rate");
     let mut every_tap = blocks.clone();

@@ -5,8 +5,8 @@
 
 use rand::{rngs::StdRng, RngExt, SeedableRng};
 use wheelrail::kernel::{
-    available, dot1_from_on, dot1_on, dot1_reference, dot2_from_on, dot2_on, dot2_reference,
-    dot_error_bound, dot_on, dot_reference, error_bound, selected, Dispatch, RunTime, SimdPath,
+    available, dot1_on, dot1_reference, dot2_on, dot2_reference, dot_error_bound, dot_on,
+    dot_reference, error_bound, selected, Dispatch, RunTime, SimdPath,
 };
 
 /// Two kernel-like rows (1e-12 .. 1e-9 m/N, both signs) and a history of force deviations
@@ -57,42 +57,6 @@ fn every_path_matches_the_reference_within_its_bound() {
     }
 }
 
-/// `dot2_from` and `dot1_from` (rows of fixed length whose first `skip` taps are masked: the
-/// full-rate part of the multi-rate history) against the reference on the taps from `skip`, every path,
-/// every skip around and within the vectors' widths; the bound is that of the slices from
-/// the vector holding tap `skip` (its masked lanes add exact zeros).
-#[test]
-fn dot2_from_matches_the_reference_on_the_taps_it_keeps() {
-    let mut rng = StdRng::seed_from_u64(11);
-    for n in [0usize, 1, 7, 8, 9, 15, 16, 17, 31, 33, 203, 208, 1000] {
-        for skip in (0..=n.min(40)).chain([n / 2, n]) {
-            let (a, b, mut h) = kernel_rows(&mut rng, n);
-            // Large values before `skip`: a lane that is not masked fails by far.
-            h[..skip].iter_mut().for_each(|v| *v *= 1e6);
-            let (ra, rb) = dot2_reference(&a[skip..], &b[skip..], &h[skip..]);
-            let start = skip / 16 * 16;
-            for p in available() {
-                let (fa, fb) = dot2_from_on(p, &a, &b, &h, skip);
-                let ba = error_bound(p, &a[start..], &h[start..]);
-                let bb = error_bound(p, &b[start..], &h[start..]);
-                assert!(
-                    (fa - ra).abs() <= ba,
-                    "{p:?}, n {n}, skip {skip}: {fa} vs {ra} (bound {ba})"
-                );
-                assert!(
-                    (fb - rb).abs() <= bb,
-                    "{p:?}, n {n}, skip {skip}: {fb} vs {rb} (bound {bb})"
-                );
-                let one = dot1_from_on(p, &a, &h, skip);
-                assert!(
-                    (one - ra).abs() <= ba,
-                    "{p:?}, n {n}, skip {skip}, one row: {one} vs {ra} (bound {ba})"
-                );
-            }
-        }
-    }
-}
-
 /// The hot loops' dispatch types reach the same kernels as the path they stand for, to the
 /// bit: `RunTime` the selected path, `Avx2` (where AVX2 is the selected path) the AVX2 one.
 #[test]
@@ -106,46 +70,25 @@ fn dispatch_types_give_the_bits_of_their_path() {
         let bits = |(x, y): (f64, f64)| (x.to_bits(), y.to_bits());
         let selected = bits(dot2_on(selected(), &a, &b, &h));
         assert_eq!(bits(RunTime.dot2(&a, &b, &h)), selected, "run time, n {n}");
-        let skip = n / 3;
-        let from = bits(dot2_from_on(
-            wheelrail::kernel::selected(),
-            &a,
-            &b,
-            &h,
-            skip,
-        ));
-        assert_eq!(
-            bits(RunTime.dot2_from(&a, &b, &h, skip)),
-            from,
-            "run time, n {n}"
-        );
         let one = dot1_on(wheelrail::kernel::selected(), &a, &h).to_bits();
         assert_eq!(
             RunTime.dot1(&a, &h).to_bits(),
             one,
             "run time, one row, n {n}"
         );
-        let one_from = dot1_from_on(wheelrail::kernel::selected(), &b, &h, skip).to_bits();
-        let got = RunTime.dot1_from(&b, &h, skip).to_bits();
-        assert_eq!(got, one_from, "run time, one row, n {n}");
         #[cfg(target_arch = "x86_64")]
         if let Some(avx2) = wheelrail::kernel::Avx2::selected() {
             assert_eq!(one, dot1_on(SimdPath::Avx2, &a, &h).to_bits());
             assert_eq!(avx2.dot1(&a, &h).to_bits(), one, "avx2, one row, n {n}");
-            let got = avx2.dot1_from(&b, &h, skip).to_bits();
-            assert_eq!(got, one_from, "avx2, one row, n {n}");
             assert_eq!(selected, bits(dot2_on(SimdPath::Avx2, &a, &b, &h)));
             assert_eq!(bits(avx2.dot2(&a, &b, &h)), selected, "avx2, n {n}");
-            assert_eq!(from, bits(dot2_from_on(SimdPath::Avx2, &a, &b, &h, skip)));
-            assert_eq!(bits(avx2.dot2_from(&a, &b, &h, skip)), from, "avx2, n {n}");
         }
     }
 }
 
 /// The one-pass kernels (several rows against one history, the bogie's own and cross rows)
 /// give each row the bits of its own kernel on the same dispatch, for lengths around the
-/// vector widths and every kind of masked head: the solver's results do not depend on which
-/// is used.
+/// vector widths and their tails: the solver's results do not depend on which is used.
 #[test]
 fn one_pass_kernels_give_the_bits_of_the_separate_ones() {
     let mut rng = StdRng::seed_from_u64(11);
@@ -159,21 +102,10 @@ fn one_pass_kernels_give_the_bits_of_the_separate_ones() {
             bits((d.dot1(a, h), d.dot1(b, h))),
             "{what}, pair, n {n}"
         );
-        for skip in [0, 1, 7, 8, 9, n / 3, n.saturating_sub(1), n] {
-            let skip = skip.min(n);
-            let (two, one) = d.dot2_dot1_from((a, b, c), h, skip);
-            let (two_alone, one_alone) = (d.dot2_from(a, b, h, skip), d.dot1_from(c, h, skip));
-            assert_eq!(
-                bits(two),
-                bits(two_alone),
-                "{what}, rows a b, n {n}, skip {skip}"
-            );
-            assert_eq!(
-                one.to_bits(),
-                one_alone.to_bits(),
-                "{what}, row c, n {n}, skip {skip}"
-            );
-        }
+        let (two, one) = d.dot2_dot1((a, b, c), h);
+        let (two_alone, one_alone) = (d.dot2(a, b, h), d.dot1(c, h));
+        assert_eq!(bits(two), bits(two_alone), "{what}, rows a b, n {n}");
+        assert_eq!(one.to_bits(), one_alone.to_bits(), "{what}, row c, n {n}");
     }
     for n in [
         0usize, 1, 7, 8, 15, 16, 24, 31, 32, 33, 40, 48, 56, 63, 64, 200, 203, 208, 1000,

@@ -199,12 +199,12 @@ fn greens_matrix_converges() {
     }
 }
 
-/// The multi-rate force history (taps beyond `numerics.full_rate_memory` on block sums of
-/// `numerics.tail_block` samples, read at the nearest half phase) against every tap at full
-/// rate, interpolated between the receiver phases: extremes, effective force and the main
-/// lines within 0.1 % (measured when the blocks were introduced: at most 0.03 % here, 0.085 %
-/// for the rigid wheelset's minimum, 0.08 % for lines at 95 m/s; 20 m/s added with the half
-/// phases, where the blocks' sources lie within the bay).
+/// The multi-rate force history (taps beyond `numerics.full_rate_memory` through nodes
+/// `numerics.tail_block` lags apart, read at the nearest half phase) against every tap at
+/// full rate, interpolated between the receiver phases: extremes, effective force and the
+/// main lines within 0.1 % (measured with block sums, the nodes' forerunner: at most 0.03 %
+/// here, 0.085 % for the rigid wheelset's minimum, 0.08 % for lines at 95 m/s; 20 m/s added
+/// with the half phases, where the older sources lie within the bay).
 #[test]
 fn multi_rate_history_matches_every_tap_at_full_rate() {
     let base = Model::from_config(&Config::paper_default());
@@ -250,11 +250,12 @@ fn multi_rate_history_matches_every_tap_at_full_rate() {
 
 /// The multi-rate history under a wheel flat's impacts (50 mm long, 0.3 mm deep, 80 m/s)
 /// against every tap: the extremes and effective force within 0.1 %. The lines at 0.9-1 kHz
-/// (below the rail's pinned-pinned frequency, 1072 Hz; a block of 4 samples is a fifth of
-/// their period) are where it shows most: measured 2.82 % on the force lines of at least
-/// 5 % of the largest (the 922 Hz line, a fifth of the largest) and 0.38 % on the axle-box
-/// lines; held to 4 % and 0.6 %, so that a coarser default fails here (measured with the
-/// CLI: blocks of 5 beyond 10 ms 5.1 % and 1.3 %, blocks of 4 beyond 8 ms 4.0 % and 0.55 %).
+/// (below the rail's pinned-pinned frequency, 1072 Hz; 4 lags between nodes are a fifth of
+/// their period) are where it shows most: measured 0.30 % on the force lines of at least 5 %
+/// of the largest and 0.18 % on the axle-box lines (block sums, the nodes' forerunner:
+/// 2.82 % and 0.38 %); held to 0.6 % and 0.3 %, so that coarser nodes fail here (measured:
+/// 5 lags apart 13 % and 0.39 %, 6 lags 1.65 % and 0.33 %, 8 lags the maximum off by more
+/// than 0.1 %; 2 lags 0.09 % and 0.22 %, 10 ms full rate cut to 8 ms 0.48 % and 0.15 %).
 #[test]
 fn multi_rate_history_under_flat_impacts() {
     let model = Model::from_config(&Config::paper_default());
@@ -289,15 +290,15 @@ fn multi_rate_history_under_flat_impacts() {
     let worst_force = worst_line_change(&force(&s), &force(&r));
     let worst_axle_box = worst_line_change(&axle_box(&s), &axle_box(&r));
     eprintln!(
-        "flat at 80 m/s, blocks against every tap: force lines {:.2} %, axle-box lines {:.2} %",
+        "flat at 80 m/s, nodes against every tap: force lines {:.2} %, axle-box lines {:.2} %",
         100.0 * worst_force,
         100.0 * worst_axle_box
     );
     assert!(
-        worst_force > 0.0 && worst_force <= 0.04,
+        worst_force > 0.0 && worst_force <= 0.006,
         "force lines {worst_force}"
     );
-    assert!(worst_axle_box <= 0.006, "axle-box lines {worst_axle_box}");
+    assert!(worst_axle_box <= 0.003, "axle-box lines {worst_axle_box}");
 }
 
 /// The largest relative change of the lines of `reference` that reach 5 % of its largest line.

@@ -478,10 +478,10 @@ pub struct NumericsConfig {
     /// Largest Green's function grid accepted [bytes] (checked before anything is built).
     #[serde(default = "default_grid_memory")]
     pub max_grid_memory: f64,
-    /// The most recent part of `memory` applied tap by tap [s]; older taps act in blocks.
+    /// The most recent part of `memory` applied tap by tap [s]; older taps act through nodes.
     #[serde(default = "default_full_rate_memory")]
     pub full_rate_memory: f64,
-    /// Samples per block of the older part of the memory (1 = every tap at full rate).
+    /// Lags between the nodes of the older part of the memory (1 = every tap at full rate).
     #[serde(default = "default_tail_block")]
     pub tail_block: usize,
 }

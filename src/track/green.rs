@@ -28,14 +28,15 @@
 //! where g is kinked in the source position), so every tap is exact in time. Between two
 //! receiver phases the solver interpolates the two kernels linearly where the response
 //! depends on where the wheel stands in the bay: the full-rate taps of its own force (and of
-//! a neighbour's that lands within a bay of it). The rest (the block sums of the older
+//! a neighbour's that lands within a bay of it). The rest (the node sums of the older
 //! forces, a distant neighbour's taps) is read from one row, that of the nearest half phase
 //! (the rows midway between two phases are the mean of theirs, what the interpolation gives
 //! there): one dot product instead of two. Against the interpolation of every row, the
 //! extremes, effective force and lines of >= 5 % of the largest moved by at most 0.04 %
 //! (one wheelset and a bogie, 20-95 m/s, flats, ISO 3095 roughness, joints); a bogie's lines
 //! under ISO 3095 roughness by 0.11-0.15 %, towards every tap at full rate (its worst line
-//! 0.50 % off that before, 0.43 % after: the blocks' own error there). The nearest whole
+//! 0.50 % off that before, 0.43 % after: the block sums' own error there, since replaced by
+//! the nodes of [`super::history`]). The nearest whole
 //! phase instead of the half moved a bogie's 20 m/s axle-box line by 0.12 %.
 
 use super::history::{ForceHistory, HistoryLayout};
@@ -69,9 +70,9 @@ pub struct GreenSettings {
     /// the cross Green's functions reach this far plus the travel within the memory.
     pub reach: f64,
     /// The most recent part of the memory whose taps are applied one by one [s]; beyond it
-    /// the taps are summed in blocks of `tail_block` samples ([`super::history`]).
+    /// the kernel acts through nodes `tail_block` lags apart ([`super::history`]).
     pub full_rate_memory: f64,
-    /// Samples per block of the history beyond `full_rate_memory` (1: every tap at full rate).
+    /// Lags between the nodes beyond `full_rate_memory` (1: every tap at full rate).
     pub tail_block: usize,
 }
 
@@ -85,7 +86,7 @@ impl GreenSettings {
         (self.memory * self.sample_rate).round() as usize
     }
 
-    /// How the past forces are kept (full rate, then block sums).
+    /// How the past forces are kept (full rate, then node sums).
     pub fn history_layout(&self) -> HistoryLayout {
         HistoryLayout::new(
             self.taps() - 1,
@@ -953,26 +954,26 @@ pub struct GreensMatrix {
     points: usize,
     taps: usize,
     layout: HistoryLayout,
-    /// Whether the older taps act on block sums ([`super::history`]) or every tap is applied.
-    /// Blocks serve the wheel's own matrix and a neighbour whose shear front arrives within
-    /// half the full-rate memory (2.5 m apart: extremes within 0.1 % of every tap,
-    /// `tests/bogie.rs`); not one 30 m away, whose waves arrive after 15 ms: the block error
-    /// of its flat impacts, 136 N, was 18 times the coupling itself.
+    /// Whether the older taps act through the history's nodes ([`super::history`]) or every
+    /// tap is applied. Nodes serve the wheel's own matrix and a neighbour whose shear front
+    /// arrives within half the full-rate memory (2.5 m apart: extremes within 0.1 % of every
+    /// tap, `tests/bogie.rs`); not one 30 m away, whose waves arrive after 15 ms: the error
+    /// of block sums (the nodes' forerunner) on its flat impacts, 136 N, was 18 times the
+    /// coupling itself.
     multi_rate: bool,
     /// Whether the full-rate taps are interpolated between the two receiver phases around
     /// the wheel (its own matrix, and a neighbour whose force lands within a sleeper bay of
-    /// it during the full-rate memory), or read at the nearest half phase, like the block
+    /// it during the full-rate memory), or read at the nearest half phase, like the node
     /// rows: the response to a force a bay or more away, or older than the full-rate
     /// memory, varies little along the bay (see [`GreensMatrix::response_on`]).
     interpolated: bool,
     /// Per receiver phase (`interpolated`) or half phase, the full-rate taps of lags
-    /// `near + block - 1` .. 1 led by zeros to [`HistoryLayout::near_row`] (multi-rate; the
-    /// taps beyond `near + r` are masked per step) or `lags` .. 1, oldest first, f32 for the
-    /// SIMD kernel.
+    /// [`HistoryLayout::near_window`] .. 1 (beyond `near`, node 0's weight times its hat)
+    /// led by zeros to [`HistoryLayout::near_row`] (multi-rate), or `lags` .. 1, oldest
+    /// first, f32 for the SIMD kernel.
     near: Vec<f32>,
-    /// Per half phase and phase r within a block, the mean of the taps of each block
-    /// beyond the `near + r` full-rate lags (oldest first; it multiplies the block's force
-    /// sum).
+    /// Per half phase, the taps at the nodes beyond the full-rate lags, oldest first, over
+    /// `block` (they multiply the history's node sums, [`super::history`]).
     far: Vec<f32>,
     /// Per receiver phase, the sum of its past taps [m/N] (the response to the static load).
     past_sum: Vec<f64>,
@@ -983,7 +984,7 @@ pub struct GreensMatrix {
 impl GreensMatrix {
     /// From the full kernels (`taps` per receiver phase, W_0 the current step first), split
     /// as `layout` says; the full-rate rows on the receiver phases if `interpolated`, else
-    /// (like the block rows) on the half phases.
+    /// (like the node rows) on the half phases.
     fn from_kernels(
         speed: f64,
         offset: f64,
@@ -1005,30 +1006,41 @@ impl GreensMatrix {
         };
         let near_rows = if interpolated { points } else { 2 * points };
         let mut near = Vec::with_capacity(near_rows * window);
-        // One row's taps by lag, zero beyond the memory (the last block may reach past it).
-        let mut padded = vec![0.0; (layout.near + (blocks + 1) * block + 1).max(taps)];
-        let mut push_near = |padded: &[f64]| {
-            // Oldest first: lags window - lead ..= 1.
+        // One row's taps by lag, zero beyond the memory (the last node's hat reaches past it).
+        let mut padded = vec![0.0; (layout.near + (blocks + 2) * block + 1).max(taps)];
+        // Per phase, the node weights (multi-rate).
+        let nodes: Vec<Vec<f64>> = (0..points)
+            .filter(|_| multi_rate)
+            .map(|p| {
+                padded[..taps].copy_from_slice(row(p));
+                padded[taps..].fill(0.0);
+                node_weights(layout, &padded)
+            })
+            .collect();
+        let mut push_near = |padded: &[f64], node: f64| {
+            // Oldest first: lags window - lead ..= 1; beyond `near` (multi-rate), node 0's
+            // weight times its hat.
+            let tap = |lag: usize| match lag.checked_sub(layout.near) {
+                Some(k) if multi_rate && k > 0 => node * (1.0 - k as f64 / block as f64),
+                _ => padded[lag],
+            };
             near.extend(std::iter::repeat_n(0.0, lead));
-            near.extend(padded[1..=window - lead].iter().rev().map(|&w| w as f32));
+            near.extend((1..=window - lead).rev().map(|lag| tap(lag) as f32));
         };
+        let node_zero = |p: usize| nodes.get(p % points).map_or(0.0, |n| n[0]);
         for p in 0..points {
             padded[..taps].copy_from_slice(row(p));
-            push_near(&padded);
+            push_near(&padded, node_zero(p));
             if !interpolated {
                 // Half phase 2 p + 1: midway to the next phase (the bay's first after its
                 // last), the mean of the two rows, as the linear interpolation gives there.
                 for (w, (x, y)) in padded.iter_mut().zip(row(p).iter().zip(row(p + 1))) {
                     *w = 0.5 * (x + y);
                 }
-                push_near(&padded);
+                push_near(&padded, 0.5 * (node_zero(p) + node_zero(p + 1)));
             }
         }
-        let far = if multi_rate {
-            block_rows(layout, points, &row, &mut padded)
-        } else {
-            Vec::new()
-        };
+        let far = node_rows(layout, &nodes);
         let rows = || kernels.chunks_exact(taps);
         Self {
             speed,
@@ -1139,7 +1151,7 @@ impl GreensMatrix {
 
     /// [`Self::response_at`] with the dot products of dispatch `D` (inlined into a loop
     /// compiled for its path). The full-rate taps of an interpolated matrix are dotted with
-    /// the rows of the two receiver phases around the wheel and interpolated; the block sums,
+    /// the rows of the two receiver phases around the wheel and interpolated; the node sums,
     /// and every tap of a matrix that is not interpolated, with the row of the nearest half
     /// phase (see the module's doc).
     #[inline(always)]
@@ -1156,19 +1168,17 @@ impl GreensMatrix {
         let (mut dynamic_lower, mut dynamic_upper) = (0.0, 0.0);
         if self.multi_rate {
             let window = self.layout.near_row();
-            // The row's taps before the `near + r` full-rate ones are masked.
-            let (recent, skip) = history.recent_row();
+            let recent = history.recent();
             if self.interpolated {
-                (dynamic_lower, dynamic_upper) = dispatch.dot2_from(
+                (dynamic_lower, dynamic_upper) = dispatch.dot2(
                     self.near_row(phase.lower, window),
                     self.near_row(phase.upper, window),
                     recent,
-                    skip,
                 );
             } else {
-                single = dispatch.dot1_from(self.near_row(phase.half, window), recent, skip);
+                single = dispatch.dot1(self.near_row(phase.half, window), recent);
             }
-            single += dispatch.dot1(self.far_row(phase, history), history.blocks());
+            single += dispatch.dot1(self.far_row(phase), history.blocks());
         } else if self.interpolated {
             let lags = self.layout.lags;
             (dynamic_lower, dynamic_upper) = dispatch.dot2(
@@ -1186,7 +1196,7 @@ impl GreensMatrix {
     /// neighbour's matrix (`cross`, at the neighbour's phase) from the same history, the
     /// same bits: with both multi-rate, `self` interpolated and `cross` not (a bogie's own
     /// and cross matrices), the history is read once for both (its full-rate window for the
-    /// three rows, its block sums for the two far rows); otherwise the two responses.
+    /// three rows, its node sums for the two far rows); otherwise the two responses.
     #[inline(always)]
     pub fn response_pair_on<D: crate::kernel::Dispatch>(
         &self,
@@ -1210,16 +1220,16 @@ impl GreensMatrix {
         self.check(own, history);
         cross.check(neighbour, history);
         let window = self.layout.near_row();
-        let (recent, skip) = history.recent_row();
+        let recent = history.recent();
         let rows = (
             self.near_row(own.lower, window),
             self.near_row(own.upper, window),
             cross.near_row(neighbour.half, window),
         );
-        let (dynamic, cross_near) = dispatch.dot2_dot1_from(rows, recent, skip);
+        let (dynamic, cross_near) = dispatch.dot2_dot1(rows, recent);
         let (own_far, cross_far) = dispatch.dot1_pair(
-            self.far_row(own, history),
-            cross.far_row(neighbour, history),
+            self.far_row(own),
+            cross.far_row(neighbour),
             history.blocks(),
         );
         // In `response_on`'s order: `single` from 0 (own) or from the full-rate part.
@@ -1257,14 +1267,13 @@ impl GreensMatrix {
         unsafe { self.near.get_unchecked(k * len..(k + 1) * len) }
     }
 
-    /// The block row of `phase`'s half phase for the history's block in progress, after
-    /// [`Self::check`].
+    /// The node row of `phase`'s half phase, after [`Self::check`].
     #[inline(always)]
-    fn far_row(&self, phase: BayPhase, history: &ForceHistory) -> &[f32] {
+    fn far_row(&self, phase: BayPhase) -> &[f32] {
         let blocks = self.layout.blocks;
-        let far = (phase.half * self.layout.block + history.filled()) * blocks;
-        // SAFETY: `far` holds 2 points x block rows of `blocks` (`block_rows`), half <
-        // 2 points and filled < block (the history's layout is this matrix's, `check`).
+        let far = phase.half * blocks;
+        // SAFETY: `far` holds 2 points rows of `blocks` (`node_rows`) and half < 2 points
+        // (`check`).
         unsafe { self.far.get_unchecked(far..far + blocks) }
     }
 
@@ -1313,61 +1322,76 @@ pub struct BayPhase {
     half: usize,
 }
 
-/// The block rows of a multi-rate matrix on the 2 P half phases (phase k/2; the odd ones
-/// midway between two phases, the bay's last and first for k = 2 P - 1), from the kernel
-/// `row` of each phase: per half phase and phase r within a block, the mean of the taps of
-/// each block beyond the `near + r` full-rate lags, oldest first. A half phase's means are
-/// the mean of its two phases' (what the mean of the two kernel rows would give, the block
-/// sums being linear), so the block sums are formed once per phase. `padded` is scratch of
-/// at least `near + (blocks + 1) block + 1` taps.
-fn block_rows<'k>(
-    layout: HistoryLayout,
-    points: usize,
-    row: &impl Fn(usize) -> &'k [f64],
-    padded: &mut [f64],
-) -> Vec<f32> {
-    let (block, blocks) = (layout.block, layout.blocks);
-    let taps = row(0).len();
-    let per_phase = block * blocks;
-    // The sums of `block` taps from each lag on.
-    let mut sums = vec![0.0; padded.len() - block + 1];
-    let mut means = |p: usize, out: &mut Vec<f64>| {
-        padded[..taps].copy_from_slice(row(p));
-        padded[taps..].fill(0.0);
-        // Lag by lag over all windows at once (vectorised; each window's sum in the order of
-        // its lags, as the plain sum of a window would take it).
-        sums.fill(-0.0);
-        for b in 0..block {
-            for (sum, &w) in sums.iter_mut().zip(&padded[b..]) {
-                *sum += w;
+/// The weights `c_0 ..= c_blocks` of the nodes beyond the full-rate lags of one kernel row
+/// (`taps`: by lag, zero beyond the memory), those that make the nodes' part of the response
+/// exact for every force linear between the nodes: `c = M^-1 w`, M the Gram matrix of the
+/// nodes' hats over the lags beyond `near` (tridiagonal; node 0's hat one-sided) and `w` the
+/// kernel's sums under each hat. (A node's tap itself instead, interpolating the kernel,
+/// moved the paper's case by 0.2 % and 20 m/s by 1.7 %: the tail's taps are not smooth at
+/// the node spacing, while the force is.) Without nodes' hats to overlap (`block` 1) the
+/// weights are the taps.
+fn node_weights(layout: HistoryLayout, taps: &[f64]) -> Vec<f64> {
+    let (near, block, blocks) = (layout.near, layout.block, layout.blocks);
+    let hat = |u: usize| 1.0 - u as f64 / block as f64;
+    // Under node b's hat: the taps at lags near + b block + u, |u| < block (u > 0 for b = 0).
+    let w: Vec<f64> = (0..=blocks)
+        .map(|b| {
+            let at = near + b * block;
+            let ahead: f64 = (1..block).map(|u| hat(u) * taps[at + u]).sum();
+            let behind: f64 = (1..block)
+                .filter(|_| b > 0)
+                .map(|u| hat(u) * taps[at - u])
+                .sum();
+            if b > 0 {
+                taps[at] + ahead + behind
+            } else {
+                ahead
             }
-        }
-        let mean = 1.0 / block as f64;
-        out.clear();
-        for r in 0..block {
-            // Oldest first: block j (0 nearest) holds lags near + r + 1 + j block ...
-            out.extend(
-                (0..blocks)
-                    .rev()
-                    .map(|j| sums[layout.near + r + 1 + j * block] * mean),
-            );
-        }
-    };
-    let mut far = Vec::with_capacity(2 * points * per_phase);
-    let (mut first, mut previous, mut current) = (Vec::new(), Vec::new(), Vec::new());
-    means(0, &mut first);
-    far.extend(first.iter().map(|&m| m as f32));
-    previous.clone_from(&first);
-    let midway = |far: &mut Vec<f32>, x: &[f64], y: &[f64]| {
-        far.extend(x.iter().zip(y).map(|(a, b)| (0.5 * (a + b)) as f32));
-    };
-    for p in 1..points {
-        means(p, &mut current);
-        midway(&mut far, &previous, &current);
-        far.extend(current.iter().map(|&m| m as f32));
-        std::mem::swap(&mut previous, &mut current);
+        })
+        .collect();
+    if block == 1 {
+        return w;
     }
-    midway(&mut far, &previous, &first);
+    let side: f64 = (1..block).map(|u| hat(u) * hat(u)).sum();
+    let (first, inner) = (side, 1.0 + 2.0 * side);
+    let off: f64 = (1..block).map(|u| hat(u) * hat(block - u)).sum();
+    // Thomas's algorithm: forward elimination, then back substitution.
+    let mut upper = vec![0.0; blocks + 1];
+    let mut c = vec![0.0; blocks + 1];
+    let mut pivot = first;
+    upper[0] = off / pivot;
+    c[0] = w[0] / pivot;
+    for b in 1..=blocks {
+        pivot = inner - off * upper[b - 1];
+        upper[b] = off / pivot;
+        c[b] = (w[b] - off * c[b - 1]) / pivot;
+    }
+    for b in (0..blocks).rev() {
+        c[b] -= upper[b] * c[b + 1];
+    }
+    c
+}
+
+/// The node rows of a multi-rate matrix on the 2 P half phases (phase k/2; the odd ones
+/// midway between two phases, the bay's last and first for k = 2 P - 1) from each phase's
+/// node weights ([`node_weights`]; none: not multi-rate): per half phase, the weights of
+/// nodes `blocks` .. 1 over `block`, as they multiply the history's node sums
+/// ([`ForceHistory::blocks`]). A half phase's are the mean of its two phases' (what the
+/// mean of the two kernel rows gives, the weights being linear in the taps).
+fn node_rows(layout: HistoryLayout, nodes: &[Vec<f64>]) -> Vec<f32> {
+    let scale = 1.0 / layout.block as f64;
+    let mut far = Vec::with_capacity(2 * nodes.len() * layout.blocks);
+    for (p, node) in nodes.iter().enumerate() {
+        let next = &nodes[(p + 1) % nodes.len()];
+        far.extend(node[1..].iter().rev().map(|&c| (c * scale) as f32));
+        far.extend(
+            node[1..]
+                .iter()
+                .zip(&next[1..])
+                .rev()
+                .map(|(a, b)| (0.5 * (a + b) * scale) as f32),
+        );
+    }
     far
 }
 
@@ -1574,11 +1598,77 @@ mod tests {
         }
     }
 
+    /// The node weights with the history's node sums give the kernel's response exactly for
+    /// a force that is linear between the nodes (any force within the full-rate lags), to
+    /// the f32 rounding of the forces and sums kept: on a random kernel row, for several
+    /// layouts. (With the nodes' own taps as their weights the first case is off by 0.35 %
+    /// of the sum of |products|, measured: a random row is nowhere smooth.)
+    #[test]
+    fn node_weights_are_exact_for_forces_linear_between_the_nodes() {
+        use rand::{rngs::StdRng, RngExt, SeedableRng};
+        let mut rng = StdRng::seed_from_u64(5);
+        for (lags, near, block) in [(999, 200, 4), (400, 100, 8), (300, 60, 3), (50, 8, 1)] {
+            let layout = HistoryLayout::new(lags, near, block);
+            let (near, block, blocks) = (layout.near, layout.block, layout.blocks);
+            let reach = near + (blocks + 1) * block;
+            let mut taps = vec![0.0; reach + block + 1];
+            for w in &mut taps[..=lags] {
+                *w = rng.random::<f64>() - 0.4;
+            }
+            let c = node_weights(layout, &taps);
+            // The force at each lag (lag 0 unused): random at full rate, beyond it linear
+            // between the nodes' random values (the hats' sum), zero past the last hat.
+            let values: Vec<f64> = (0..=blocks).map(|_| rng.random::<f64>() - 0.5).collect();
+            let force = |lag: usize| -> f64 {
+                if lag <= near {
+                    return (lag as f64 * 0.37).sin();
+                }
+                let u = (lag - near) as f64 / block as f64;
+                let b = u.floor() as usize;
+                let f = u - b as f64;
+                let at = |b: usize| values.get(b).copied().unwrap_or(0.0);
+                (1.0 - f) * at(b) + f * at(b + 1)
+            };
+            let mut history = ForceHistory::new(layout);
+            for lag in (1..reach + 2 * block).rev() {
+                history.push(force(lag));
+            }
+            let kept = |lag: usize| history.all().get(lags - lag).copied().unwrap_or(0.0);
+            let exact: f64 = (1..=lags).map(|j| taps[j] * kept(j) as f64).sum();
+            let scale: f64 = (1..=lags).map(|j| (taps[j] * kept(j) as f64).abs()).sum();
+            let hat = |k: usize| 1.0 - k as f64 / block as f64;
+            let recent = history.recent();
+            let full_rate: f64 = (1..=layout.near_window())
+                .map(|lag| {
+                    let w = if lag > near {
+                        c[0] * hat(lag - near)
+                    } else {
+                        taps[lag]
+                    };
+                    w * recent[recent.len() - lag] as f64
+                })
+                .sum();
+            let nodes: f64 = history
+                .blocks()
+                .iter()
+                .rev()
+                .zip(&c[1..])
+                .map(|(&s, &w)| w / block as f64 * s as f64)
+                .sum();
+            let error = (full_rate + nodes - exact).abs();
+            assert!(
+                error <= 1e-6 * scale,
+                "{layout:?}: {} vs {exact} ({error:e} of {scale:e})",
+                full_rate + nodes
+            );
+        }
+    }
+
     /// The rows read at the nearest half phase give, midway between two receiver phases, what
     /// the interpolation of those phases' rows gives (the odd half phases are the mean of
     /// their neighbours' rows; the bay's last phase and the next bay's first included): the
     /// response midway equals the mean of the responses at the two phases, to the f32
-    /// rounding of the rows, for a wheel's own matrix (its block rows) and a neighbour's
+    /// rounding of the rows, for a wheel's own matrix (its node rows) and a neighbour's
     /// 2.5 m ahead and behind (every row), and the phase just past a quarter reads the odd row.
     #[test]
     fn half_phase_rows_give_the_interpolation_midway() {

@@ -1,27 +1,32 @@
 //! The contact-force history as the Green's matrix reads it: recent forces at the full
-//! sample rate, older ones as sums over blocks of samples (a multi-rate history).
+//! sample rate, older ones through sums weighted by hat functions (a multi-rate history).
 //!
 //! The rail Green's functions are sharp for a few milliseconds after a force (the shear front,
 //! the rail's bending waves passing the sleepers) and slower afterwards (the track and
-//! subgrade ringing at tens to hundreds of hertz). So the kernel's taps beyond `near` lags are
-//! summed in blocks of `block` samples, and each block's mean tap multiplies the sum of the
-//! forces of its block. That is exact for a force constant within a block, keeps the response
-//! to the static load exact, and costs `near + memory / block` multiply-adds per row instead
-//! of one per tap. Blocks are aligned with absolute sample indices, so a block is summed once,
-//! when it completes; the `r` forces of the block in progress and the `near` lags before them
-//! are read one by one (`near + r` taps at full rate, `r` = 0 .. block - 1; the Green's
-//! matrix reads them in a window of a fixed length, [`ForceHistory::recent_row`], and masks
-//! the taps before them).
+//! subgrade ringing at tens to hundreds of hertz). So beyond `near` lags the kernel is
+//! interpolated linearly between nodes every `block` lags (at lags `near + b block`, b >= 0,
+//! the node's weight the kernel's tap there): `W_j ~ sum_b W_(near + b block) hat_b(j)`,
+//! `hat_b` the hat of half-width `block` about node b. The response to the older forces is
+//! then `sum_b W_(near + b block) S_b` with `S_b = sum_j hat_b(j) Q_(n - j)`: `near +
+//! memory / block` multiply-adds per row instead of one per tap, exact for a kernel that is
+//! linear between the nodes (second order in the node spacing). Node 0's hat reaches the
+//! first `block - 1` lags beyond `near`; those are read at full rate with the hat's weights
+//! (a full-rate window of `near + block - 1` lags). Node b >= 1's sum is a triangle-weighted
+//! sum of `2 block - 1` forces about its lag, the same filter for every node and step, so it
+//! is made once per step (the mean of the last `block` sums of `block` forces) and kept in
+//! one of `block` rings by the step's index modulo `block`; the sums a step reads (every
+//! `block`-th, back from `near + block` lags) all lie in the ring of the newest.
 //!
-//! Measured against every tap at full rate (the defaults: blocks of 4 beyond 10 ms): the
-//! contact-force extremes, effective force and lines of the paper's case, a rigid wheelset,
-//! 20 and 95 m/s, flats at 30 and 80 m/s, ISO 3095 roughness and a dipped joint move by at most
-//! 0.1 % (blocks of 8 beyond 5 ms: up to 0.6 % on the extremes under roughness). The cross
-//! Green's matrices between wheelsets use blocks only where the neighbour's shear front
-//! arrives within half the full-rate memory (see [`super::green::GreensMatrix`]).
+//! Measured against every tap at full rate (the defaults: nodes every 4 lags beyond 10 ms):
+//! the contact-force extremes, effective force and lines of the paper's case, a rigid
+//! wheelset, 20 and 95 m/s, flats at 30 and 80 m/s, ISO 3095 roughness and a dipped joint
+//! move by at most 0.1 %. The cross Green's matrices between wheelsets use the nodes only
+//! where the neighbour's shear front arrives within half the full-rate memory (see
+//! [`super::green::GreensMatrix`]).
 
-/// How a history is split: `near` lags at full rate (a multiple of `block`), then `blocks`
-/// block sums of `block` samples each, covering `lags` past forces.
+/// How a history is split: `near` lags at full rate (a multiple of `block`, at least one
+/// block where nodes are used), then `blocks` node sums `block` lags apart, covering `lags`
+/// past forces.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct HistoryLayout {
     pub lags: usize,
@@ -32,10 +37,16 @@ pub struct HistoryLayout {
 
 impl HistoryLayout {
     /// The layout for `lags` past taps (the memory without the current step), the first
-    /// `near_lags` (rounded down to a multiple of `block`) at full rate.
+    /// `near_lags` (rounded down to a multiple of `block`, and at least one block: node 0 is
+    /// a tap) at full rate.
     pub fn new(lags: usize, near_lags: usize, block: usize) -> Self {
         let block = block.max(1);
-        let near = near_lags.min(lags) / block * block;
+        let whole_blocks = near_lags.min(lags) / block * block;
+        let near = if block > 1 {
+            whole_blocks.max(block.min(lags))
+        } else {
+            whole_blocks
+        };
         Self {
             lags,
             near,
@@ -44,14 +55,19 @@ impl HistoryLayout {
         }
     }
 
-    /// Length of the full-rate window (`near + block - 1` forces, oldest first).
+    /// Length of the full-rate window: the `near` lags and the `block - 1` beyond them that
+    /// node 0's hat reaches (none without nodes).
     pub fn near_window(&self) -> usize {
-        self.near + self.block - 1
+        if self.blocks == 0 {
+            self.near
+        } else {
+            self.near + self.block - 1
+        }
     }
 
     /// Length of a full-rate kernel row as the Green's matrix stores it: the window rounded
-    /// up to whole 8-lane vectors ([`ForceHistory::recent_row`]), so that its dot products
-    /// have no scalar tail.
+    /// up to whole 8-lane vectors (the row's first taps zero), so that its dot products have
+    /// no scalar tail ([`ForceHistory::recent`]).
     pub fn near_row(&self) -> usize {
         self.near_window().next_multiple_of(8)
     }
@@ -106,27 +122,41 @@ impl Ring {
 
 /// One wheel's past contact forces as deviations from its static load (f32, for the SIMD
 /// kernel): every force of the memory at full rate (the cross Green's matrices between
-/// wheelsets read them all) and the completed block sums.
+/// wheelsets read them all) and the nodes' hat-weighted sums.
 #[derive(Debug, Clone)]
 pub struct ForceHistory {
     layout: HistoryLayout,
     forces: Ring,
-    /// The completed blocks within the near part and the `blocks` beyond it.
-    sums: Ring,
-    /// Sum of the block in progress [N] and its number of forces (`r`).
-    partial: f64,
-    filled: usize,
+    /// The last `block` deviations in f64 by residue, and their running sum; the last
+    /// `block` such sums, and their running sum (`block` times the triangle-weighted sum of
+    /// the last `2 block - 1` deviations about the one `block - 1` steps back). Running sums
+    /// in f64 drift by rounding as a random walk: after 1e8 steps (1.4 hours at 20 kHz),
+    /// roundings of ~1e-11 N each add up to ~1e-7 N, far below the f32 rounding of the sums
+    /// kept (~0.01 N).
+    latest: Vec<f64>,
+    box_sum: f64,
+    boxes: Vec<f64>,
+    triangle: f64,
+    /// Per step index modulo `block`: the triangle-weighted sums made at those steps (`block`
+    /// times a node's hat sum), the `blocks` a step reads and the `near / block` newer ones.
+    sums: Vec<Ring>,
+    /// Where the next force goes in `latest` and `boxes`, and so the ring of its sum.
+    residue: usize,
 }
 
 impl ForceHistory {
     /// An empty history (every past force equal to the static load).
     pub fn new(layout: HistoryLayout) -> Self {
+        let sums = layout.blocks + layout.near / layout.block;
         Self {
             layout,
             forces: Ring::new(layout.lags.max(layout.near_row())),
-            sums: Ring::new(layout.blocks + layout.near / layout.block),
-            partial: 0.0,
-            filled: 0,
+            latest: vec![0.0; layout.block],
+            box_sum: 0.0,
+            boxes: vec![0.0; layout.block],
+            triangle: 0.0,
+            sums: vec![Ring::new(sums); layout.block],
+            residue: 0,
         }
     }
 
@@ -138,37 +168,29 @@ impl ForceHistory {
     #[inline(always)]
     pub fn push(&mut self, deviation: f64) {
         self.forces.push(deviation as f32);
-        self.partial += deviation;
-        self.filled += 1;
-        if self.filled == self.layout.block {
-            self.sums.push(self.partial as f32);
-            self.partial = 0.0;
-            self.filled = 0;
+        let k = self.residue;
+        // SAFETY: residue < block, the length of `latest`, `boxes` and `sums` (`new`).
+        unsafe {
+            // The newest value in, the one `block` steps older out.
+            let oldest = self.latest.get_unchecked_mut(k);
+            self.box_sum += deviation - *oldest;
+            *oldest = deviation;
+            let oldest = self.boxes.get_unchecked_mut(k);
+            self.triangle += self.box_sum - *oldest;
+            *oldest = self.box_sum;
+            self.sums.get_unchecked_mut(k).push(self.triangle as f32);
         }
+        self.residue = if k + 1 == self.layout.block { 0 } else { k + 1 };
     }
 
-    /// Forces of the block in progress (`r`, 0 .. block - 1).
-    pub fn filled(&self) -> usize {
-        self.filled
-    }
-
-    /// The full-rate forces: lags `near + r` .. 1, oldest first (`near + r` values).
+    /// The last [`HistoryLayout::near_row`] forces, oldest first: lags `near_row` .. 1 (the
+    /// full-rate window's, and before them `near_row - near_window` that the kernel's zero
+    /// taps drop).
+    #[inline(always)]
     pub fn recent(&self) -> &[f32] {
         let window = self.forces.window();
-        &window[window.len() - self.layout.near - self.filled..]
-    }
-
-    /// The last [`HistoryLayout::near_row`] forces, oldest first, and how many of them lead
-    /// the full-rate ones of [`Self::recent`] (`near_row - near - r`; those are in the block
-    /// sums or beyond the memory): the full-rate forces in a window of fixed length.
-    pub fn recent_row(&self) -> (&[f32], usize) {
-        let window = self.forces.window();
-        let row = self.layout.near_row();
-        (
-            // SAFETY: the ring of forces holds at least near_row of them (`new`).
-            unsafe { window.get_unchecked(window.len() - row..) },
-            row - self.layout.near - self.filled,
-        )
+        // SAFETY: the ring of forces holds at least near_row of them (`new`).
+        unsafe { window.get_unchecked(window.len() - self.layout.near_row()..) }
     }
 
     /// Every force of the memory: lags `lags` .. 1, oldest first.
@@ -177,18 +199,32 @@ impl ForceHistory {
         &window[window.len() - self.layout.lags..]
     }
 
-    /// The block sums beyond the full-rate part, oldest first (`blocks` values).
+    /// The hat-weighted sums of nodes `blocks` .. 1, oldest first, each times `block`: node
+    /// b's is `sum_i (block - |i|) Q` at lag `near + b block + i`, |i| < block.
+    #[inline(always)]
     pub fn blocks(&self) -> &[f32] {
-        // SAFETY: the ring of sums holds blocks + near / block of them (`new`).
-        unsafe { self.sums.window().get_unchecked(..self.layout.blocks) }
+        let newest = if self.residue == 0 {
+            self.layout.block - 1
+        } else {
+            self.residue - 1
+        };
+        // SAFETY: newest < block rings, each of blocks + near / block sums (`new`).
+        unsafe {
+            self.sums
+                .get_unchecked(newest)
+                .window()
+                .get_unchecked(..self.layout.blocks)
+        }
     }
 
     /// Back to the static load.
     pub fn clear(&mut self) {
         self.forces.clear();
-        self.sums.clear();
-        self.partial = 0.0;
-        self.filled = 0;
+        self.latest.fill(0.0);
+        self.boxes.fill(0.0);
+        (self.box_sum, self.triangle) = (0.0, 0.0);
+        self.sums.iter_mut().for_each(Ring::clear);
+        self.residue = 0;
     }
 }
 
@@ -196,44 +232,57 @@ impl ForceHistory {
 mod tests {
     use super::*;
 
-    /// Every lag 1 ..= lags is read exactly once, at full rate or in the block its force
-    /// belongs to, whatever the phase within a block.
+    /// The full-rate window holds the last forces in order, and node b's sum weights the
+    /// forces about lag `near + b block` by their hat, at every step; the nodes cover the
+    /// memory.
     #[test]
-    fn covers_every_lag_once() {
+    fn nodes_weight_the_forces_by_their_hats() {
         for (lags, near, block) in [
             (999, 100, 8),
             (999, 0, 8),
             (20, 30, 4),
             (10, 3, 1),
             (7, 0, 16),
+            (999, 200, 4),
+            (40, 0, 1),
         ] {
             let layout = HistoryLayout::new(lags, near, block);
             let mut h = ForceHistory::new(layout);
-            // The force pushed at step k is k, so that a value or a sum names its lags.
-            for step in 1..=200u32 {
+            // The force pushed at step k is k, so that a value or a sum names its lags: lag
+            // j holds step - j + 1 (0 before the first step).
+            for step in 1..=300i64 {
                 h.push(step as f64);
-                let r = h.filled();
-                assert_eq!(h.recent().len(), layout.near + r);
-                let (row, lead) = h.recent_row();
-                assert_eq!((row.len(), &row[lead..]), (layout.near_row(), h.recent()));
-                // The full-rate forces are the last near + r (or all), in order.
+                let force = |lag: i64| (step - lag + 1).max(0);
+                let recent = h.recent();
+                assert_eq!(recent.len(), layout.near_row());
                 assert_eq!(h.all().len(), lags);
-                for recent in [h.recent(), h.all()] {
-                    for (k, &v) in recent.iter().rev().enumerate() {
-                        let expect = step as i64 - k as i64;
-                        assert_eq!(v as i64, expect.max(0), "lag {} at step {step}", k + 1);
+                let lead = layout.near_row() - layout.near_window();
+                for window in [&recent[lead..], h.all()] {
+                    for (k, &v) in window.iter().rev().enumerate() {
+                        assert_eq!(
+                            v as i64,
+                            force(k as i64 + 1),
+                            "lag {} at step {step}",
+                            k + 1
+                        );
                     }
                 }
-                // Block j (oldest first) sums the `block` forces just before the part above.
-                for (j, &s) in h.blocks().iter().rev().enumerate() {
-                    let newest = step as i64 - (layout.near + r) as i64 - (j * layout.block) as i64;
-                    let expect: i64 = (0..layout.block as i64).map(|i| (newest - i).max(0)).sum();
-                    assert_eq!(s as i64, expect, "block {j} at step {step} ({layout:?})");
+                let b = layout.block as i64;
+                for (node, &s) in h.blocks().iter().rev().enumerate() {
+                    let at = (layout.near + (node + 1) * layout.block) as i64;
+                    let expect: i64 = (1 - b..b).map(|i| (b - i.abs()) * force(at + i)).sum();
+                    assert_eq!(
+                        s as i64,
+                        expect,
+                        "node {} at step {step} ({layout:?})",
+                        node + 1
+                    );
                 }
             }
             assert!(layout.near + layout.blocks * layout.block >= lags);
-            // ... and no block lies wholly beyond the memory.
+            // ... and no node's hat lies wholly beyond the memory.
             assert!(layout.blocks == 0 || layout.near + (layout.blocks - 1) * layout.block < lags);
+            assert!(layout.block == 1 || layout.near >= layout.block.min(lags));
         }
     }
 }

@@ -8,7 +8,7 @@
 //! - [`green`]: time-domain rail Green's functions g(x, xi, t) on a grid along the bay and the
 //!   Green's matrix of the track for a speed and a sample rate (eq 20);
 //! - [`history`]: the contact-force history as the Green's matrix reads it (recent forces at
-//!   full rate, older ones in block sums).
+//!   full rate, older ones through sums under hats about nodes a few lags apart).
 
 pub mod fe;
 pub mod green;
