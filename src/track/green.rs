@@ -1009,12 +1009,13 @@ impl GreensMatrix {
         // One row's taps by lag, zero beyond the memory (the last node's hat reaches past it).
         let mut padded = vec![0.0; (layout.near + (blocks + 2) * block + 1).max(taps)];
         // Per phase, the node weights (multi-rate).
+        let solve = NodeSolve::new(layout);
         let nodes: Vec<Vec<f64>> = (0..points)
             .filter(|_| multi_rate)
             .map(|p| {
                 padded[..taps].copy_from_slice(row(p));
                 padded[taps..].fill(0.0);
-                node_weights(layout, &padded)
+                solve.weights(&padded)
             })
             .collect();
         let mut push_near = |padded: &[f64], node: f64| {
@@ -1322,59 +1323,88 @@ pub struct BayPhase {
     half: usize,
 }
 
-/// The weights `c_0 ..= c_blocks` of the nodes beyond the full-rate lags of one kernel row
-/// (`taps`: by lag, zero beyond the memory), those that make the nodes' part of the response
-/// exact for every force linear between the nodes: `c = M^-1 w`, M the Gram matrix of the
-/// nodes' hats over the lags beyond `near` (tridiagonal; node 0's hat one-sided) and `w` the
-/// kernel's sums under each hat. (A node's tap itself instead, interpolating the kernel,
-/// moved the paper's case by 0.2 % and 20 m/s by 1.7 %: the tail's taps are not smooth at
-/// the node spacing, while the force is.) Without nodes' hats to overlap (`block` 1) the
-/// weights are the taps.
-fn node_weights(layout: HistoryLayout, taps: &[f64]) -> Vec<f64> {
-    let (near, block, blocks) = (layout.near, layout.block, layout.blocks);
-    let hat = |u: usize| 1.0 - u as f64 / block as f64;
-    // Under node b's hat: the taps at lags near + b block + u, |u| < block (u > 0 for b = 0).
-    let w: Vec<f64> = (0..=blocks)
-        .map(|b| {
-            let at = near + b * block;
-            let ahead: f64 = (1..block).map(|u| hat(u) * taps[at + u]).sum();
-            let behind: f64 = (1..block)
-                .filter(|_| b > 0)
-                .map(|u| hat(u) * taps[at - u])
-                .sum();
-            if b > 0 {
-                taps[at] + ahead + behind
-            } else {
-                ahead
+/// The solve for the weights of the nodes beyond the full-rate lags of a kernel row
+/// ([`NodeSolve::weights`]), its elimination worked out once for every row of a layout.
+struct NodeSolve {
+    layout: HistoryLayout,
+    /// Node 0's hat (one-sided) on the lags beyond `near`, by distance from its node.
+    hat: Vec<f64>,
+    /// Thomas's algorithm on the hats' Gram matrix (tridiagonal, symmetric): the constant
+    /// off-diagonal, and per node the reciprocal pivot and the eliminated upper entry.
+    off: f64,
+    inverse_pivots: Vec<f64>,
+    upper: Vec<f64>,
+}
+
+impl NodeSolve {
+    fn new(layout: HistoryLayout) -> Self {
+        let (block, blocks) = (layout.block, layout.blocks);
+        let hat: Vec<f64> = (0..block).map(|u| 1.0 - u as f64 / block as f64).collect();
+        // The Gram matrix: node 0's hat one-sided, the others whole.
+        let side: f64 = hat[1..].iter().map(|h| h * h).sum();
+        let off: f64 = (1..block).map(|u| hat[u] * hat[block - u]).sum();
+        let (mut inverse_pivots, mut upper) = (Vec::new(), Vec::new());
+        if block > 1 {
+            let mut pivot = side;
+            for b in 0..=blocks {
+                if b > 0 {
+                    pivot = 1.0 + 2.0 * side - off * upper[b - 1];
+                }
+                inverse_pivots.push(1.0 / pivot);
+                upper.push(off / pivot);
             }
-        })
-        .collect();
-    if block == 1 {
-        return w;
+        }
+        Self {
+            layout,
+            hat,
+            off,
+            inverse_pivots,
+            upper,
+        }
     }
-    let side: f64 = (1..block).map(|u| hat(u) * hat(u)).sum();
-    let (first, inner) = (side, 1.0 + 2.0 * side);
-    let off: f64 = (1..block).map(|u| hat(u) * hat(block - u)).sum();
-    // Thomas's algorithm: forward elimination, then back substitution.
-    let mut upper = vec![0.0; blocks + 1];
-    let mut c = vec![0.0; blocks + 1];
-    let mut pivot = first;
-    upper[0] = off / pivot;
-    c[0] = w[0] / pivot;
-    for b in 1..=blocks {
-        pivot = inner - off * upper[b - 1];
-        upper[b] = off / pivot;
-        c[b] = (w[b] - off * c[b - 1]) / pivot;
+
+    /// The weights `c_0 ..= c_blocks` of the nodes of one kernel row (`taps`: by lag, zero
+    /// beyond the memory, at least `near + (blocks + 1) block` of them), those that make the
+    /// nodes' part of the response exact for every force linear between the nodes:
+    /// `c = M^-1 w`, M the Gram matrix of the nodes' hats over the lags beyond `near`
+    /// (tridiagonal; node 0's hat one-sided) and `w` the kernel's sums under each hat. (A
+    /// node's tap itself instead, interpolating the kernel, moved the paper's case by 0.2 %
+    /// and 20 m/s by 1.7 %: the tail's taps are not smooth at the node spacing, while the
+    /// force is.) Without hats to overlap (`block` 1) the weights are the taps.
+    fn weights(&self, taps: &[f64]) -> Vec<f64> {
+        let (near, block, blocks) = (self.layout.near, self.layout.block, self.layout.blocks);
+        let hat = &self.hat;
+        // Under node b's hat: the taps at lags near + b block + u, |u| < block (u > 0 for
+        // b = 0).
+        let mut c: Vec<f64> = (0..=blocks)
+            .map(|b| {
+                let at = near + b * block;
+                let ahead: f64 = (1..block).map(|u| hat[u] * taps[at + u]).sum();
+                if b == 0 {
+                    return ahead;
+                }
+                let behind: f64 = (1..block).map(|u| hat[u] * taps[at - u]).sum();
+                taps[at] + ahead + behind
+            })
+            .collect();
+        if block == 1 {
+            return c;
+        }
+        // Forward elimination, then back substitution.
+        c[0] *= self.inverse_pivots[0];
+        for b in 1..=blocks {
+            c[b] = (c[b] - self.off * c[b - 1]) * self.inverse_pivots[b];
+        }
+        for b in (0..blocks).rev() {
+            c[b] -= self.upper[b] * c[b + 1];
+        }
+        c
     }
-    for b in (0..blocks).rev() {
-        c[b] -= upper[b] * c[b + 1];
-    }
-    c
 }
 
 /// The node rows of a multi-rate matrix on the 2 P half phases (phase k/2; the odd ones
 /// midway between two phases, the bay's last and first for k = 2 P - 1) from each phase's
-/// node weights ([`node_weights`]; none: not multi-rate): per half phase, the weights of
+/// node weights ([`NodeSolve::weights`]; none: not multi-rate): per half phase, the weights of
 /// nodes `blocks` .. 1 over `block`, as they multiply the history's node sums
 /// ([`ForceHistory::blocks`]). A half phase's are the mean of its two phases' (what the
 /// mean of the two kernel rows gives, the weights being linear in the taps).
@@ -1615,7 +1645,7 @@ mod tests {
             for w in &mut taps[..=lags] {
                 *w = rng.random::<f64>() - 0.4;
             }
-            let c = node_weights(layout, &taps);
+            let c = NodeSolve::new(layout).weights(&taps);
             // The force at each lag (lag 0 unused): random at full rate, beyond it linear
             // between the nodes' random values (the hats' sum), zero past the last hat.
             let values: Vec<f64> = (0..=blocks).map(|_| rng.random::<f64>() - 0.5).collect();
