@@ -996,7 +996,7 @@ impl GreensMatrix {
     ) -> Self {
         let taps = kernels.len() / points;
         let lags = taps - 1;
-        let (block, blocks) = (layout.block, layout.blocks);
+        let block = layout.block;
         let row = |p: usize| &kernels[p % points * taps..][..taps];
         // A full-rate row: its window of taps (oldest first), led by zeros to whole vectors.
         let (window, lead) = if multi_rate {
@@ -1007,7 +1007,7 @@ impl GreensMatrix {
         let near_rows = if interpolated { points } else { 2 * points };
         let mut near = Vec::with_capacity(near_rows * window);
         // One row's taps by lag, zero beyond the memory (the last node's hat reaches past it).
-        let mut padded = vec![0.0; (layout.near + (blocks + 2) * block + 1).max(taps)];
+        let mut padded = vec![0.0; (layout.near + (layout.nodes + 2) * block + 1).max(taps)];
         // Per phase, the node weights (multi-rate).
         let solve = NodeSolve::new(layout);
         let nodes: Vec<Vec<f64>> = (0..points)
@@ -1179,7 +1179,7 @@ impl GreensMatrix {
             } else {
                 single = dispatch.dot1(self.near_row(phase.half, window), recent);
             }
-            single += dispatch.dot1(self.far_row(phase), history.blocks());
+            single += dispatch.dot1(self.far_row(phase), history.node_sums());
         } else if self.interpolated {
             let lags = self.layout.lags;
             (dynamic_lower, dynamic_upper) = dispatch.dot2(
@@ -1231,7 +1231,7 @@ impl GreensMatrix {
         let (own_far, cross_far) = dispatch.dot1_pair(
             self.far_row(own),
             cross.far_row(neighbour),
-            history.blocks(),
+            history.node_sums(),
         );
         // In `response_on`'s order: `single` from 0 (own) or from the full-rate part.
         let mut own_single = 0.0;
@@ -1271,11 +1271,11 @@ impl GreensMatrix {
     /// The node row of `phase`'s half phase, after [`Self::check`].
     #[inline(always)]
     fn far_row(&self, phase: BayPhase) -> &[f32] {
-        let blocks = self.layout.blocks;
-        let far = phase.half * blocks;
-        // SAFETY: `far` holds 2 points rows of `blocks` (`node_rows`) and half < 2 points
+        let nodes = self.layout.nodes;
+        let far = phase.half * nodes;
+        // SAFETY: `far` holds 2 points rows of `nodes` (`node_rows`) and half < 2 points
         // (`check`).
-        unsafe { self.far.get_unchecked(far..far + blocks) }
+        unsafe { self.far.get_unchecked(far..far + nodes) }
     }
 
     /// The response from its dot products (the interpolated full-rate parts at the two
@@ -1338,7 +1338,7 @@ struct NodeSolve {
 
 impl NodeSolve {
     fn new(layout: HistoryLayout) -> Self {
-        let (block, blocks) = (layout.block, layout.blocks);
+        let (block, nodes) = (layout.block, layout.nodes);
         let hat: Vec<f64> = (0..block).map(|u| 1.0 - u as f64 / block as f64).collect();
         // The Gram matrix: node 0's hat one-sided, the others whole.
         let side: f64 = hat[1..].iter().map(|h| h * h).sum();
@@ -1346,7 +1346,7 @@ impl NodeSolve {
         let (mut inverse_pivots, mut upper) = (Vec::new(), Vec::new());
         if block > 1 {
             let mut pivot = side;
-            for b in 0..=blocks {
+            for b in 0..=nodes {
                 if b > 0 {
                     pivot = 1.0 + 2.0 * side - off * upper[b - 1];
                 }
@@ -1363,8 +1363,8 @@ impl NodeSolve {
         }
     }
 
-    /// The weights `c_0 ..= c_blocks` of the nodes of one kernel row (`taps`: by lag, zero
-    /// beyond the memory, at least `near + (blocks + 1) block` of them), those that make the
+    /// The weights `c_0 ..= c_nodes` of the nodes of one kernel row (`taps`: by lag, zero
+    /// beyond the memory, at least `near + (nodes + 1) block` of them), those that make the
     /// nodes' part of the response exact for every force linear between the nodes:
     /// `c = M^-1 w`, M the Gram matrix of the nodes' hats over the lags beyond `near`
     /// (tridiagonal; node 0's hat one-sided) and `w` the kernel's sums under each hat. (A
@@ -1372,11 +1372,11 @@ impl NodeSolve {
     /// and 20 m/s by 1.7 %: the tail's taps are not smooth at the node spacing, while the
     /// force is.) Without hats to overlap (`block` 1) the weights are the taps.
     fn weights(&self, taps: &[f64]) -> Vec<f64> {
-        let (near, block, blocks) = (self.layout.near, self.layout.block, self.layout.blocks);
+        let (near, block, nodes) = (self.layout.near, self.layout.block, self.layout.nodes);
         let hat = &self.hat;
         // Under node b's hat: the taps at lags near + b block + u, |u| < block (u > 0 for
         // b = 0).
-        let mut c: Vec<f64> = (0..=blocks)
+        let mut c: Vec<f64> = (0..=nodes)
             .map(|b| {
                 let at = near + b * block;
                 let ahead: f64 = (1..block).map(|u| hat[u] * taps[at + u]).sum();
@@ -1392,10 +1392,10 @@ impl NodeSolve {
         }
         // Forward elimination, then back substitution.
         c[0] *= self.inverse_pivots[0];
-        for b in 1..=blocks {
+        for b in 1..=nodes {
             c[b] = (c[b] - self.off * c[b - 1]) * self.inverse_pivots[b];
         }
-        for b in (0..blocks).rev() {
+        for b in (0..nodes).rev() {
             c[b] -= self.upper[b] * c[b + 1];
         }
         c
@@ -1405,12 +1405,12 @@ impl NodeSolve {
 /// The node rows of a multi-rate matrix on the 2 P half phases (phase k/2; the odd ones
 /// midway between two phases, the bay's last and first for k = 2 P - 1) from each phase's
 /// node weights ([`NodeSolve::weights`]; none: not multi-rate): per half phase, the weights of
-/// nodes `blocks` .. 1 over `block`, as they multiply the history's node sums
-/// ([`ForceHistory::blocks`]). A half phase's are the mean of its two phases' (what the
+/// nodes `nodes` .. 1 over `block`, as they multiply the history's node sums
+/// ([`ForceHistory::node_sums`]). A half phase's are the mean of its two phases' (what the
 /// mean of the two kernel rows gives, the weights being linear in the taps).
 fn node_rows(layout: HistoryLayout, nodes: &[Vec<f64>]) -> Vec<f32> {
     let scale = 1.0 / layout.block as f64;
-    let mut far = Vec::with_capacity(2 * nodes.len() * layout.blocks);
+    let mut far = Vec::with_capacity(2 * nodes.len() * layout.nodes);
     for (p, node) in nodes.iter().enumerate() {
         let next = &nodes[(p + 1) % nodes.len()];
         far.extend(node[1..].iter().rev().map(|&c| (c * scale) as f32));
@@ -1639,8 +1639,8 @@ mod tests {
         let mut rng = StdRng::seed_from_u64(5);
         for (lags, near, block) in [(999, 200, 4), (400, 100, 8), (300, 60, 3), (50, 8, 1)] {
             let layout = HistoryLayout::new(lags, near, block);
-            let (near, block, blocks) = (layout.near, layout.block, layout.blocks);
-            let reach = near + (blocks + 1) * block;
+            let (near, block, nodes) = (layout.near, layout.block, layout.nodes);
+            let reach = near + (nodes + 1) * block;
             let mut taps = vec![0.0; reach + block + 1];
             for w in &mut taps[..=lags] {
                 *w = rng.random::<f64>() - 0.4;
@@ -1648,7 +1648,7 @@ mod tests {
             let c = NodeSolve::new(layout).weights(&taps);
             // The force at each lag (lag 0 unused): random at full rate, beyond it linear
             // between the nodes' random values (the hats' sum), zero past the last hat.
-            let values: Vec<f64> = (0..=blocks).map(|_| rng.random::<f64>() - 0.5).collect();
+            let values: Vec<f64> = (0..=nodes).map(|_| rng.random::<f64>() - 0.5).collect();
             let force = |lag: usize| -> f64 {
                 if lag <= near {
                     return (lag as f64 * 0.37).sin();
@@ -1679,7 +1679,7 @@ mod tests {
                 })
                 .sum();
             let nodes: f64 = history
-                .blocks()
+                .node_sums()
                 .iter()
                 .rev()
                 .zip(&c[1..])
@@ -1708,7 +1708,7 @@ mod tests {
         let h = grid.track.spacing / grid.points as f64;
         for offset in [0.0, 2.5, -2.5] {
             let matrix = grid.greens_matrix(62.0, offset).unwrap();
-            assert!(matrix.multi_rate && matrix.layout.blocks > 0);
+            assert!(matrix.multi_rate && matrix.layout.nodes > 0);
             assert_eq!(matrix.interpolated, offset == 0.0, "{offset} m");
             let mut history = ForceHistory::new(matrix.layout());
             for k in 0..1000 {

@@ -3,19 +3,21 @@
 //!
 //! The rail Green's functions are sharp for a few milliseconds after a force (the shear front,
 //! the rail's bending waves passing the sleepers) and slower afterwards (the track and
-//! subgrade ringing at tens to hundreds of hertz). So beyond `near` lags the kernel is
-//! interpolated linearly between nodes every `block` lags (at lags `near + b block`, b >= 0,
-//! the node's weight the kernel's tap there): `W_j ~ sum_b W_(near + b block) hat_b(j)`,
-//! `hat_b` the hat of half-width `block` about node b. The response to the older forces is
-//! then `sum_b W_(near + b block) S_b` with `S_b = sum_j hat_b(j) Q_(n - j)`: `near +
-//! memory / block` multiply-adds per row instead of one per tap, exact for a kernel that is
-//! linear between the nodes (second order in the node spacing). Node 0's hat reaches the
-//! first `block - 1` lags beyond `near`; those are read at full rate with the hat's weights
-//! (a full-rate window of `near + block - 1` lags). Node b >= 1's sum is a triangle-weighted
-//! sum of `2 block - 1` forces about its lag, the same filter for every node and step, so it
-//! is made once per step (the mean of the last `block` sums of `block` forces) and kept in
-//! one of `block` rings by the step's index modulo `block`; the sums a step reads (every
-//! `block`-th, back from `near + block` lags) all lie in the ring of the newest.
+//! subgrade ringing at tens to hundreds of hertz). So beyond `near` lags the kernel acts
+//! through nodes every `block` lags (at lags `near + b block`, b >= 0): the response to the
+//! older forces is `sum_b c_b S_b`, `S_b = sum_j hat_b(j) Q_(n - j)` the forces' sum under
+//! node b's hat (half-width `block`), with the weights `c_b` that make it exact for every
+//! force linear between the nodes (the Green's matrix solves for them per row,
+//! `NodeSolve` in [`super::green`]): `near + memory / block` multiply-adds per row instead
+//! of one per tap, and an error of second order in the node spacing where the force is
+//! smooth (block sums, the forerunner, were exact only for a force constant within a block,
+//! the kernel's tail at 4 lags is not smooth). Node 0's hat reaches the first `block - 1`
+//! lags beyond `near`; those are read at full rate with the hat's weights (a full-rate
+//! window of `near + block - 1` lags). Node b >= 1's sum is a triangle-weighted sum of
+//! `2 block - 1` forces about its lag, the same filter for every node and step, so it is
+//! made once per step (the sum of the last `block` sums of `block` forces: running sums)
+//! and kept in one of `block` rings by the step's index modulo `block`; the sums a step
+//! reads (every `block`-th, back from `near + block` lags) all lie in the ring of the newest.
 //!
 //! Measured against every tap at full rate (the defaults: nodes every 4 lags beyond 10 ms):
 //! the contact-force extremes, effective force and lines of the paper's case, a rigid
@@ -25,14 +27,15 @@
 //! [`super::green::GreensMatrix`]).
 
 /// How a history is split: `near` lags at full rate (a multiple of `block`, at least one
-/// block where nodes are used), then `blocks` node sums `block` lags apart, covering `lags`
-/// past forces.
+/// `block` where there are nodes), then the sums of `nodes` nodes `block` lags apart,
+/// covering `lags` past forces.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct HistoryLayout {
     pub lags: usize,
     pub near: usize,
+    /// Lags between two nodes (`numerics.tail_block`; the name from the block sums before).
     pub block: usize,
-    pub blocks: usize,
+    pub nodes: usize,
 }
 
 impl HistoryLayout {
@@ -51,14 +54,14 @@ impl HistoryLayout {
             lags,
             near,
             block,
-            blocks: (lags - near).div_ceil(block),
+            nodes: (lags - near).div_ceil(block),
         }
     }
 
     /// Length of the full-rate window: the `near` lags and the `block - 1` beyond them that
     /// node 0's hat reaches (none without nodes).
     pub fn near_window(&self) -> usize {
-        if self.blocks == 0 {
+        if self.nodes == 0 {
             self.near
         } else {
             self.near + self.block - 1
@@ -138,7 +141,7 @@ pub struct ForceHistory {
     boxes: Vec<f64>,
     triangle: f64,
     /// Per step index modulo `block`: the triangle-weighted sums made at those steps (`block`
-    /// times a node's hat sum), the `blocks` a step reads and the `near / block` newer ones.
+    /// times a node's hat sum), the `nodes` a step reads and the `near / block` newer ones.
     sums: Vec<Ring>,
     /// Where the next force goes in `latest` and `boxes`, and so the ring of its sum.
     residue: usize,
@@ -147,7 +150,7 @@ pub struct ForceHistory {
 impl ForceHistory {
     /// An empty history (every past force equal to the static load).
     pub fn new(layout: HistoryLayout) -> Self {
-        let sums = layout.blocks + layout.near / layout.block;
+        let sums = layout.nodes + layout.near / layout.block;
         Self {
             layout,
             forces: Ring::new(layout.lags.max(layout.near_row())),
@@ -199,21 +202,21 @@ impl ForceHistory {
         &window[window.len() - self.layout.lags..]
     }
 
-    /// The hat-weighted sums of nodes `blocks` .. 1, oldest first, each times `block`: node
+    /// The hat-weighted sums of nodes `nodes` .. 1, oldest first, each times `block`: node
     /// b's is `sum_i (block - |i|) Q` at lag `near + b block + i`, |i| < block.
     #[inline(always)]
-    pub fn blocks(&self) -> &[f32] {
+    pub fn node_sums(&self) -> &[f32] {
         let newest = if self.residue == 0 {
             self.layout.block - 1
         } else {
             self.residue - 1
         };
-        // SAFETY: newest < block rings, each of blocks + near / block sums (`new`).
+        // SAFETY: newest < block rings, each of nodes + near / block sums (`new`).
         unsafe {
             self.sums
                 .get_unchecked(newest)
                 .window()
-                .get_unchecked(..self.layout.blocks)
+                .get_unchecked(..self.layout.nodes)
         }
     }
 
@@ -268,7 +271,7 @@ mod tests {
                     }
                 }
                 let b = layout.block as i64;
-                for (node, &s) in h.blocks().iter().rev().enumerate() {
+                for (node, &s) in h.node_sums().iter().rev().enumerate() {
                     let at = (layout.near + (node + 1) * layout.block) as i64;
                     let expect: i64 = (1 - b..b).map(|i| (b - i.abs()) * force(at + i)).sum();
                     assert_eq!(
@@ -279,9 +282,9 @@ mod tests {
                     );
                 }
             }
-            assert!(layout.near + layout.blocks * layout.block >= lags);
+            assert!(layout.near + layout.nodes * layout.block >= lags);
             // ... and no node's hat lies wholly beyond the memory.
-            assert!(layout.blocks == 0 || layout.near + (layout.blocks - 1) * layout.block < lags);
+            assert!(layout.nodes == 0 || layout.near + (layout.nodes - 1) * layout.block < lags);
             assert!(layout.block == 1 || layout.near >= layout.block.min(lags));
         }
     }
