@@ -38,7 +38,8 @@ use std::sync::Arc;
 /// whenever the speed has moved this much.
 pub const SPEED_QUANTUM: f64 = 0.01;
 
-/// Matrix sets kept in the cache (about 0.4 MB per wheel pair at the defaults).
+/// Matrix sets kept in the cache (at the defaults about 0.12 MB for a wheel's own matrix,
+/// 0.16 MB for a neighbour's on the history's nodes, 0.38 MB for one on every tap).
 const CACHE_CAPACITY: usize = 128;
 
 /// Most Gauss-Seidel sweeps over the wheels' current-step coupling.
