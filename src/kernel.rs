@@ -466,12 +466,6 @@ mod x86 {
     #[target_feature(enable = "avx2,fma")]
     #[inline]
     pub unsafe fn dot2_avx2(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
-        unsafe { dot2_avx2_body(a, b, h) }
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
-    unsafe fn dot2_avx2_body(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
         let len = h.len();
         let (pa, pb, ph) = (a.as_ptr(), b.as_ptr(), h.as_ptr());
         let (mut a0, mut a1, mut b0, mut b1) = (
@@ -564,19 +558,13 @@ mod x86 {
     #[target_feature(enable = "avx2,fma")]
     #[inline]
     pub unsafe fn dot1_avx2(a: &[f32], h: &[f32]) -> f64 {
-        unsafe { dot1_avx2_body(a, h) }
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
-    unsafe fn dot1_avx2_body(a: &[f32], h: &[f32]) -> f64 {
         let len = h.len();
         let (pa, ph) = (a.as_ptr(), h.as_ptr());
         let z = _mm256_setzero_ps();
         let (mut a0, mut a1, mut a2, mut a3) = (z, z, z, z);
         let mut i = 0;
         // SAFETY (every load below): i + width <= len, the length of both slices
-        // (`end32` as in `dot2_avx2_body`).
+        // (`end32` as in `dot2_avx2`).
         let end32 = len.saturating_sub(31);
         while i < end32 {
             unsafe {
@@ -744,12 +732,6 @@ mod x86 {
     /// lanes summed in f64.
     #[target_feature(enable = "avx512f")]
     pub unsafe fn dot2_avx512(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
-        unsafe { dot2_avx512_body(a, b, h) }
-    }
-
-    #[target_feature(enable = "avx512f")]
-    #[inline]
-    unsafe fn dot2_avx512_body(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
         let len = h.len();
         let (pa, pb, ph) = (a.as_ptr(), b.as_ptr(), h.as_ptr());
         let (mut a0, mut a1, mut b0, mut b1) = (
@@ -810,17 +792,11 @@ mod x86 {
     /// masked load: [`dot2_avx512`] for one row.
     #[target_feature(enable = "avx512f")]
     pub unsafe fn dot1_avx512(a: &[f32], h: &[f32]) -> f64 {
-        unsafe { dot1_avx512_body(a, h) }
-    }
-
-    #[target_feature(enable = "avx512f")]
-    #[inline]
-    unsafe fn dot1_avx512_body(a: &[f32], h: &[f32]) -> f64 {
         let len = h.len();
         let (pa, ph) = (a.as_ptr(), h.as_ptr());
         let (mut a0, mut a1) = (_mm512_setzero_ps(), _mm512_setzero_ps());
         let mut i = 0;
-        // SAFETY (every load below): as in `dot2_avx512_body`.
+        // SAFETY (every load below): as in `dot2_avx512`.
         while i + 32 <= len {
             unsafe {
                 a0 = _mm512_fmadd_ps(_mm512_loadu_ps(pa.add(i)), _mm512_loadu_ps(ph.add(i)), a0);
