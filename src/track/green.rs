@@ -1008,16 +1008,16 @@ impl GreensMatrix {
         let mut near = Vec::with_capacity(near_rows * window);
         // One row's taps by lag, zero beyond the memory (the last node's hat reaches past it).
         let mut padded = vec![0.0; (layout.near + (layout.nodes + 2) * block + 1).max(taps)];
-        // Per phase, the node weights (multi-rate).
-        let solve = NodeSolve::new(layout);
-        let nodes: Vec<Vec<f64>> = (0..points)
-            .filter(|_| multi_rate)
-            .map(|p| {
+        // Per phase, the node weights (multi-rate; none otherwise).
+        let mut nodes: Vec<Vec<f64>> = Vec::new();
+        if multi_rate {
+            let solve = NodeSolve::new(layout);
+            for p in 0..points {
                 padded[..taps].copy_from_slice(row(p));
                 padded[taps..].fill(0.0);
-                solve.weights(&padded)
-            })
-            .collect();
+                nodes.push(solve.weights(&padded));
+            }
+        }
         let mut push_near = |padded: &[f64], node: f64| {
             // Oldest first: lags window - lead ..= 1; beyond `near` (multi-rate), node 0's
             // weight times its hat.
