@@ -760,7 +760,9 @@ impl RailGreenGrid {
     /// pair of a grid point comes from [`PairTable`], and one receiver's reads are prefetched
     /// while the one before is interpolated: each new pair is a new cache line of a grid far
     /// larger than the caches (waiting on those reads was two thirds of the build, the
-    /// per-tap arithmetic with its branches most of the rest: 1.6-2.4 ms, now 0.35-0.65 ms).
+    /// per-tap arithmetic with its branches most of the rest: 1.6-2.4 ms, then 0.35-0.65 ms;
+    /// with every phase's node weights solved together and the rows built with their zeros,
+    /// 0.43 -> 0.31 ms on the EPYC; those reads are now ~two thirds of it).
     pub fn greens_matrix(&self, speed: f64, offset: f64) -> Result<GreensMatrix, GreenError> {
         let max = self.settings.max_speed;
         if !(0.0..=max).contains(&speed) || !speed.is_finite() {
@@ -781,7 +783,7 @@ impl RailGreenGrid {
             (-offset - rolled).max(0.0)
         };
         let interpolated = nearest < self.track.spacing;
-        let mut kernels = self.kernels(speed, offset);
+        let mut kernels = self.kernels(speed, offset, kernel_stride(layout));
         // Causality: the current weight W_0 holds what a force does within the step it acts
         // in; a force more than two steps' travel of the fastest front away does nothing
         // there (what the band-limited kernel leaves, 2e-14 m/N at a bogie's 2.5 m against
@@ -789,7 +791,7 @@ impl RailGreenGrid {
         // neighbour's W_0 is 0, and the wheels' contacts are solved apart within a step.
         let reach = 2.0 * self.settings.time_step() * self.track.rail.fastest_front();
         if offset.abs() > reach {
-            for row in kernels.chunks_exact_mut(self.taps) {
+            for row in kernels.values.chunks_exact_mut(kernels.stride) {
                 row[0] = 0.0;
             }
         }
@@ -804,8 +806,9 @@ impl RailGreenGrid {
         ))
     }
 
-    /// Every receiver phase's taps W_0 (the current step) .. W_{taps-1}, concatenated.
-    fn kernels(&self, speed: f64, offset: f64) -> Vec<f64> {
+    /// Every receiver phase's taps W_0 (the current step) .. W_{taps-1}, in rows of `stride`
+    /// (>= taps; zero past the taps).
+    fn kernels(&self, speed: f64, offset: f64, stride: usize) -> Kernels {
         let p = self.points;
         let taps = self.taps;
         let h = self.track.spacing / p as f64;
@@ -833,7 +836,8 @@ impl RailGreenGrid {
                 out.push((lower, upper, f));
             }
         };
-        let mut kernels = vec![0.0; p * taps];
+        assert!(stride >= taps, "rows of {stride} for {taps} taps");
+        let mut kernels = vec![0.0; p * stride];
         let (mut current, mut next) = (Vec::with_capacity(TAP_TILE), Vec::with_capacity(TAP_TILE));
         let tiles = taps.div_ceil(TAP_TILE);
         reads(0, 0, &mut current);
@@ -846,7 +850,7 @@ impl RailGreenGrid {
                 } else if t + 1 < tiles {
                     reads(0, t + 1, &mut next);
                 }
-                let kernel = &mut kernels[a * taps..(a + 1) * taps];
+                let kernel = &mut kernels[a * stride..][..taps];
                 for (r, &(lower, upper, f)) in current.iter().enumerate() {
                     let w = (1.0 - f) * self.data[lower] as f64 + f * self.data[upper] as f64;
                     kernel[t * TAP_TILE + r] = w;
@@ -854,7 +858,41 @@ impl RailGreenGrid {
                 std::mem::swap(&mut current, &mut next);
             }
         }
-        kernels
+        Kernels {
+            values: kernels,
+            taps,
+            stride,
+        }
+    }
+}
+
+/// The length of a kernel row with the zeros that the last node's hat reads past the memory
+/// ([`NodeSolve::weights`]).
+fn kernel_stride(layout: HistoryLayout) -> usize {
+    (layout.near + (layout.nodes + 2) * layout.block + 1).max(layout.lags + 1)
+}
+
+/// Every receiver phase's kernel taps W_0 .. W_{taps-1} by lag, one row after the other, each
+/// padded with zeros to `stride` (the last node's hat reaches past the memory).
+struct Kernels {
+    values: Vec<f64>,
+    taps: usize,
+    stride: usize,
+}
+
+impl Kernels {
+    fn phases(&self) -> usize {
+        self.values.len() / self.stride
+    }
+
+    /// Phase p's row (taps only; p beyond the last wraps to the bay's first phases).
+    fn row(&self, p: usize) -> &[f64] {
+        &self.padded(p)[..self.taps]
+    }
+
+    /// Phase p's row with its zeros.
+    fn padded(&self, p: usize) -> &[f64] {
+        &self.values[p % self.phases() * self.stride..][..self.stride]
     }
 }
 
@@ -992,12 +1030,11 @@ impl GreensMatrix {
         points: usize,
         layout: HistoryLayout,
         (multi_rate, interpolated): (bool, bool),
-        kernels: &[f64],
+        kernels: &Kernels,
     ) -> Self {
-        let taps = kernels.len() / points;
+        let taps = kernels.taps;
         let lags = taps - 1;
         let block = layout.block;
-        let row = |p: usize| &kernels[p % points * taps..][..taps];
         // A full-rate row: its window of taps (oldest first), led by zeros to whole vectors.
         let (window, lead) = if multi_rate {
             (layout.near_row(), layout.near_row() - layout.near_window())
@@ -1006,18 +1043,12 @@ impl GreensMatrix {
         };
         let near_rows = if interpolated { points } else { 2 * points };
         let mut near = Vec::with_capacity(near_rows * window);
-        // One row's taps by lag, zero beyond the memory (the last node's hat reaches past it).
-        let mut padded = vec![0.0; (layout.near + (layout.nodes + 2) * block + 1).max(taps)];
         // Per phase, the node weights (multi-rate; none otherwise).
-        let mut nodes: Vec<Vec<f64>> = Vec::new();
-        if multi_rate {
-            let solve = NodeSolve::new(layout);
-            for p in 0..points {
-                padded[..taps].copy_from_slice(row(p));
-                padded[taps..].fill(0.0);
-                nodes.push(solve.weights(&padded));
-            }
-        }
+        let nodes = if multi_rate {
+            NodeSolve::new(layout).weights(&kernels.values, kernels.stride)
+        } else {
+            Vec::new()
+        };
         let mut push_near = |padded: &[f64], node: f64| {
             // Oldest first: lags window - lead ..= 1; beyond `near` (multi-rate), node 0's
             // weight times its hat.
@@ -1029,20 +1060,23 @@ impl GreensMatrix {
             near.extend((1..=window - lead).rev().map(|lag| tap(lag) as f32));
         };
         let node_zero = |p: usize| nodes.get(p % points).map_or(0.0, |n| n[0]);
+        let mut midway = vec![0.0; kernels.stride];
         for p in 0..points {
-            padded[..taps].copy_from_slice(row(p));
-            push_near(&padded, node_zero(p));
+            push_near(kernels.padded(p), node_zero(p));
             if !interpolated {
                 // Half phase 2 p + 1: midway to the next phase (the bay's first after its
                 // last), the mean of the two rows, as the linear interpolation gives there.
-                for (w, (x, y)) in padded.iter_mut().zip(row(p).iter().zip(row(p + 1))) {
+                for (w, (x, y)) in midway
+                    .iter_mut()
+                    .zip(kernels.padded(p).iter().zip(kernels.padded(p + 1)))
+                {
                     *w = 0.5 * (x + y);
                 }
-                push_near(&padded, 0.5 * (node_zero(p) + node_zero(p + 1)));
+                push_near(&midway, 0.5 * (node_zero(p) + node_zero(p + 1)));
             }
         }
         let far = node_rows(layout, &nodes);
-        let rows = || kernels.chunks_exact(taps);
+        let rows = || (0..points).map(|p| kernels.row(p));
         Self {
             speed,
             offset,
@@ -1363,42 +1397,62 @@ impl NodeSolve {
         }
     }
 
-    /// The weights `c_0 ..= c_nodes` of the nodes of one kernel row (`taps`: by lag, zero
-    /// beyond the memory, at least `near + (nodes + 1) block` of them), those that make the
-    /// nodes' part of the response exact for every force linear between the nodes:
-    /// `c = M^-1 w`, M the Gram matrix of the nodes' hats over the lags beyond `near`
-    /// (tridiagonal; node 0's hat one-sided) and `w` the kernel's sums under each hat. (A
-    /// node's tap itself instead, interpolating the kernel, moved the paper's case by 0.2 %
-    /// and 20 m/s by 1.7 %: the tail's taps are not smooth at the node spacing, while the
-    /// force is.) Without hats to overlap (`block` 1) the weights are the taps.
-    fn weights(&self, taps: &[f64]) -> Vec<f64> {
+    /// The weights `c_0 ..= c_nodes` of the nodes of each kernel row (`rows`: one after the
+    /// other, `stride` taps each, by lag, zero beyond the memory, at least
+    /// `near + (nodes + 1) block` of them), those that make the nodes' part of the
+    /// response exact for every force linear between the nodes: `c = M^-1 w`, M the Gram
+    /// matrix of the nodes' hats over the lags beyond `near` (tridiagonal; node 0's hat
+    /// one-sided) and `w` the kernel's sums under each hat. (A node's tap itself instead,
+    /// interpolating the kernel, moved the paper's case by 0.2 % and 20 m/s by 1.7 %: the
+    /// tail's taps are not smooth at the node spacing, while the force is.) Without hats to
+    /// overlap (`block` 1) the weights are the taps. The rows' eliminations advance together,
+    /// node by node (one row's alone is a chain of dependent operations), each with the
+    /// operations it would have alone.
+    fn weights(&self, rows: &[f64], stride: usize) -> Vec<Vec<f64>> {
         let (near, block, nodes) = (self.layout.near, self.layout.block, self.layout.nodes);
+        assert!(
+            stride > near + (nodes + 1) * block,
+            "rows reach past the last hat"
+        );
+        let phases = rows.len() / stride;
         let hat = &self.hat;
-        // Under node b's hat: the taps at lags near + b block + u, |u| < block (u > 0 for
-        // b = 0).
-        let mut c: Vec<f64> = (0..=nodes)
-            .map(|b| {
+        // By node, then row: under node b's hat the taps at lags near + b block + u,
+        // |u| < block (u > 0 for b = 0).
+        let mut c = vec![0.0; (nodes + 1) * phases];
+        for (p, taps) in rows.chunks_exact(stride).enumerate() {
+            for b in 0..=nodes {
                 let at = near + b * block;
                 let ahead: f64 = (1..block).map(|u| hat[u] * taps[at + u]).sum();
-                if b == 0 {
-                    return ahead;
+                c[b * phases + p] = if b == 0 {
+                    ahead
+                } else {
+                    let behind: f64 = (1..block).map(|u| hat[u] * taps[at - u]).sum();
+                    taps[at] + ahead + behind
+                };
+            }
+        }
+        if block > 1 && phases > 0 {
+            // Forward elimination, then back substitution.
+            for x in &mut c[..phases] {
+                *x *= self.inverse_pivots[0];
+            }
+            for b in 1..=nodes {
+                let (done, rest) = c.split_at_mut(b * phases);
+                let last = &done[(b - 1) * phases..];
+                for (x, &y) in rest[..phases].iter_mut().zip(last) {
+                    *x = (*x - self.off * y) * self.inverse_pivots[b];
                 }
-                let behind: f64 = (1..block).map(|u| hat[u] * taps[at - u]).sum();
-                taps[at] + ahead + behind
-            })
-            .collect();
-        if block == 1 {
-            return c;
+            }
+            for b in (0..nodes).rev() {
+                let (this, next) = c.split_at_mut((b + 1) * phases);
+                for (x, &y) in this[b * phases..].iter_mut().zip(&next[..phases]) {
+                    *x -= self.upper[b] * y;
+                }
+            }
         }
-        // Forward elimination, then back substitution.
-        c[0] *= self.inverse_pivots[0];
-        for b in 1..=nodes {
-            c[b] = (c[b] - self.off * c[b - 1]) * self.inverse_pivots[b];
-        }
-        for b in (0..nodes).rev() {
-            c[b] -= self.upper[b] * c[b + 1];
-        }
-        c
+        (0..phases)
+            .map(|p| c.iter().skip(p).step_by(phases).copied().collect())
+            .collect()
     }
 }
 
@@ -1645,7 +1699,7 @@ mod tests {
             for w in &mut taps[..=lags] {
                 *w = rng.random::<f64>() - 0.4;
             }
-            let c = NodeSolve::new(layout).weights(&taps);
+            let c = &NodeSolve::new(layout).weights(&taps, taps.len())[0];
             // The force at each lag (lag 0 unused): random at full rate, beyond it linear
             // between the nodes' random values (the hats' sum), zero past the last hat.
             let values: Vec<f64> = (0..=nodes).map(|_| rng.random::<f64>() - 0.5).collect();
@@ -1750,11 +1804,9 @@ mod tests {
                 // The nearest source of taps 0 ..= 8 (the wheel ahead comes nearer).
                 let nearest = offset.abs() - speed * 8.0 * dt;
                 assert!(8.0 * dt * front < nearest, "tap 8 is before the front");
-                for (phase, row) in grid
-                    .kernels(speed, offset)
-                    .chunks_exact(grid.taps)
-                    .enumerate()
-                {
+                let kernels = grid.kernels(speed, offset, grid.taps);
+                for phase in 0..grid.points {
+                    let row = kernels.row(phase);
                     let peak = row.iter().fold(0.0_f64, |m, w| m.max(w.abs()));
                     for (j, w) in row[..=8].iter().enumerate() {
                         assert!(
@@ -1794,13 +1846,13 @@ mod tests {
         let peak = grid.data.iter().fold(0.0f64, |m, &w| m.max(w.abs() as f64));
         for speed in [0.0, 17.3, 62.0, 80.01, max] {
             for offset in [0.0, 2.5, -2.5, 1.0e3] {
-                let kernels = grid.kernels(speed, offset);
+                let kernels = grid.kernels(speed, offset, taps + 3);
                 let mut worst = 0.0f64;
                 for a in 0..p {
                     for j in 0..taps {
                         let xi = a as f64 * h - offset - speed * j as f64 * dt;
                         let reference = grid.weight_at(a, xi, j);
-                        let got = kernels[a * taps + j];
+                        let got = kernels.row(a)[j];
                         worst = worst.max((got - reference).abs() / peak);
                         assert!(
                             (got - reference).abs() <= 1e-12 * peak,
@@ -1809,7 +1861,7 @@ mod tests {
                     }
                 }
                 eprintln!("{speed} m/s, {offset} m: largest difference {worst:.1e} of the peak");
-                let beyond = kernels.iter().all(|&w| w == 0.0);
+                let beyond = kernels.values.iter().all(|&w| w == 0.0);
                 assert_eq!(beyond, offset > 100.0, "{speed} m/s, {offset} m");
             }
         }
