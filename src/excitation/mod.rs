@@ -198,8 +198,7 @@ struct WheelTable {
 
 impl WheelTable {
     fn new(defects: &WheelDefects, radius: f64, filter: &ContactFilter) -> Self {
-        let raw = defects.table(radius);
-        let table = raw.filtered(&filter.weights(raw.spacing));
+        let table = defects.filtered_table(radius, |spacing| filter.weights(spacing));
         Self {
             table,
             flats: defects.flats.iter().map(|f| (f.start, f.length)).collect(),

@@ -166,6 +166,33 @@ pub fn filter_responses(weights: &[f64], thetas: &[f64], responses: &mut [f64]) 
     }
 }
 
+/// [`SampledProfile::filtered`]'s values for a periodic table that is zero but for a few
+/// stretches (a wheel's flats): only the outputs whose window meets a non-zero sample are
+/// summed, each as `filtered` sums it (in the order of the weights, from -0.0: the same
+/// bits); the others are 0.
+pub(crate) fn convolve_periodic_sparse(values: &[f64], weights: &[f64]) -> Vec<f64> {
+    let n = values.len();
+    let half = weights.len() / 2;
+    // Output i reads values[(i + k - half) mod n], k = 0 .. weights.len().
+    let at = |i: usize, k: usize| (i + k + n * (half / n + 1) - half) % n;
+    let mut reached = vec![false; n];
+    for (j, _) in values.iter().enumerate().filter(|(_, v)| **v != 0.0) {
+        // It is read by the outputs i = j + half - k.
+        for k in 0..weights.len().min(n) {
+            reached[(j + half % n + n - k) % n] = true;
+        }
+    }
+    let mut out = vec![0.0; n];
+    for (i, o) in out.iter_mut().enumerate().filter(|(i, _)| reached[*i]) {
+        *o = weights
+            .iter()
+            .enumerate()
+            .map(|(k, w)| w * values[at(i, k)])
+            .sum();
+    }
+    out
+}
+
 /// `out[i] = sum over k of weights[k] * input[i + k]` for every full window, each sum taken
 /// in the order of k from -0.0 (as `Iterator::sum` does: the same bits), eight outputs at a
 /// time so that the products vectorise across outputs: with AVX or AVX-512 where the CPU has

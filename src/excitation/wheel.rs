@@ -105,6 +105,17 @@ impl Flat {
         }
     }
 
+    /// The flat's deviation at rolled arc `s` on a wheel of `circumference`: zero outside it.
+    fn deviation_at(&self, s: f64, circumference: f64, radius: f64) -> f64 {
+        // `wrap`, not `rem_euclid` (a software fmod loop per table point).
+        let u = crate::wrap::wrap(s - self.start, circumference);
+        if u < self.length {
+            self.deviation(u, radius)
+        } else {
+            0.0
+        }
+    }
+
     /// Checks the flat on a wheel of radius `radius`, naming the field `key`.
     fn check(&self, key: &str, radius: f64) -> Result<(), ExcitationError> {
         let circumference = 2.0 * PI * radius;
@@ -220,12 +231,8 @@ impl WheelDefects {
     /// The radius deviation (the new flats' centre drop) over one revolution of a wheel of
     /// radius `radius`, as a periodic table of the rolled arc [m].
     pub fn table(&self, radius: f64) -> super::SampledProfile {
+        let (n, spacing) = self.table_grid(radius);
         let circumference = 2.0 * PI * radius;
-        let finest = self.measured.as_ref().map_or(WHEEL_TABLE_SPACING, |m| {
-            (circumference / m.len() as f64).min(WHEEL_TABLE_SPACING)
-        });
-        let n = ((circumference / finest).ceil() as usize).clamp(16, MAX_WHEEL_TABLE);
-        let spacing = circumference / n as f64;
         let measured = self.measured.as_deref().map(periodic_interpolation);
         super::SampledProfile::sample(0.0, spacing, n, true, |s| {
             let theta = s / radius;
@@ -238,14 +245,68 @@ impl WheelDefects {
                 r += m(theta);
             }
             for f in &self.flats {
-                // `wrap`, not `rem_euclid` (a software fmod loop per table point).
-                let u = crate::wrap::wrap(s - f.start, circumference);
-                if u < f.length {
-                    r += f.deviation(u, radius);
-                }
+                r += f.deviation_at(s, circumference, radius);
             }
             r
         })
+    }
+
+    /// [`Self::table`] through a contact filter: `weights_on(spacing)` gives its symmetric
+    /// weights (odd length, summing to 1) on the table's spacing. Equal to
+    /// `table(radius).filtered(weights)` to rounding, at a fraction of its cost: a harmonic
+    /// passes a symmetric filter as itself times the filter's response at its order (the
+    /// table's cosines then come from a rotating phasor), and a flat is convolved only where
+    /// the filter's window meets it (its outputs there with the bits of `filtered`). A
+    /// measured profile is convolved everywhere.
+    pub fn filtered_table(
+        &self,
+        radius: f64,
+        weights_on: impl FnOnce(f64) -> Vec<f64>,
+    ) -> super::SampledProfile {
+        let (n, spacing) = self.table_grid(radius);
+        let weights = weights_on(spacing);
+        let local = Self {
+            harmonics: Vec::new(),
+            ..self.clone()
+        };
+        let mut table = if self.measured.is_some() {
+            local.table(radius).filtered(&weights)
+        } else {
+            let circumference = 2.0 * PI * radius;
+            let mut values = vec![0.0; n];
+            for f in &self.flats {
+                // The samples within the flat: from the one before its start to the one
+                // after its end, around the revolution.
+                let first = (f.start / spacing).floor() as usize + n - 1;
+                let within = (f.length / spacing).ceil() as usize + 3;
+                for i in (first..first + within.min(n)).map(|i| i % n) {
+                    values[i] += f.deviation_at(i as f64 * spacing, circumference, radius);
+                }
+            }
+            super::SampledProfile {
+                origin: 0.0,
+                spacing,
+                values: super::profile::convolve_periodic_sparse(&values, &weights),
+                periodic: true,
+            }
+        };
+        for h in self.harmonics.iter().filter(|h| h.amplitude != 0.0) {
+            let step = h.order as f64 * spacing / radius;
+            let response = super::profile::filter_response(&weights, step);
+            add_cosine(&mut table.values, h.amplitude * response, step, h.phase);
+        }
+        table
+    }
+
+    /// Samples and spacing [m] of the wheel's table: [`WHEEL_TABLE_SPACING`] or finer (a
+    /// measured profile's own spacing), within 16 ..= [`MAX_WHEEL_TABLE`] samples.
+    fn table_grid(&self, radius: f64) -> (usize, f64) {
+        let circumference = 2.0 * PI * radius;
+        let finest = self.measured.as_ref().map_or(WHEEL_TABLE_SPACING, |m| {
+            (circumference / m.len() as f64).min(WHEEL_TABLE_SPACING)
+        });
+        let n = ((circumference / finest).ceil() as usize).clamp(16, MAX_WHEEL_TABLE);
+        (n, circumference / n as f64)
     }
 
     /// Parses a profile CSV: one `angle_rad, deviation_m` pair per line; a header line and
@@ -295,6 +356,23 @@ pub(crate) fn gcd(a: u32, b: u32) -> u32 {
     }
 }
 
+/// `values[i] += amplitude cos(step i + phase)`: a phasor rotated by `step` per sample, set
+/// to its exact value every 64 samples (its rounding grows over at most 64 products).
+fn add_cosine(values: &mut [f64], amplitude: f64, step: f64, phase: f64) {
+    const RESEED: usize = 64;
+    let (sin_step, cos_step) = step.sin_cos();
+    for (block, chunk) in values.chunks_mut(RESEED).enumerate() {
+        let (mut sin, mut cos) = (step * (block * RESEED) as f64 + phase).sin_cos();
+        for v in chunk {
+            *v += amplitude * cos;
+            (sin, cos) = (
+                sin * cos_step + cos * sin_step,
+                cos * cos_step - sin * sin_step,
+            );
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -317,6 +395,81 @@ mod tests {
             .unwrap_err()
             .to_string();
             assert!(err.contains(key), "{err}");
+        }
+    }
+
+    /// The filtered table equals the table through the filter: with the same bits for flats
+    /// (one across the revolution's start, one new, and a filter wider than the table's
+    /// smallest stretch), to 1e-14 of the amplitudes with harmonics (the filter's response
+    /// and a rotating phasor instead of a convolution of cosines) and a measured profile.
+    #[test]
+    fn filtered_table_equals_the_table_through_the_filter() {
+        let circumference = 2.0 * PI * R;
+        let flats = vec![
+            Flat {
+                length: 0.05,
+                depth: 1e-3,
+                start: circumference - 0.02,
+                shape: FlatShape::Rounded,
+            },
+            Flat {
+                length: 0.04,
+                depth: sagitta(R, 0.04),
+                start: 1.3,
+                shape: FlatShape::New,
+            },
+        ];
+        let harmonics = vec![
+            Harmonic {
+                order: 3,
+                amplitude: 0.1e-3,
+                phase: 0.3,
+            },
+            Harmonic {
+                order: 20,
+                amplitude: 0.01e-3,
+                phase: -1.0,
+            },
+        ];
+        let measured: Vec<(f64, f64)> = (0..500)
+            .map(|k| {
+                let a = 2.0 * PI * k as f64 / 500.0;
+                (a, 1e-5 * (7.0 * a).sin())
+            })
+            .collect();
+        let filter = crate::contact::ContactFilter::Hertz { half_length: 6e-3 };
+        let cases = [
+            (flats.clone(), Vec::new(), None),
+            (Vec::new(), harmonics.clone(), None),
+            (flats.clone(), harmonics.clone(), None),
+            (flats, harmonics, Some(measured)),
+        ];
+        for (flats, harmonics, measured) in cases {
+            let w = WheelDefects {
+                harmonics,
+                flats,
+                measured,
+            };
+            let raw = w.table(R);
+            let weights = filter.weights(raw.spacing);
+            assert!(weights.len() > 40, "{} weights", weights.len());
+            let through = raw.filtered(&weights);
+            let got = w.filtered_table(R, |spacing| filter.weights(spacing));
+            assert_eq!((got.spacing, got.origin), (through.spacing, through.origin));
+            if w.harmonics.is_empty() && w.measured.is_none() {
+                let bits = |t: &crate::excitation::SampledProfile| -> Vec<u64> {
+                    t.values.iter().map(|v| (v + 0.0).to_bits()).collect()
+                };
+                assert_eq!(bits(&got), bits(&through));
+                continue;
+            }
+            let worst = got
+                .values
+                .iter()
+                .zip(&through.values)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(worst <= 1e-14 * 1e-3, "{worst:e}");
         }
     }
 
