@@ -29,7 +29,7 @@ use crate::excitation::{ContactInput, Excitation, RailIrregularity, Roll, RollMa
 #[cfg(target_arch = "x86_64")]
 use crate::kernel::Avx2;
 use crate::kernel::{Dispatch, RunTime};
-use crate::track::green::{BayPhase, GreensMatrix, RailGreenGrid};
+use crate::track::green::{BayPhase, MatrixSet, RailGreenGrid};
 use crate::track::ForceHistory;
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -44,10 +44,6 @@ const CACHE_CAPACITY: usize = 128;
 
 /// Most Gauss-Seidel sweeps over the wheels' current-step coupling.
 const MAX_SWEEPS: usize = 50;
-
-/// The Green's matrices of one speed, one per distance between two wheels: index
-/// `(j - i) + N - 1` for the rail under wheel i from the force of wheel j.
-type MatrixSet = Vec<GreensMatrix>;
 
 /// The Green's-matrix solver.
 pub struct GreensMatrixSolver {
@@ -100,7 +96,7 @@ impl GreensMatrixSolver {
         check_speed(speed, model.numerics.max_speed)?;
         let excitations = super::per_axle(&model, excitations)?;
         let started = std::time::Instant::now();
-        let matrices = Arc::new(build_set(&grid, &model, speed)?);
+        let matrices = build_set(&grid, &model, speed)?;
         let build_seconds = started.elapsed().as_secs_f64();
         let n = model.axles.len();
         let histories = vec![ForceHistory::new(matrices[0].layout()); n];
@@ -293,7 +289,7 @@ impl GreensMatrixSolver {
         }
         let speed = (key as f64 * SPEED_QUANTUM).min(self.model.numerics.max_speed);
         let started = std::time::Instant::now();
-        let m = Arc::new(build_set(&self.grid, &self.model, speed)?);
+        let m = build_set(&self.grid, &self.model, speed)?;
         self.build_seconds += started.elapsed().as_secs_f64();
         if self.cache.len() >= CACHE_CAPACITY {
             // Forget the set furthest from the current speed.
@@ -932,12 +928,16 @@ struct Ahead {
 /// Steps in a block ahead.
 const AHEAD: usize = 64;
 
-/// The matrices of one speed for every distance between two of the model's wheels.
-fn build_set(grid: &RailGreenGrid, model: &Model, speed: f64) -> Result<MatrixSet, EngineError> {
+/// The matrices of one speed for every distance between two of the model's wheels (shared
+/// with the other solvers on the grid that asked for them lately).
+fn build_set(
+    grid: &RailGreenGrid,
+    model: &Model,
+    speed: f64,
+) -> Result<Arc<MatrixSet>, EngineError> {
     let n = model.axles.len() as i64;
-    ((1 - n)..n)
-        .map(|d| Ok(grid.greens_matrix(speed, d as f64 * model.spacing)?))
-        .collect()
+    let offsets: Vec<f64> = ((1 - n)..n).map(|d| d as f64 * model.spacing).collect();
+    Ok(grid.matrix_set(speed, &offsets)?)
 }
 
 fn speed_key(speed: f64) -> i64 {
@@ -1100,6 +1100,33 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// Solvers on one grid at one speed share their matrices (a dataset's samples at one
+    /// speed build them once); a solver on a clone of the grid builds its own, and its run
+    /// has the same bits: a bogie, whose set holds three matrices. Another speed is another
+    /// set.
+    #[test]
+    fn solvers_at_one_speed_share_their_matrices() {
+        let config = Config::paper_default();
+        let excitation = excitation_from_config(&config, None, None).unwrap();
+        let mut model = Model::from_config(&config).with_wheelsets(2, 2.5);
+        model.numerics.memory = 0.02;
+        let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics).unwrap());
+        let first = solver_on(&model, &grid, &excitation, 62.0);
+        let second = solver_on(&model, &grid, &excitation, 62.0);
+        assert!(Arc::ptr_eq(&first.matrices, &second.matrices));
+        assert_eq!(first.matrices.len(), 3);
+        let other = solver_on(&model, &grid, &excitation, 61.0);
+        assert!(!Arc::ptr_eq(&first.matrices, &other.matrices));
+        let mut fresh = solver_on(&model, &Arc::new((*grid).clone()), &excitation, 62.0);
+        assert!(!Arc::ptr_eq(&first.matrices, &fresh.matrices));
+        let mut shared = second;
+        assert_same_bits(
+            &shared.advance(2000).unwrap(),
+            &fresh.advance(2000).unwrap(),
+            "shared against built",
+        );
     }
 
     /// A solver of `model` on the shared `grid` at `speed`, `excitation` on every wheelset.

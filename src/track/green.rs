@@ -45,7 +45,9 @@ use super::Track;
 use nalgebra::Matrix4;
 use num_complex::Complex64;
 use rayon::prelude::*;
+use std::collections::VecDeque;
 use std::f64::consts::PI;
+use std::sync::{Arc, Mutex};
 
 /// Numerical settings of the rail Green's functions.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -354,7 +356,29 @@ pub struct RailGreenGrid {
     pub static_compliance_support: f64,
     /// Sum of W over the whole FFT period for that pair (equals the static compliance).
     pub integral_support: f64,
+    /// The sets of matrices last asked for ([`Self::matrix_set`]).
+    recent_sets: RecentSets,
 }
+
+/// The Green's matrices of one speed for a list of wheel offsets (a solver's: one per
+/// distance between two wheels, index `(j - i) + N - 1` for the rail under wheel i from the
+/// force of wheel j).
+pub type MatrixSet = Vec<GreensMatrix>;
+
+/// Sets of matrices by their (speed, offsets) bits, the most recently asked for first, at
+/// most [`RECENT_SETS`]. A clone of a grid starts with none.
+#[derive(Debug, Default)]
+struct RecentSets(Mutex<VecDeque<(Vec<u64>, Arc<MatrixSet>)>>);
+
+impl Clone for RecentSets {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+/// Sets of matrices a grid keeps ([`RailGreenGrid::matrix_set`]): a bogie's set of three is
+/// ~0.4 MB.
+pub const RECENT_SETS: usize = 8;
 
 /// Hat-weighted time function of the asymptote exp(-eps (t - t0)) H(t - t0) / Z,
 /// periodised with the FFT period (the shifts by one period either way; further ones are
@@ -723,6 +747,7 @@ impl RailGreenGrid {
             causality_error,
             static_compliance_support,
             integral_support,
+            recent_sets: RecentSets::default(),
         })
     }
 
@@ -804,6 +829,38 @@ impl RailGreenGrid {
             (multi_rate, interpolated),
             &kernels,
         ))
+    }
+
+    /// [`Self::greens_matrix`] at `speed` for each of `offsets`, shared: the grid keeps the
+    /// last [`RECENT_SETS`] sets asked for, so that the samples of a dataset at one speed (or
+    /// at a few), the runs of a sweep over defects and a solver's restart build their
+    /// matrices once (0.3-0.4 ms each at the defaults). The same matrices as a build gives:
+    /// a set is found by the bits of its speed and offsets.
+    pub fn matrix_set(&self, speed: f64, offsets: &[f64]) -> Result<Arc<MatrixSet>, GreenError> {
+        let key: Vec<u64> = std::iter::once(speed)
+            .chain(offsets.iter().copied())
+            .map(f64::to_bits)
+            .collect();
+        let recent = || self.recent_sets.0.lock().unwrap_or_else(|e| e.into_inner());
+        {
+            let mut sets = recent();
+            if let Some(at) = sets.iter().position(|(k, _)| *k == key) {
+                let found = sets.remove(at).expect("found at this index");
+                sets.push_front(found.clone());
+                return Ok(found.1);
+            }
+        }
+        // Built without the lock: solvers on other threads go on meanwhile.
+        let set = Arc::new(
+            offsets
+                .iter()
+                .map(|&offset| self.greens_matrix(speed, offset))
+                .collect::<Result<MatrixSet, _>>()?,
+        );
+        let mut sets = recent();
+        sets.push_front((key, set.clone()));
+        sets.truncate(RECENT_SETS);
+        Ok(set)
     }
 
     /// Every receiver phase's taps W_0 (the current step) .. W_{taps-1}, in rows of `stride`
@@ -1826,6 +1883,44 @@ mod tests {
                 assert!(matrix.acts_within_step(), "{speed} m/s, {offset} m");
             }
         }
+    }
+
+    /// A grid keeps the last [`RECENT_SETS`] sets of matrices by their speed and offsets: the
+    /// same set again is the same one; a set forgotten, or asked of a clone of the grid, is
+    /// built again with the same values as a single build gives.
+    #[test]
+    fn matrix_sets_are_kept_by_their_speed_and_offsets() {
+        let mut model = Model::from_config(&Config::paper_default()).with_wheelsets(2, 2.5);
+        model.numerics.memory = 0.01;
+        let grid = RailGreenGrid::build(&model.track, model.numerics).unwrap();
+        let offsets = [-2.5, 0.0, 2.5];
+        let set = grid.matrix_set(62.0, &offsets).unwrap();
+        assert!(Arc::ptr_eq(&set, &grid.matrix_set(62.0, &offsets).unwrap()));
+        let text = |m: &GreensMatrix| format!("{m:?}");
+        for (m, &offset) in set.iter().zip(&offsets) {
+            assert_eq!(text(m), text(&grid.greens_matrix(62.0, offset).unwrap()));
+        }
+        assert!(!Arc::ptr_eq(
+            &set,
+            &grid.matrix_set(62.0, &offsets[1..]).unwrap()
+        ));
+        assert!(!Arc::ptr_eq(
+            &set,
+            &grid.matrix_set(62.01, &offsets).unwrap()
+        ));
+        let copy = grid.clone().matrix_set(62.0, &offsets).unwrap();
+        assert!(!Arc::ptr_eq(&set, &copy));
+        // The set asked for again stays; the others go, oldest first.
+        for k in 0..RECENT_SETS {
+            grid.matrix_set(30.0 + k as f64, &offsets).unwrap();
+            assert!(Arc::ptr_eq(&set, &grid.matrix_set(62.0, &offsets).unwrap()));
+        }
+        for k in 0..RECENT_SETS {
+            grid.matrix_set(40.0 + k as f64, &offsets).unwrap();
+        }
+        let again = grid.matrix_set(62.0, &offsets).unwrap();
+        assert!(!Arc::ptr_eq(&set, &again));
+        assert_eq!(format!("{:?}", *set), format!("{:?}", *again));
     }
 
     /// The kernels from the source walked in grid steps, the pair table and prefetched reads
