@@ -1468,7 +1468,7 @@ impl NodeSolve {
     fn weights(&self, rows: &[f64], stride: usize) -> Vec<Vec<f64>> {
         let (near, block, nodes) = (self.layout.near, self.layout.block, self.layout.nodes);
         assert!(
-            stride > near + (nodes + 1) * block,
+            stride >= near + (nodes + 1) * block,
             "rows reach past the last hat"
         );
         let phases = rows.len() / stride;
