@@ -173,13 +173,13 @@ pub fn filter_responses(weights: &[f64], thetas: &[f64], responses: &mut [f64]) 
 pub(crate) fn convolve_periodic_sparse(values: &[f64], weights: &[f64]) -> Vec<f64> {
     let n = values.len();
     let half = weights.len() / 2;
-    // Output i reads values[(i + k - half) mod n], k = 0 .. weights.len().
+    // Output i reads values[(i + k - half) mod n], k = 0 .. weights.len(); so sample j is
+    // read by the outputs (j + half - k) mod n.
     let at = |i: usize, k: usize| (i + k + n * (half / n + 1) - half) % n;
     let mut reached = vec![false; n];
     for (j, _) in values.iter().enumerate().filter(|(_, v)| **v != 0.0) {
-        // It is read by the outputs i = j + half - k.
         for k in 0..weights.len().min(n) {
-            reached[(j + half % n + n - k) % n] = true;
+            reached[at(j + 2 * half, n - k)] = true;
         }
     }
     let mut out = vec![0.0; n];

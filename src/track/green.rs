@@ -846,8 +846,9 @@ impl RailGreenGrid {
             let mut sets = recent();
             if let Some(at) = sets.iter().position(|(k, _)| *k == key) {
                 let found = sets.remove(at).expect("found at this index");
-                sets.push_front(found.clone());
-                return Ok(found.1);
+                let set = found.1.clone();
+                sets.push_front(found);
+                return Ok(set);
             }
         }
         // Built without the lock: solvers on other threads go on meanwhile.
