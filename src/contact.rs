@@ -53,6 +53,7 @@ impl HertzContact {
 
     /// [`Self::solve_step`] from a guess of sqrt(z_delta) (the solver extrapolates it from
     /// the last two steps); returns (Q, z_delta, sqrt(z_delta)) (the root 0 out of contact).
+    #[inline(always)]
     pub fn solve_step_from_root(
         &self,
         free: f64,

@@ -177,7 +177,7 @@ impl Dispatch for Avx2 {
     fn dot2(self, a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
         assert!(a.len() == h.len() && b.len() == h.len(), "equal lengths");
         // SAFETY: an `Avx2` exists only where the CPU has AVX2 and FMA.
-        unsafe { x86::dot2_avx2(a, b, h) }
+        unsafe { x86::dot2_avx2_inlined(a, b, h) }
     }
     #[inline(always)]
     fn dot1(self, a: &[f32], h: &[f32]) -> f64 {
@@ -466,6 +466,18 @@ mod x86 {
     #[target_feature(enable = "avx2,fma")]
     #[inline]
     pub unsafe fn dot2_avx2(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
+        // SAFETY: this function's own target features.
+        unsafe { dot2_avx2_inlined(a, b, h) }
+    }
+
+    /// The body of [`dot2_avx2`], inlined into loops compiled for AVX2 (the function itself
+    /// is not: `#[inline(always)]` is refused with `#[target_feature]`, and the compiler
+    /// left it a call, with the loop's registers saved around it).
+    ///
+    /// # Safety
+    /// The CPU has AVX2 and FMA; fast only where the caller is compiled with them.
+    #[inline(always)]
+    pub unsafe fn dot2_avx2_inlined(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
         let len = h.len();
         let (pa, pb, ph) = (a.as_ptr(), b.as_ptr(), h.as_ptr());
         let (mut a0, mut a1, mut b0, mut b1) = (

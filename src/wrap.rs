@@ -12,6 +12,35 @@ pub fn index_f64(n: usize) -> f64 {
     n as i64 as f64
 }
 
+/// x truncated towards zero, as the one conversion instruction gives it: `x as i64` for
+/// |x| < 2^63, i64::MIN for NaN and beyond (`x as i64` saturates instead, and its fix-ups
+/// take six more instructions).
+#[inline(always)]
+pub fn truncate(x: f64) -> i64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_cvttsd_si64, _mm_set_sd};
+        // SAFETY: SSE2, part of baseline x86-64.
+        unsafe { _mm_cvttsd_si64(_mm_set_sd(x)) }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        // The instruction's "integer indefinite" for NaN and |x| >= 2^63.
+        if x.is_nan() || x.abs() >= 9.223_372_036_854_775_808e18 {
+            i64::MIN
+        } else {
+            x as i64
+        }
+    }
+}
+
+/// trunc(x) as an index below `n` (n >= 1): exact for 0 <= x < n, `n - 1` at and beyond
+/// it, for x < -1 and for NaN.
+#[inline(always)]
+pub fn index_below(x: f64, n: usize) -> usize {
+    (truncate(x) as usize).min(n - 1)
+}
+
 /// floor(x); exact for |x| < 2^52, the library's beyond (and for NaN).
 #[inline]
 pub fn floor(x: f64) -> f64 {
@@ -85,6 +114,29 @@ impl Period {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `truncate` is `as i64` where that is exact, and `index_below` keeps every value it is
+    /// given below n.
+    #[test]
+    fn truncations_and_indices() {
+        for k in -5000..5000 {
+            let x = k as f64 * 0.0371;
+            assert_eq!(truncate(x), x as i64, "{x}");
+            let i = index_below(x, 48);
+            if (0.0..48.0).contains(&x) {
+                assert_eq!(i, x as usize, "{x}");
+            } else if !(-1.0..48.0).contains(&x) {
+                assert_eq!(i, 47, "{x}");
+            }
+        }
+        assert_eq!(truncate(-0.999), 0);
+        assert_eq!(index_below(-0.5, 48), 0);
+        for x in [f64::NAN, f64::INFINITY, -f64::INFINITY, 1e300, -1e300] {
+            assert_eq!(index_below(x, 48), 47, "{x}");
+        }
+        assert_eq!(truncate(f64::NAN), i64::MIN);
+        assert_eq!(truncate(1e19), i64::MIN);
+    }
 
     #[test]
     fn floor_and_wrap_agree_with_the_library() {

@@ -29,7 +29,7 @@ use crate::excitation::{ContactInput, Excitation, RailIrregularity, Roll, RollMa
 #[cfg(target_arch = "x86_64")]
 use crate::kernel::Avx2;
 use crate::kernel::{Dispatch, RunTime};
-use crate::track::green::{BayPhase, MatrixSet, RailGreenGrid};
+use crate::track::green::{BayPhase, GreensMatrix, MatrixSet, RailGreenGrid};
 use crate::track::ForceHistory;
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -37,6 +37,9 @@ use std::sync::Arc;
 /// Speed resolution of the Green's-matrix cache [m/s]: during a ramp the matrix is renewed
 /// whenever the speed has moved this much.
 pub const SPEED_QUANTUM: f64 = 0.01;
+
+/// The constant-speed loops' check that every matrix reads every history.
+const LAYOUTS: &str = "a force history of another Green's matrix layout";
 
 /// Matrix sets kept in the cache (at the defaults about 0.12 MB for a wheel's own matrix,
 /// 0.16 MB for a neighbour's on the history's nodes, 0.38 MB for one on every tap).
@@ -495,13 +498,22 @@ impl GreensMatrixSolver {
             .iter()
             .enumerate()
             .all(|(m, matrix)| m == own || !matrix.acts_within_step());
+        let read = |m: &GreensMatrix| self.histories.iter().all(|h| m.reads(h));
+        assert!(matrices.iter().all(read), "{LAYOUTS}");
+        // Two wheelsets: whether wheel j's history is read once for its own response (the
+        // middle matrix) and the other wheel's (matrix 2 j; see `solve_step_apart`).
+        let fused: [bool; 2] = if matrices.len() == 3 {
+            std::array::from_fn(|j| matrices[1].fuses_with(&matrices[2 * j]))
+        } else {
+            [false; 2]
+        };
         let mut done = 0;
         while done < n {
             let k = self.roll_ahead(ds, n - done, &mut b.ahead, dispatch);
             for at in 0..k {
                 self.kinematics.position = b.ahead.positions[at];
                 let step = if apart {
-                    self.solve_step_apart::<AXLES, _>(&matrices, at, chunks, b, dispatch)
+                    self.solve_step_apart::<AXLES, _>(&matrices, fused, at, chunks, b, dispatch)
                 } else {
                     self.solve_step::<AXLES, _>(at, chunks, b, dispatch)
                 };
@@ -588,6 +600,7 @@ impl GreensMatrixSolver {
     fn solve_step_apart<const AXLES: usize, D: Dispatch>(
         &mut self,
         matrices: &MatrixSet,
+        fused: [bool; 2],
         at: usize,
         chunks: &mut [ChunkWriter],
         b: &mut StepBuffers,
@@ -610,11 +623,12 @@ impl GreensMatrixSolver {
                 let other = 1 - j;
                 let cross = (&matrices[j + 1 - other], phases[other]);
                 let q0 = self.model.axles[j].static_load;
-                let (own, from_j) = matrices[1].response_pair_on(
+                let (own, from_j) = matrices[1].response_pair_read(
                     phases[j],
                     cross,
                     &self.histories[j],
                     q0,
+                    fused[j],
                     dispatch,
                 );
                 pairs[j][j] = own;
@@ -630,7 +644,7 @@ impl GreensMatrixSolver {
                 } else {
                     let matrix = &matrices[j + axles - 1 - i];
                     let q0 = self.model.axles[j].static_load;
-                    matrix.response_on(phase, &self.histories[j], q0, dispatch)
+                    matrix.response_read(phase, &self.histories[j], q0, dispatch)
                 };
                 past += p;
                 if j == i {
@@ -714,6 +728,7 @@ impl GreensMatrixSolver {
     ) -> Result<(), EngineError> {
         let matrices = Arc::clone(&self.matrices);
         let matrix = &matrices[0];
+        assert!(matrix.reads(&self.histories[0]), "{LAYOUTS}");
         let q0 = self.model.axles[0].static_load;
         let offset = self.wheel_offsets[0];
         let contact = self.model.contact;
@@ -730,7 +745,7 @@ impl GreensMatrixSolver {
                 .zip(&ahead.phases[0][..k]);
             for (at, ((&x, &roll), &phase)) in steps.enumerate() {
                 self.kinematics.position = x;
-                let (past, current) = matrix.response_on(phase, &self.histories[0], q0, dispatch);
+                let (past, current) = matrix.response_read(phase, &self.histories[0], q0, dispatch);
                 let stepper = &self.vehicle.steppers[0];
                 let alpha = stepper.compliance();
                 let z_free = offset + stepper.free_displacement() + alpha * q0;

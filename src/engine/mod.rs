@@ -380,7 +380,8 @@ impl ChunkWriter {
             channel[k] = value;
         }
         b.wheel_angle[k] = s.roll.angle;
-        b.revolution[k] = s.roll.revolutions as i64;
+        // A whole number far below 2^63.
+        b.revolution[k] = crate::wrap::truncate(s.roll.revolutions);
         b.wheel_irregularity[k] = s.roll.input.wheel;
         b.rail_irregularity[k] = s.roll.input.rail;
         b.wheel_defect[k] = s.roll.input.wheel_defect;

@@ -61,8 +61,8 @@ impl SampledProfile {
         } else if !(0.0..=index_f64(n - 1)).contains(&u) {
             return 0.0;
         }
-        // Through i64: one conversion instruction (u >= 0 here; a NaN gives 0 either way).
-        let i = (u as i64 as usize).min(n - 1);
+        // u >= 0 here (a NaN gives a NaN either way).
+        let i = crate::wrap::index_below(u, n);
         let f = u - index_f64(i);
         let j = if i + 1 == n {
             if self.periodic {

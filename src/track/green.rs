@@ -1068,6 +1068,8 @@ pub struct GreensMatrix {
     /// led by zeros to [`HistoryLayout::near_row`] (multi-rate), or `lags` .. 1, oldest
     /// first, f32 for the SIMD kernel.
     near: Vec<f32>,
+    /// The length of a row of `near`.
+    window: usize,
     /// Per half phase, the taps at the nodes beyond the full-rate lags, oldest first, over
     /// `block` (they multiply the history's node sums, [`super::history`]).
     far: Vec<f32>,
@@ -1145,6 +1147,7 @@ impl GreensMatrix {
             multi_rate,
             interpolated,
             near,
+            window,
             far,
             past_sum: rows().map(|r| sum(&r[1..])).collect(),
             current: rows().map(|r| r[0]).collect(),
@@ -1205,8 +1208,8 @@ impl GreensMatrix {
     ) -> BayPhase {
         let (wrapped, _) = bay.wrap_counted_by(position, |x| dispatch.floor(x));
         let phase = wrapped / self.spacing * crate::wrap::index_f64(self.points);
-        // Through i64: one conversion instruction (phase >= 0; a NaN gives 0 either way).
-        let lower = (phase as i64 as usize).min(self.points - 1);
+        // phase >= 0 (a NaN gives a valid index and a NaN weight).
+        let lower = crate::wrap::index_below(phase, self.points);
         let weight = phase - crate::wrap::index_f64(lower);
         // 2 lower, 2 lower + 1 or 2 lower + 2 (the bay's first after its last): the weight
         // rounded to halves (weight < 1, so the three cases are exhaustive).
@@ -1255,32 +1258,53 @@ impl GreensMatrix {
         static_load: f64,
         dispatch: D,
     ) -> (f64, f64) {
-        self.check(phase, history);
+        self.check_layout(history);
+        self.response_read(phase, history, static_load, dispatch)
+    }
+
+    /// Whether this matrix reads histories of `history`'s layout.
+    pub fn reads(&self, history: &ForceHistory) -> bool {
+        history.layout() == self.layout
+    }
+
+    /// [`Self::response_on`] of a history whose layout the caller has checked to be this
+    /// matrix's ([`Self::reads`]): the solver's constant-speed loops check their matrices
+    /// and histories once per call instead of at every step (the layouts' comparisons had
+    /// been ~2 % of a step's instructions, ~4 % of a bogie's). A history of another layout
+    /// is still not read out of bounds (the phase is checked here and the dot products
+    /// check their lengths), only wrongly.
+    #[inline(always)]
+    pub(crate) fn response_read<D: crate::kernel::Dispatch>(
+        &self,
+        phase: BayPhase,
+        history: &ForceHistory,
+        static_load: f64,
+        dispatch: D,
+    ) -> (f64, f64) {
+        self.check_phase(phase);
         // The full-rate taps: interpolated, or at the nearest half phase (then `single`).
         let mut single = 0.0;
         let (mut dynamic_lower, mut dynamic_upper) = (0.0, 0.0);
         if self.multi_rate {
-            let window = self.layout.near_row();
             let recent = history.recent();
             if self.interpolated {
                 (dynamic_lower, dynamic_upper) = dispatch.dot2(
-                    self.near_row(phase.lower, window),
-                    self.near_row(phase.upper, window),
+                    self.near_row(phase.lower),
+                    self.near_row(phase.upper),
                     recent,
                 );
             } else {
-                single = dispatch.dot1(self.near_row(phase.half, window), recent);
+                single = dispatch.dot1(self.near_row(phase.half), recent);
             }
             single += dispatch.dot1(self.far_row(phase), history.node_sums());
         } else if self.interpolated {
-            let lags = self.layout.lags;
             (dynamic_lower, dynamic_upper) = dispatch.dot2(
-                self.near_row(phase.lower, lags),
-                self.near_row(phase.upper, lags),
+                self.near_row(phase.lower),
+                self.near_row(phase.upper),
                 history.all(),
             );
         } else {
-            single = dispatch.dot1(self.near_row(phase.half, self.layout.lags), history.all());
+            single = dispatch.dot1(self.near_row(phase.half), history.all());
         }
         self.finish(phase, static_load, (dynamic_lower, dynamic_upper), single)
     }
@@ -1299,25 +1323,55 @@ impl GreensMatrix {
         static_load: f64,
         dispatch: D,
     ) -> ((f64, f64), (f64, f64)) {
-        let fused = self.multi_rate
+        self.check_layout(history);
+        cross.check_layout(history);
+        let fused = self.fuses_with(cross);
+        self.response_pair_read(
+            own,
+            (cross, neighbour),
+            history,
+            static_load,
+            fused,
+            dispatch,
+        )
+    }
+
+    /// Whether [`Self::response_pair_on`] of this matrix and `cross` reads the history once
+    /// for both.
+    pub(crate) fn fuses_with(&self, cross: &Self) -> bool {
+        self.multi_rate
             && cross.multi_rate
             && self.interpolated
             && !cross.interpolated
-            && self.layout == cross.layout;
+            && self.layout == cross.layout
+    }
+
+    /// [`Self::response_pair_on`] of a history both matrices read ([`Self::reads`], checked
+    /// by the caller), `fused` as [`Self::fuses_with`] gives it (also worked out once by
+    /// the solver's loops).
+    #[inline(always)]
+    pub(crate) fn response_pair_read<D: crate::kernel::Dispatch>(
+        &self,
+        own: BayPhase,
+        (cross, neighbour): (&Self, BayPhase),
+        history: &ForceHistory,
+        static_load: f64,
+        fused: bool,
+        dispatch: D,
+    ) -> ((f64, f64), (f64, f64)) {
         if !fused {
             return (
-                self.response_on(own, history, static_load, dispatch),
-                cross.response_on(neighbour, history, static_load, dispatch),
+                self.response_read(own, history, static_load, dispatch),
+                cross.response_read(neighbour, history, static_load, dispatch),
             );
         }
-        self.check(own, history);
-        cross.check(neighbour, history);
-        let window = self.layout.near_row();
+        self.check_phase(own);
+        cross.check_phase(neighbour);
         let recent = history.recent();
         let rows = (
-            self.near_row(own.lower, window),
-            self.near_row(own.upper, window),
-            cross.near_row(neighbour.half, window),
+            self.near_row(own.lower),
+            self.near_row(own.upper),
+            cross.near_row(neighbour.half),
         );
         let (dynamic, cross_near) = dispatch.dot2_dot1(rows, recent);
         let (own_far, cross_far) = dispatch.dot1_pair(
@@ -1338,41 +1392,47 @@ impl GreensMatrix {
 
     /// The reads of [`Self::near_row`], [`Self::far_row`] and [`Self::finish`] are
     /// unchecked (their bounds checks were 3 % of a step's instructions): a phase of this
-    /// grid and a history of this layout keep them within the rows laid out in
-    /// `from_kernels`, and this one test makes sure of both.
+    /// grid keeps them within the rows laid out in `from_kernels`, and this test makes sure
+    /// of it.
     #[inline(always)]
-    fn check(&self, phase: BayPhase, history: &ForceHistory) {
+    fn check_phase(&self, phase: BayPhase) {
         assert!(
-            phase.lower < self.points
-                && phase.upper < self.points
-                && phase.half < 2 * self.points
-                && history.layout() == self.layout,
-            "a bay phase or a force history of another Green's matrix layout"
+            phase.lower < self.points && phase.upper < self.points && phase.half < 2 * self.points,
+            "a bay phase of another grid"
         );
     }
 
-    /// Row k of `near` (`len` taps), after [`Self::check`] (k a phase, or a half phase where
-    /// not interpolated).
     #[inline(always)]
-    fn near_row(&self, k: usize, len: usize) -> &[f32] {
-        // SAFETY: `near` holds `points` rows of `len` taps (2 points where not interpolated),
-        // and k < points (half < 2 points) by `check`.
+    fn check_layout(&self, history: &ForceHistory) {
+        assert!(
+            self.reads(history),
+            "a force history of another Green's matrix layout"
+        );
+    }
+
+    /// Row k of `near`, after [`Self::check_phase`] (k a phase, or a half phase where not
+    /// interpolated).
+    #[inline(always)]
+    fn near_row(&self, k: usize) -> &[f32] {
+        let len = self.window;
+        // SAFETY: `near` holds `points` rows of `window` taps (2 points where not
+        // interpolated), and k < points (half < 2 points) by `check_phase`.
         unsafe { self.near.get_unchecked(k * len..(k + 1) * len) }
     }
 
-    /// The node row of `phase`'s half phase, after [`Self::check`].
+    /// The node row of `phase`'s half phase, after [`Self::check_phase`].
     #[inline(always)]
     fn far_row(&self, phase: BayPhase) -> &[f32] {
         let nodes = self.layout.nodes;
         let far = phase.half * nodes;
         // SAFETY: `far` holds 2 points rows of `nodes` (`node_rows`) and half < 2 points
-        // (`check`).
+        // (`check_phase`).
         unsafe { self.far.get_unchecked(far..far + nodes) }
     }
 
     /// The response from its dot products (the interpolated full-rate parts at the two
     /// phases, and what is read at the half phase), with the static load's part and the
-    /// current weight interpolated between the phases; after [`Self::check`].
+    /// current weight interpolated between the phases; after [`Self::check_phase`].
     #[inline(always)]
     fn finish(
         &self,

@@ -76,50 +76,50 @@ impl HistoryLayout {
     }
 }
 
-/// A ring of the last `len` values, each written twice so that the window of all of them,
-/// oldest first, is one contiguous slice.
+/// The last `len` values, oldest first, in one contiguous window that slides along a
+/// buffer of `len + slack`: a push writes one value after the window, and when the buffer is
+/// full the window is copied back to its start (once every `slack` pushes).
 #[derive(Debug, Clone)]
 struct Ring {
     values: Vec<f32>,
-    head: usize,
+    len: usize,
+    /// One past the newest value (the window is `end - len .. end`).
+    end: usize,
 }
 
 impl Ring {
     fn new(len: usize) -> Self {
+        // A slack of at least the window: the copy costs at most one value per push.
+        let slack = len.max(256);
         Self {
-            values: vec![0.0; 2 * len],
-            head: 0,
+            values: vec![0.0; len + slack],
+            len,
+            end: len,
         }
     }
 
-    fn len(&self) -> usize {
-        self.values.len() / 2
-    }
-
+    #[inline(always)]
     fn push(&mut self, value: f32) {
-        let len = self.len();
-        if len == 0 {
-            return;
+        if self.end == self.values.len() {
+            self.values.copy_within(self.end - self.len.., 0);
+            self.end = self.len;
         }
-        self.values[self.head] = value;
-        self.values[self.head + len] = value;
-        self.head = if self.head + 1 == len {
-            0
-        } else {
-            self.head + 1
-        };
+        // SAFETY: end < values.len() (just made so).
+        unsafe { *self.values.get_unchecked_mut(self.end) = value };
+        self.end += 1;
     }
 
     /// All values, oldest first.
+    #[inline(always)]
     fn window(&self) -> &[f32] {
-        // SAFETY: head < len and `values` holds 2 len (`new`, `push`); unchecked because
-        // every response of every step reads it.
-        unsafe { self.values.get_unchecked(self.head..self.head + self.len()) }
+        // SAFETY: len <= end <= values.len() (`new`, `push`); unchecked because every
+        // response of every step reads it.
+        unsafe { self.values.get_unchecked(self.end - self.len..self.end) }
     }
 
     fn clear(&mut self) {
         self.values.fill(0.0);
-        self.head = 0;
+        self.end = self.len;
     }
 }
 
@@ -129,6 +129,8 @@ impl Ring {
 #[derive(Debug, Clone)]
 pub struct ForceHistory {
     layout: HistoryLayout,
+    /// `layout.near_row()`, read at every step.
+    near_row: usize,
     forces: Ring,
     /// The last `block` deviations in f64 by residue, and their running sum; the last
     /// `block` such sums, and their running sum (`block` times the triangle-weighted sum of
@@ -153,6 +155,7 @@ impl ForceHistory {
         let sums = layout.nodes + layout.near / layout.block;
         Self {
             layout,
+            near_row: layout.near_row(),
             forces: Ring::new(layout.lags.max(layout.near_row())),
             latest: vec![0.0; layout.block],
             box_sum: 0.0,
@@ -193,7 +196,7 @@ impl ForceHistory {
     pub fn recent(&self) -> &[f32] {
         let window = self.forces.window();
         // SAFETY: the ring of forces holds at least near_row of them (`new`).
-        unsafe { window.get_unchecked(window.len() - self.layout.near_row()..) }
+        unsafe { window.get_unchecked(window.len() - self.near_row..) }
     }
 
     /// Every force of the memory: lags `lags` .. 1, oldest first.
@@ -253,7 +256,7 @@ mod tests {
             let mut h = ForceHistory::new(layout);
             // The force pushed at step k is k, so that a value or a sum names its lags: lag
             // j holds step - j + 1 (0 before the first step).
-            for step in 1..=300i64 {
+            for step in 1..=2500i64 {
                 h.push(step as f64);
                 let force = |lag: i64| (step - lag + 1).max(0);
                 let recent = h.recent();
