@@ -80,14 +80,14 @@ impl HistoryLayout {
 /// buffer of `len + slack`: a push writes one value after the window, and when the buffer is
 /// full the window is copied back to its start (once every `slack` pushes).
 #[derive(Debug, Clone)]
-struct Ring {
+struct Sliding {
     values: Vec<f32>,
     len: usize,
     /// One past the newest value (the window is `end - len .. end`).
     end: usize,
 }
 
-impl Ring {
+impl Sliding {
     fn new(len: usize) -> Self {
         // A slack of at least the window: the copy costs at most one value per push.
         let slack = len.max(256);
@@ -131,7 +131,7 @@ pub struct ForceHistory {
     layout: HistoryLayout,
     /// `layout.near_row()`, read at every step.
     near_row: usize,
-    forces: Ring,
+    forces: Sliding,
     /// The last `block` deviations in f64 by residue, and their running sum; the last
     /// `block` such sums, and their running sum (`block` times the triangle-weighted sum of
     /// the last `2 block - 1` deviations about the one `block - 1` steps back). Running sums
@@ -144,7 +144,7 @@ pub struct ForceHistory {
     triangle: f64,
     /// Per step index modulo `block`: the triangle-weighted sums made at those steps (`block`
     /// times a node's hat sum), the `nodes` a step reads and the `near / block` newer ones.
-    sums: Vec<Ring>,
+    sums: Vec<Sliding>,
     /// Where the next force goes in `latest` and `boxes`, and so the ring of its sum.
     residue: usize,
 }
@@ -156,12 +156,12 @@ impl ForceHistory {
         Self {
             layout,
             near_row: layout.near_row(),
-            forces: Ring::new(layout.lags.max(layout.near_row())),
+            forces: Sliding::new(layout.lags.max(layout.near_row())),
             latest: vec![0.0; layout.block],
             box_sum: 0.0,
             boxes: vec![0.0; layout.block],
             triangle: 0.0,
-            sums: vec![Ring::new(sums); layout.block],
+            sums: vec![Sliding::new(sums); layout.block],
             residue: 0,
         }
     }
@@ -229,7 +229,7 @@ impl ForceHistory {
         self.latest.fill(0.0);
         self.boxes.fill(0.0);
         (self.box_sum, self.triangle) = (0.0, 0.0);
-        self.sums.iter_mut().for_each(Ring::clear);
+        self.sums.iter_mut().for_each(Sliding::clear);
         self.residue = 0;
     }
 }
