@@ -25,7 +25,8 @@ pub use wheel::{
 };
 
 use crate::contact::ContactFilter;
-use crate::kernel::Dispatch;
+use crate::kernel::{Dispatch, RunTime};
+use crate::wrap::Period;
 use std::f64::consts::TAU;
 
 /// Errors of the excitation input.
@@ -190,37 +191,31 @@ pub struct RollMark {
 #[derive(Debug, Clone)]
 struct WheelTable {
     table: SampledProfile,
-    /// Flats as (start arc in [0, circumference), length) [m].
+    /// Flats as (start arc, length) [m].
     flats: Vec<(f64, f64)>,
-    circumference: f64,
+    circumference: Period,
 }
 
 impl WheelTable {
     fn new(defects: &WheelDefects, radius: f64, filter: &ContactFilter) -> Self {
         let table = defects.filtered_table(radius, |spacing| filter.weights(spacing));
-        let circumference = TAU * radius;
         Self {
             table,
-            // Checked to lie within the circumference already (`Flat::check`); `wrap`
-            // keeps such a start as it is.
-            flats: (defects.flats.iter())
-                .map(|f| (crate::wrap::wrap(f.start, circumference), f.length))
-                .collect(),
-            circumference,
+            flats: defects.flats.iter().map(|f| (f.start, f.length)).collect(),
+            circumference: Period::new(TAU * radius),
         }
     }
 
-    /// The wheel's irregularity at rolled arc `arc` in [0, circumference] and the label of
-    /// the flat there (1 + its index; 0 for none).
     #[inline(always)]
-    fn eval(&self, arc: f64) -> (f64, u16) {
-        // Both arcs within the circumference: their difference modulo the circumference is
-        // one conditional add (a `wrap` per flat and step had been 6 % of the step's time
-        // under a flat).
-        let label = (self.flats.iter())
+    fn eval<D: Dispatch>(&self, arc: f64, d: D) -> (f64, u16) {
+        let label = self
+            .flats
+            .iter()
             .position(|&(start, length)| {
-                let u = arc - start;
-                (if u < 0.0 { u + self.circumference } else { u }) < length
+                let (u, _) = self
+                    .circumference
+                    .wrap_counted_by(arc - start, |x| d.floor(x));
+                u < length
             })
             .map_or(0, |i| i as u16 + 1);
         (self.table.value_at(arc), label)
@@ -401,7 +396,7 @@ impl ContactInput {
         let (angle, revolutions) = crate::wrap::wrap_counted(self.theta, TAU);
         let arc = angle * self.radius;
         let step = self.fade_step;
-        let (wheel, wheel_defect) = self.wheel.eval(step, |t| t.eval(arc));
+        let (wheel, wheel_defect) = self.wheel.eval(step, |t| t.eval(arc, RunTime));
         let (rail, rail_defect) = self.rail.eval(step, |t| t.eval(x));
         if self.onset_done < 1.0 {
             self.onset_done = (self.onset_done + self.onset_step).min(1.0);
@@ -445,7 +440,7 @@ impl ContactInput {
         for (&x, roll) in positions.iter().zip(out) {
             theta += turn;
             let (angle, revolutions) = crate::wrap::wrap_counted_by(theta, TAU, |u| d.floor(u));
-            let (wheel, wheel_defect) = wheel.eval(angle * radius);
+            let (wheel, wheel_defect) = wheel.eval(angle * radius, d);
             let (rail, rail_defect) = rail.eval(x - lag);
             *roll = Roll {
                 angle,
@@ -480,7 +475,6 @@ impl ContactInput {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kernel::RunTime;
 
     /// A block rolled ahead gives the bits of the same steps rolled one by one, on every
     /// dispatch (a flat's label, roughness and joints in use), and a rewind to the block's
