@@ -595,7 +595,8 @@ impl GreensMatrixSolver {
     /// (no current weight between them: [`Self::solve_contacts`]), at constant speed (the
     /// matrices of the speed, no blend): each wheel's response, contact and sample as one
     /// wheelset's. The Gauss-Seidel sweeps' first sweep is their solution then, and this is
-    /// its arithmetic in its order, so the same bits.
+    /// its arithmetic in its order, so the same bits. `fused[j]`: whether wheel j's history is
+    /// read once for both its responses, as `GreensMatrix::fuses_with` gives it.
     #[inline(always)]
     fn solve_step_apart<const AXLES: usize, D: Dispatch>(
         &mut self,
@@ -623,14 +624,17 @@ impl GreensMatrixSolver {
                 let other = 1 - j;
                 let cross = (&matrices[j + 1 - other], phases[other]);
                 let q0 = self.model.axles[j].static_load;
-                let (own, from_j) = matrices[1].response_pair_read(
-                    phases[j],
-                    cross,
-                    &self.histories[j],
-                    q0,
-                    fused[j],
-                    dispatch,
-                );
+                // SAFETY: `fused` from `fuses_with` (`wheelsets_steps`).
+                let (own, from_j) = unsafe {
+                    matrices[1].response_pair_read(
+                        phases[j],
+                        cross,
+                        &self.histories[j],
+                        q0,
+                        fused[j],
+                        dispatch,
+                    )
+                };
                 pairs[j][j] = own;
                 pairs[other][j] = from_j;
             }

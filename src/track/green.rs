@@ -1326,14 +1326,17 @@ impl GreensMatrix {
         self.check_layout(history);
         cross.check_layout(history);
         let fused = self.fuses_with(cross);
-        self.response_pair_read(
-            own,
-            (cross, neighbour),
-            history,
-            static_load,
-            fused,
-            dispatch,
-        )
+        // SAFETY: `fused` as `fuses_with` gives it.
+        unsafe {
+            self.response_pair_read(
+                own,
+                (cross, neighbour),
+                history,
+                static_load,
+                fused,
+                dispatch,
+            )
+        }
     }
 
     /// Whether [`Self::response_pair_on`] of this matrix and `cross` reads the history once
@@ -1347,10 +1350,14 @@ impl GreensMatrix {
     }
 
     /// [`Self::response_pair_on`] of a history both matrices read ([`Self::reads`], checked
-    /// by the caller), `fused` as [`Self::fuses_with`] gives it (also worked out once by
-    /// the solver's loops).
+    /// by the caller), `fused` as [`Self::fuses_with`] gives it (worked out once by the
+    /// solver's loops: worked out here, its flags cost the bogie's step ~80 instructions).
+    ///
+    /// # Safety
+    /// `fused` only where `self.fuses_with(cross)`: the fused reads take the cross matrix's
+    /// rows at half phases and both matrices' node rows unchecked.
     #[inline(always)]
-    pub(crate) fn response_pair_read<D: crate::kernel::Dispatch>(
+    pub(crate) unsafe fn response_pair_read<D: crate::kernel::Dispatch>(
         &self,
         own: BayPhase,
         (cross, neighbour): (&Self, BayPhase),
