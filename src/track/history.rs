@@ -16,8 +16,9 @@
 //! window of `near + block - 1` lags). Node b >= 1's sum is a triangle-weighted sum of
 //! `2 block - 1` forces about its lag, the same filter for every node and step, so it is
 //! made once per step (the sum of the last `block` sums of `block` forces: running sums)
-//! and kept in one of `block` rings by the step's index modulo `block`; the sums a step
-//! reads (every `block`-th, back from `near + block` lags) all lie in the ring of the newest.
+//! and kept in one of `block` windows by the step's index modulo `block`; the sums a step
+//! reads (every `block`-th, back from `near + block` lags) all lie in the window of the
+//! newest.
 //!
 //! Measured against every tap at full rate (the defaults: nodes every 4 lags beyond 10 ms):
 //! the contact-force extremes, effective force and lines of the paper's case, a rigid
@@ -145,7 +146,7 @@ pub struct ForceHistory {
     /// Per step index modulo `block`: the triangle-weighted sums made at those steps (`block`
     /// times a node's hat sum), the `nodes` a step reads and the `near / block` newer ones.
     sums: Vec<Sliding>,
-    /// Where the next force goes in `latest` and `boxes`, and so the ring of its sum.
+    /// Where the next force goes in `latest` and `boxes`, and so the window of its sum.
     residue: usize,
 }
 
@@ -195,7 +196,7 @@ impl ForceHistory {
     #[inline(always)]
     pub fn recent(&self) -> &[f32] {
         let window = self.forces.window();
-        // SAFETY: the ring of forces holds at least near_row of them (`new`).
+        // SAFETY: the window of forces holds at least near_row of them (`new`).
         unsafe { window.get_unchecked(window.len() - self.near_row..) }
     }
 
@@ -214,7 +215,7 @@ impl ForceHistory {
         } else {
             self.residue - 1
         };
-        // SAFETY: newest < block rings, each of nodes + near / block sums (`new`).
+        // SAFETY: newest < block windows, each of nodes + near / block sums (`new`).
         unsafe {
             self.sums
                 .get_unchecked(newest)
