@@ -16,7 +16,7 @@ pub mod rail;
 pub mod roughness;
 pub mod wheel;
 
-pub use profile::SampledProfile;
+pub use profile::{ProfileLookup, SampledProfile};
 pub use rail::{MeasuredRail, RailDefect, RailDefectKind, RailIrregularity, RailTables};
 pub use roughness::{RoughnessSpec, Spectrum};
 pub use wheel::{
@@ -25,8 +25,7 @@ pub use wheel::{
 };
 
 use crate::contact::ContactFilter;
-use crate::kernel::{Dispatch, RunTime};
-use crate::wrap::Period;
+use crate::kernel::Dispatch;
 use std::f64::consts::TAU;
 
 /// Errors of the excitation input.
@@ -190,31 +189,47 @@ pub struct RollMark {
 /// A wheel's tables.
 #[derive(Debug, Clone)]
 struct WheelTable {
-    table: SampledProfile,
-    /// Flats as (start arc, length) [m].
+    table: ProfileLookup,
+    /// Flats as (start arc within the circumference, length) [m].
     flats: Vec<(f64, f64)>,
-    circumference: Period,
+    circumference: f64,
 }
 
 impl WheelTable {
     fn new(defects: &WheelDefects, radius: f64, filter: &ContactFilter) -> Self {
         let table = defects.filtered_table(radius, |spacing| filter.weights(spacing));
+        let circumference = TAU * radius;
         Self {
-            table,
-            flats: defects.flats.iter().map(|f| (f.start, f.length)).collect(),
-            circumference: Period::new(TAU * radius),
+            table: ProfileLookup::from(&table),
+            flats: defects
+                .flats
+                .iter()
+                .map(|f| (crate::wrap::wrap(f.start, circumference), f.length))
+                .collect(),
+            circumference,
         }
     }
 
+    /// The wheel's radius deviation at `arc` and the label of the flat there; `arc` within
+    /// the circumference (the wheel's wrapped angle times its radius, so `[0, C]` to
+    /// rounding), where the arc past a flat's start is that difference or it plus or less
+    /// one turn: a compare and a select, not a `wrap` (the same labels, but within a
+    /// rounding of a flat's ends).
     #[inline(always)]
-    fn eval<D: Dispatch>(&self, arc: f64, d: D) -> (f64, u16) {
+    fn eval(&self, arc: f64) -> (f64, u16) {
+        let c = self.circumference;
         let label = self
             .flats
             .iter()
             .position(|&(start, length)| {
-                let (u, _) = self
-                    .circumference
-                    .wrap_counted_by(arc - start, |x| d.floor(x));
+                let u = arc - start;
+                let u = if u < 0.0 {
+                    u + c
+                } else if u >= c {
+                    u - c
+                } else {
+                    u
+                };
                 u < length
             })
             .map_or(0, |i| i as u16 + 1);
@@ -226,10 +241,14 @@ impl WheelTable {
 /// forward).
 #[derive(Debug, Clone)]
 struct RailTable {
-    tables: RailTables,
+    /// Profiles defined everywhere (measured, roughness), summed.
+    continuous: Vec<ProfileLookup>,
+    /// Each discrete defect's table, sorted by start.
+    discrete: Vec<ProfileLookup>,
     /// For each discrete table: where it starts and ends [m] and 1 + its defect's index in
     /// `RailIrregularity::defects`.
     spans: Vec<(f64, f64, u16)>,
+    /// The first discrete table that has not ended.
     cursor: usize,
 }
 
@@ -243,7 +262,8 @@ impl RailTable {
             .map(|(t, &i)| (t.origin, t.end(), i as u16 + 1))
             .collect();
         Self {
-            tables,
+            continuous: tables.continuous.iter().map(ProfileLookup::from).collect(),
+            discrete: tables.discrete.iter().map(ProfileLookup::from).collect(),
             spans,
             cursor: 0,
         }
@@ -251,12 +271,28 @@ impl RailTable {
 
     #[inline(always)]
     fn eval(&mut self, x: f64) -> (f64, u16) {
-        let d = &self.tables.discrete;
-        if self.tables.continuous.is_empty() && d.is_empty() {
+        if self.continuous.is_empty() && self.discrete.is_empty() {
             return (0.0, 0);
         }
-        let mut h: f64 = self.tables.continuous.iter().map(|t| t.value_at(x)).sum();
-        let spans = &self.spans[..d.len()];
+        // One continuous table is the common case: its value is the sum's bits.
+        let mut h: f64 = match self.continuous.as_slice() {
+            [table] => table.value_at(x),
+            tables => tables.iter().map(|t| t.value_at(x)).sum(),
+        };
+        // Before the cursor's table begins, no table from it on has begun (they are in
+        // order of their start) and the cursor stays: nothing more to do, most steps.
+        let label = match self.spans.get(self.cursor) {
+            Some(&(start, ..)) if start <= x => self.discrete_at(x, &mut h),
+            _ => 0,
+        };
+        (h, label)
+    }
+
+    /// The discrete tables at `x` added to `h`, the cursor moved past those that ended;
+    /// the label of the first that has begun.
+    #[inline(always)]
+    fn discrete_at(&mut self, x: f64, h: &mut f64) -> u16 {
+        let spans = &self.spans[..self.discrete.len()];
         while self.cursor < spans.len() && spans[self.cursor].1 < x {
             self.cursor += 1;
         }
@@ -264,13 +300,13 @@ impl RailTable {
         let mut label = 0;
         let mut k = self.cursor;
         while k < spans.len() && spans[k].0 <= x {
-            h += d[k].value_at(x);
+            *h += self.discrete[k].value_at(x);
             if label == 0 {
                 label = spans[k].2;
             }
             k += 1;
         }
-        (h, label)
+        label
     }
 }
 
@@ -396,7 +432,7 @@ impl ContactInput {
         let (angle, revolutions) = crate::wrap::wrap_counted(self.theta, TAU);
         let arc = angle * self.radius;
         let step = self.fade_step;
-        let (wheel, wheel_defect) = self.wheel.eval(step, |t| t.eval(arc, RunTime));
+        let (wheel, wheel_defect) = self.wheel.eval(step, |t| t.eval(arc));
         let (rail, rail_defect) = self.rail.eval(step, |t| t.eval(x));
         if self.onset_done < 1.0 {
             self.onset_done = (self.onset_done + self.onset_step).min(1.0);
@@ -440,7 +476,7 @@ impl ContactInput {
         for (&x, roll) in positions.iter().zip(out) {
             theta += turn;
             let (angle, revolutions) = crate::wrap::wrap_counted_by(theta, TAU, |u| d.floor(u));
-            let (wheel, wheel_defect) = wheel.eval(angle * radius, d);
+            let (wheel, wheel_defect) = wheel.eval(angle * radius);
             let (rail, rail_defect) = rail.eval(x - lag);
             *roll = Roll {
                 angle,
@@ -475,6 +511,7 @@ impl ContactInput {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kernel::RunTime;
 
     /// A block rolled ahead gives the bits of the same steps rolled one by one, on every
     /// dispatch (a flat's label, roughness and joints in use), and a rewind to the block's

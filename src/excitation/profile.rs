@@ -129,6 +129,74 @@ impl SampledProfile {
     }
 }
 
+/// A [`SampledProfile`] as the solvers read it at every step: its values with one more
+/// appended (the first again for a periodic profile, the last for the others), so that the
+/// interpolation's second sample needs no test; the same values as
+/// [`SampledProfile::value_at`] (its reference; unit test
+/// `lookup_gives_the_bits_of_the_profile`).
+#[derive(Debug, Clone)]
+pub struct ProfileLookup {
+    origin: f64,
+    spacing: f64,
+    /// The samples' count (periodic) or the last sample's index (the others), as f64.
+    limit: f64,
+    /// The samples and the one appended (an empty profile: two zeros, not periodic).
+    values: Vec<f64>,
+    periodic: bool,
+}
+
+impl From<&SampledProfile> for ProfileLookup {
+    fn from(p: &SampledProfile) -> Self {
+        let (Some(&first), Some(&last)) = (p.values.first(), p.values.last()) else {
+            return Self {
+                origin: 0.0,
+                spacing: 1.0,
+                limit: 0.0,
+                values: vec![0.0; 2],
+                periodic: false,
+            };
+        };
+        let n = p.values.len();
+        let mut values = Vec::with_capacity(n + 1);
+        values.extend_from_slice(&p.values);
+        values.push(if p.periodic { first } else { last });
+        Self {
+            origin: p.origin,
+            spacing: p.spacing,
+            limit: index_f64(if p.periodic { n } else { n - 1 }),
+            values,
+            periodic: p.periodic,
+        }
+    }
+}
+
+impl ProfileLookup {
+    /// Linear interpolation at `x`, as [`SampledProfile::value_at`].
+    #[inline(always)]
+    pub fn value_at(&self, x: f64) -> f64 {
+        let mut u = (x - self.origin) / self.spacing;
+        if self.periodic {
+            if !(0.0..self.limit).contains(&u) {
+                u = crate::wrap::wrap(u, self.limit);
+            }
+        } else if !(0.0..=self.limit).contains(&u) {
+            return 0.0;
+        }
+        // u >= 0 here (a NaN gives a NaN either way).
+        let i = crate::wrap::index_below(u, self.values.len() - 1);
+        let f = u - index_f64(i);
+        // SAFETY: i <= len - 2 (`index_below`; len >= 2 by construction), so i + 1 < len:
+        // the appended sample at most.
+        let (a, b) = unsafe {
+            (
+                *self.values.get_unchecked(i),
+                *self.values.get_unchecked(i + 1),
+            )
+        };
+        a + f * (b - a)
+    }
+}
+
 /// What [`SampledProfile::filtered`] with symmetric `weights` does to a cosine of `theta`
 /// radians per sample (wavenumber times spacing): it scales it by
 /// `w_h + 2 sum_m w_(h+m) cos(m theta)` (h the centre; real, the weights being symmetric),
@@ -318,6 +386,50 @@ mod tests {
         assert_eq!(q.length(), 1.5);
         assert_eq!(q.value_at(2.25), 1.5); // between the last sample and the first again
         assert_eq!(q.value_at(1.25 - 1.5), 0.5);
+    }
+
+    /// The lookup gives `value_at`'s bits everywhere: within, between the last sample and
+    /// the first again, at and beyond the ends, far outside (a periodic profile wrapped), and
+    /// for an empty profile.
+    #[test]
+    fn lookup_gives_the_bits_of_the_profile() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        for (n, periodic) in [
+            (0, false),
+            (0, true),
+            (1, false),
+            (1, true),
+            (2, false),
+            (97, true),
+            (97, false),
+        ] {
+            let p = SampledProfile {
+                origin: -0.3,
+                spacing: 0.0125,
+                values: (0..n).map(|_| rng.random_range(-1e-3..1e-3)).collect(),
+                periodic,
+            };
+            let lookup = ProfileLookup::from(&p);
+            let end = p.origin + p.length();
+            let mut xs = vec![
+                p.origin,
+                end,
+                end - 1e-12,
+                p.origin - 1e-12,
+                end + 1e-12,
+                f64::NAN,
+            ];
+            xs.extend((0..n).map(|i| p.origin + i as f64 * p.spacing));
+            xs.extend((0..2000).map(|_| rng.random_range(-3.0..3.0)));
+            for x in xs {
+                let (got, want) = (lookup.value_at(x), p.value_at(x));
+                assert!(
+                    got.to_bits() == want.to_bits() || (got == 0.0 && want == 0.0),
+                    "n {n}, periodic {periodic}, x {x}: {got} against {want}"
+                );
+            }
+        }
     }
 
     /// The three-point filter's response is 0.5 + 0.5 cos(theta) (its transform), and a
