@@ -1403,8 +1403,9 @@ impl GreensMatrix {
     /// of it.
     #[inline(always)]
     fn check_phase(&self, phase: BayPhase) {
+        // lower, upper < points and half < 2 points, in one comparison.
         assert!(
-            phase.lower < self.points && phase.upper < self.points && phase.half < 2 * self.points,
+            phase.lower.max(phase.upper).max(phase.half >> 1) < self.points,
             "a bay phase of another grid"
         );
     }
@@ -1908,6 +1909,47 @@ mod tests {
                 assert_eq!(matrix.bay_phase(at(0.26)).half, 2 * a + 1);
                 assert_eq!(matrix.bay_phase(at(0.24)).half, 2 * a);
             }
+        }
+    }
+
+    /// A bay phase is read only within the matrix's rows: every phase of the grid with its
+    /// upper neighbour and each of its half phases is read; each index one beyond its range
+    /// is refused (the rows are read unchecked after this test).
+    #[test]
+    fn phases_beyond_the_grid_are_refused() {
+        let mut model = Model::from_config(&Config::paper_default());
+        model.numerics.memory = 0.02;
+        let grid = RailGreenGrid::build(&model.track, model.numerics).unwrap();
+        let matrix = grid.greens_matrix(62.0, 0.0).unwrap();
+        let history = ForceHistory::new(matrix.layout());
+        let p = grid.points;
+        let last = BayPhase {
+            lower: p - 1,
+            upper: 0,
+            weight: 0.5,
+            half: 2 * p - 1,
+        };
+        for lower in 0..p {
+            for half in [2 * lower, 2 * lower + 1, (2 * lower + 2) % (2 * p)] {
+                let phase = BayPhase {
+                    lower,
+                    upper: (lower + 1) % p,
+                    weight: 0.5,
+                    half,
+                };
+                assert!(matrix.response_at(phase, &history, 7e4).0.is_finite());
+            }
+        }
+        for beyond in [
+            BayPhase { lower: p, ..last },
+            BayPhase { upper: p, ..last },
+            BayPhase {
+                half: 2 * p,
+                ..last
+            },
+        ] {
+            let read = std::panic::catch_unwind(|| matrix.response_at(beyond, &history, 7e4));
+            assert!(read.is_err(), "{beyond:?} read");
         }
     }
 
