@@ -269,9 +269,13 @@ impl RailTable {
         }
     }
 
+    fn is_empty(&self) -> bool {
+        self.continuous.is_empty() && self.discrete.is_empty()
+    }
+
     #[inline(always)]
     fn eval(&mut self, x: f64) -> (f64, u16) {
-        if self.continuous.is_empty() && self.discrete.is_empty() {
+        if self.is_empty() {
             return (0.0, 0);
         }
         // One continuous table is the common case: its value is the sum's bits.
@@ -470,26 +474,31 @@ impl ContactInput {
         d: D,
     ) {
         debug_assert!(self.is_steady());
+        debug_assert_eq!(positions.len(), out.len());
         let (radius, turn) = (self.radius, ds / self.radius);
         let (wheel, rail) = (&self.wheel.current, &mut self.rail.current);
+        // Three passes over the block, each of steps independent of one another: in one loop
+        // each step's table lookups waited on its angle's wrap, and fewer steps overlapped.
         let mut theta = self.theta;
-        for (&x, roll) in positions.iter().zip(out) {
+        for roll in out.iter_mut() {
             theta += turn;
             let (angle, revolutions) = crate::wrap::wrap_counted_by(theta, TAU, |u| d.floor(u));
-            let (wheel, wheel_defect) = wheel.eval(angle * radius);
-            let (rail, rail_defect) = rail.eval(x - lag);
             *roll = Roll {
                 angle,
                 revolutions,
-                input: ContactSample {
-                    wheel,
-                    rail,
-                    wheel_defect,
-                    rail_defect,
-                },
+                input: ContactSample::default(),
             };
         }
         self.theta = theta;
+        for roll in out.iter_mut() {
+            (roll.input.wheel, roll.input.wheel_defect) = wheel.eval(roll.angle * radius);
+        }
+        // A smooth rail leaves its zeros.
+        if !rail.is_empty() {
+            for (&x, roll) in positions.iter().zip(out) {
+                (roll.input.rail, roll.input.rail_defect) = rail.eval(x - lag);
+            }
+        }
     }
 
     /// Where a steady input stands.
