@@ -477,8 +477,8 @@ impl ContactInput {
         debug_assert_eq!(positions.len(), out.len());
         let (radius, turn) = (self.radius, ds / self.radius);
         let (wheel, rail) = (&self.wheel.current, &mut self.rail.current);
-        // Three passes over the block, each of steps independent of one another: in one loop
-        // each step's table lookups waited on its angle's wrap, and fewer steps overlapped.
+        // Three passes over the block: the angles, the wheel's table, the rail's tables (none
+        // for a smooth rail, whose zeros stay).
         let mut theta = self.theta;
         for roll in out.iter_mut() {
             theta += turn;
@@ -493,7 +493,6 @@ impl ContactInput {
         for roll in out.iter_mut() {
             (roll.input.wheel, roll.input.wheel_defect) = wheel.eval(roll.angle * radius);
         }
-        // A smooth rail leaves its zeros.
         if !rail.is_empty() {
             for (&x, roll) in positions.iter().zip(out) {
                 (roll.input.rail, roll.input.rail_defect) = rail.eval(x - lag);
