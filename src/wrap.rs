@@ -111,6 +111,39 @@ impl Period {
     }
 }
 
+#[cfg(target_arch = "x86_64")]
+impl Period {
+    /// [`Self::wrap_counted_by`] in four lanes, the floor by the rounding instruction (as
+    /// `kernel::Dispatch::floor` on the AVX2 path): the same operations lane by lane, so the
+    /// same values.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub unsafe fn wrap_counted_avx2(
+        self,
+        x: std::arch::x86_64::__m256d,
+    ) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d) {
+        use std::arch::x86_64::*;
+        let period = _mm256_set1_pd(self.length);
+        let count = _mm256_round_pd::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(
+            _mm256_mul_pd(x, _mm256_set1_pd(self.inverse)),
+        );
+        let r = _mm256_sub_pd(x, _mm256_mul_pd(period, count));
+        // r >= period and r < 0 exclude each other (NaN: neither).
+        let above = _mm256_cmp_pd::<_CMP_GE_OQ>(r, period);
+        let below = _mm256_cmp_pd::<_CMP_LT_OQ>(r, _mm256_setzero_pd());
+        let one = _mm256_set1_pd(1.0);
+        let pick =
+            |same, up, down| _mm256_blendv_pd(_mm256_blendv_pd(same, down, below), up, above);
+        (
+            pick(r, _mm256_sub_pd(r, period), _mm256_add_pd(r, period)),
+            pick(count, _mm256_add_pd(count, one), _mm256_sub_pd(count, one)),
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -180,5 +213,56 @@ mod tests {
         }
         // -1e-18 + 0.6 rounds to 0.6: corrected to remainder 0, and so no period taken off.
         assert_eq!(wrap_counted(-1e-18, 0.6), (0.0, 0.0));
+    }
+
+    /// The four-lane wrap gives the bits of the one-lane wrap with the AVX2 path's floor,
+    /// value by value, the corrections and NaN included.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn lanes_wrap_as_one_lane_does() {
+        use crate::kernel::{Avx2, Dispatch};
+        use std::arch::x86_64::*;
+        let Some(avx2) = Avx2::selected() else {
+            eprintln!("no AVX2 here: the lanes are not tested");
+            return;
+        };
+        let mut xs: Vec<f64> = (-5000i64..5000)
+            .flat_map(|k| {
+                [
+                    k as f64 * 0.6,
+                    k as f64 * 0.01234567 + 1e-3 * (k as f64).sin(),
+                ]
+            })
+            .collect();
+        xs.extend([
+            -1e-18,
+            1e-18,
+            -0.0,
+            0.0,
+            0.6,
+            -0.6,
+            5e15,
+            -5e15,
+            1e300,
+            f64::NAN,
+        ]);
+        xs.extend([f64::INFINITY, f64::NEG_INFINITY]);
+        for period in [0.6, std::f64::consts::TAU, 4096.0] {
+            let p = Period::new(period);
+            for x in xs.chunks_exact(4) {
+                let mut lanes = ([0.0; 4], [0.0; 4]);
+                // SAFETY: `Avx2::selected` found AVX2.
+                unsafe {
+                    let (r, c) = p.wrap_counted_avx2(_mm256_loadu_pd(x.as_ptr()));
+                    _mm256_storeu_pd(lanes.0.as_mut_ptr(), r);
+                    _mm256_storeu_pd(lanes.1.as_mut_ptr(), c);
+                }
+                for (k, &x) in x.iter().enumerate() {
+                    let (r, c) = p.wrap_counted_by(x, |u| avx2.floor(u));
+                    assert_eq!(lanes.0[k].to_bits(), r.to_bits(), "{x} mod {period}");
+                    assert_eq!(lanes.1[k].to_bits(), c.to_bits(), "{x} mod {period}");
+                }
+            }
+        }
     }
 }

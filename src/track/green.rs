@@ -1193,10 +1193,76 @@ impl GreensMatrix {
         out: &mut [BayPhase],
         dispatch: D,
     ) {
+        #[cfg(target_arch = "x86_64")]
+        if D::AVX2 && self.points <= i32::MAX as usize {
+            // SAFETY: `D::AVX2` holds only for a dispatch had where the CPU has AVX2.
+            return unsafe { self.bay_phases_avx2(positions, lag, out, dispatch) };
+        }
+        self.bay_phases_on_one_by_one(positions, lag, out, dispatch);
+    }
+
+    /// [`Self::bay_phases_on`] one position at a time.
+    #[inline(always)]
+    fn bay_phases_on_one_by_one<D: crate::kernel::Dispatch>(
+        &self,
+        positions: &[f64],
+        lag: f64,
+        out: &mut [BayPhase],
+        dispatch: D,
+    ) {
         let bay = crate::wrap::Period::new(self.spacing);
         for (phase, &x) in out.iter_mut().zip(positions) {
             *phase = self.bay_phase_by(bay, x - lag, dispatch);
         }
+    }
+
+    /// [`Self::bay_phases_on`] four at a time: the wrap into the bay, the phase and its
+    /// weight in lanes (the same operations, so the same bits), the neighbours step by
+    /// step; the last < 4 one by one.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2, and `points <= i32::MAX`.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn bay_phases_avx2<D: crate::kernel::Dispatch>(
+        &self,
+        positions: &[f64],
+        lag: f64,
+        out: &mut [BayPhase],
+        dispatch: D,
+    ) {
+        use std::arch::x86_64::*;
+        let bay = crate::wrap::Period::new(self.spacing);
+        let quads = out.len() / 4 * 4;
+        let last = _mm_set1_epi32((self.points - 1) as i32);
+        let (spacing, points) = (
+            _mm256_set1_pd(self.spacing),
+            _mm256_set1_pd(crate::wrap::index_f64(self.points)),
+        );
+        for (xs, phases) in positions[..quads]
+            .chunks_exact(4)
+            .zip(out[..quads].chunks_exact_mut(4))
+        {
+            let (mut lower, mut weight) = ([0u32; 4], [0.0; 4]);
+            // SAFETY: the caller's (AVX2); `xs` four values, `lower` and `weight` four lanes.
+            unsafe {
+                let x = _mm256_sub_pd(_mm256_loadu_pd(xs.as_ptr()), _mm256_set1_pd(lag));
+                let (wrapped, _) = bay.wrap_counted_avx2(x);
+                let phase = _mm256_mul_pd(_mm256_div_pd(wrapped, spacing), points);
+                // `index_below`, as in `ProfileLookup::values_at_avx2`.
+                let i = _mm_min_epu32(_mm256_cvttpd_epi32(phase), last);
+                _mm_storeu_si128(lower.as_mut_ptr().cast(), i);
+                _mm256_storeu_pd(
+                    weight.as_mut_ptr(),
+                    _mm256_sub_pd(phase, _mm256_cvtepi32_pd(i)),
+                );
+            }
+            for (k, phase) in phases.iter_mut().enumerate() {
+                *phase = self.bay_phase_at(lower[k] as usize, weight[k]);
+            }
+        }
+        self.bay_phases_on_one_by_one(&positions[quads..], lag, &mut out[quads..], dispatch);
     }
 
     #[inline(always)]
@@ -1210,7 +1276,12 @@ impl GreensMatrix {
         let phase = wrapped / self.spacing * crate::wrap::index_f64(self.points);
         // phase >= 0 (a NaN gives a valid index and a NaN weight).
         let lower = crate::wrap::index_below(phase, self.points);
-        let weight = phase - crate::wrap::index_f64(lower);
+        self.bay_phase_at(lower, phase - crate::wrap::index_f64(lower))
+    }
+
+    /// The phase `lower` with the upper's `weight` (< 1) as a [`BayPhase`].
+    #[inline(always)]
+    fn bay_phase_at(&self, lower: usize, weight: f64) -> BayPhase {
         // 2 lower, 2 lower + 1 or 2 lower + 2 (the bay's first after its last): the weight
         // rounded to halves (weight < 1, so the three cases are exhaustive).
         let half = 2 * lower + (weight >= 0.25) as usize + (weight >= 0.75) as usize;
@@ -1912,8 +1983,46 @@ mod tests {
         }
     }
 
-    /// A bay phase is read only within the matrix's rows: every phase of the grid with its
-    /// upper neighbour and each of its half phases is read; each index one beyond its range
+    /// A block of bay phases gives each position's [`GreensMatrix::bay_phase`], on every
+    /// dispatch (AVX2: four lanes, then the last < 4 one by one), at positions near the bays'
+    /// ends, far along the track and behind its start.
+    #[test]
+    fn bay_phases_of_a_block_are_each_positions() {
+        let mut model = Model::from_config(&Config::paper_default());
+        model.numerics.memory = 0.02;
+        let grid = RailGreenGrid::build(&model.track, model.numerics).unwrap();
+        let matrix = grid.greens_matrix(62.0, 0.0).unwrap();
+        let bay = model.track.spacing;
+        let mut positions: Vec<f64> = (-3000i64..3000)
+            .map(|k| k as f64 * 0.0031 + 1e-3 * (k as f64).sin())
+            .collect();
+        positions.extend((0..400).map(|k| k as f64 * bay));
+        positions.extend((0..400).map(|k| 1e4 + k as f64 * bay - 1e-13));
+        positions.extend([f64::NAN, 1e300, -0.0]);
+        /// Blocks of `block` positions against each one's phase, on dispatch `d` (whose
+        /// floor gives -0.0 its sign or not: the same values, not always the same bits).
+        fn check<D: crate::kernel::Dispatch>(matrix: &GreensMatrix, xs: &[f64], d: D) {
+            for lag in [0.0, 2.5] {
+                for block in [64, 63, 3] {
+                    let mut got = vec![BayPhase::default(); xs.len()];
+                    for (x, out) in xs.chunks(block).zip(got.chunks_mut(block)) {
+                        matrix.bay_phases_on(x, lag, out, d);
+                    }
+                    for (g, &x) in got.iter().zip(xs) {
+                        let w = matrix.bay_phase_on(x - lag, d);
+                        let bits = |p: &BayPhase| (p.lower, p.upper, p.weight.to_bits(), p.half);
+                        assert_eq!(bits(g), bits(&w), "x {x}, lag {lag}, block {block}");
+                    }
+                }
+            }
+        }
+        check(&matrix, &positions, crate::kernel::RunTime);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx2) = crate::kernel::Avx2::selected() {
+            check(&matrix, &positions, avx2);
+        }
+    }
+
     /// is refused (the rows are read unchecked after this test).
     #[test]
     fn phases_beyond_the_grid_are_refused() {
