@@ -136,6 +136,20 @@ const PREFETCHED_ABOVE: usize = 8192;
 /// f64 samples in a 64-byte cache line.
 const SAMPLES_PER_LINE: usize = 8;
 
+/// [`prefetch`] of every cache line that `values` lies in.
+#[inline(always)]
+fn prefetch_lines(values: &[f64]) {
+    let mut k = 0;
+    while k < values.len() {
+        prefetch(&values[k]);
+        k += SAMPLES_PER_LINE;
+    }
+    // The last line, where the slice starts within a line and ends within another.
+    if let Some(last) = values.last() {
+        prefetch(last);
+    }
+}
+
 /// A hint to bring `value`'s cache line into the first-level cache only (non-temporal;
 /// none but on x86-64).
 #[inline(always)]
@@ -241,24 +255,19 @@ impl ProfileLookup {
         if self.periodic && !(0.0..self.limit).contains(&u) {
             u = self.turn.wrap_counted_by(u, crate::wrap::floor).0;
         }
-        // The second sample of the last: one more.
-        let span = (to - from) / self.spacing + 1.0;
+        let span = (to - from) / self.spacing;
         if !((0.0..self.limit).contains(&u) && (0.0..self.limit).contains(&span)) {
             return;
         }
+        // `value_at` reads samples floor(v) and floor(v) + 1 for v in [u, u + span]: up to
+        // first + floor(span) + 2. From the first to the table's end, then (a periodic
+        // table) on from its start.
         let first = crate::wrap::index_below(u, n);
-        let end = first + crate::wrap::index_below(span, n) + 1;
-        // A periodic table's samples past its last are its first again (the appended one
-        // is the first); another's end at its last.
-        let index = |i: usize| match (i < n, self.periodic) {
-            (true, _) => i,
-            (false, true) => (i - (n - 1)).min(n - 1),
-            (false, false) => n - 1,
-        };
-        for i in (first..end).step_by(SAMPLES_PER_LINE) {
-            prefetch(&self.values[index(i)]);
+        let end = first + crate::wrap::index_below(span, n) + 3;
+        prefetch_lines(&self.values[first..end.min(n)]);
+        if self.periodic && end > n {
+            prefetch_lines(&self.values[..(end - n + 1).min(n)]);
         }
-        prefetch(&self.values[index(end)]);
     }
 
     /// Whether [`Self::values_at_avx2`] reads it (its indices fit a gather's 32-bit lanes).
