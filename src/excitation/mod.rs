@@ -217,14 +217,9 @@ impl WheelTable {
     /// rounding of a flat's ends).
     #[inline(always)]
     fn eval(&self, arc: f64) -> (f64, u16) {
-        (self.table.value_at(arc), self.label(arc))
-    }
-
-    /// The label of the flat at `arc` (as in [`Self::eval`]).
-    #[inline(always)]
-    fn label(&self, arc: f64) -> u16 {
         let c = self.circumference;
-        self.flats
+        let label = self
+            .flats
             .iter()
             .position(|&(start, length)| {
                 let u = arc - start;
@@ -237,7 +232,8 @@ impl WheelTable {
                 };
                 u < length
             })
-            .map_or(0, |i| i as u16 + 1)
+            .map_or(0, |i| i as u16 + 1);
+        (self.table.value_at(arc), label)
     }
 }
 
@@ -287,52 +283,13 @@ impl RailTable {
             [table] => table.value_at(x),
             tables => tables.iter().map(|t| t.value_at(x)).sum(),
         };
-        let label = self.discrete_label(x, &mut h);
-        (h, label)
-    }
-
-    /// The discrete tables' part of [`Self::eval`]: their values at `x` added to `h`, and
-    /// the label.
-    #[inline(always)]
-    fn discrete_label(&mut self, x: f64, h: &mut f64) -> u16 {
         // Before the cursor's table begins, no table from it on has begun (they are in
         // order of their start) and the cursor stays: nothing more to do, most steps.
-        match self.spans.get(self.cursor) {
-            Some(&(start, ..)) if start <= x => self.discrete_at(x, h),
+        let label = match self.spans.get(self.cursor) {
+            Some(&(start, ..)) if start <= x => self.discrete_at(x, &mut h),
             _ => 0,
-        }
-    }
-
-    /// [`ProfileLookup::prefetch`] of the continuous tables between `from` and `to`.
-    fn prefetch(&self, from: f64, to: f64) {
-        for table in &self.continuous {
-            table.prefetch(from, to);
-        }
-    }
-
-    /// Whether [`Self::continuous_avx2`] reads its tables.
-    fn has_lanes(&self) -> bool {
-        self.continuous.iter().all(ProfileLookup::has_lanes)
-    }
-
-    /// The continuous tables' sum of [`Self::eval`] in four lanes (the same bits: the sum
-    /// from `Iterator::sum`'s -0.0, which leaves one table's value as it is).
-    ///
-    /// # Safety
-    /// The CPU must have AVX2, and [`Self::has_lanes`] must hold.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    unsafe fn continuous_avx2(&self, x: std::arch::x86_64::__m256d) -> std::arch::x86_64::__m256d {
-        use std::arch::x86_64::*;
-        match self.continuous.as_slice() {
-            // SAFETY: the caller's.
-            [table] => unsafe { table.values_at_avx2(x) },
-            tables => tables.iter().fold(_mm256_set1_pd(-0.0), |sum, t| {
-                // SAFETY: the caller's.
-                _mm256_add_pd(sum, unsafe { t.values_at_avx2(x) })
-            }),
-        }
+        };
+        (h, label)
     }
 
     /// The discrete tables at `x` added to `h`, the cursor moved past those that ended;
@@ -518,120 +475,6 @@ impl ContactInput {
     ) {
         debug_assert!(self.is_steady());
         debug_assert_eq!(positions.len(), out.len());
-        #[cfg(target_arch = "x86_64")]
-        if D::AVX2 && self.wheel.current.table.has_lanes() && self.rail.current.has_lanes() {
-            // SAFETY: `D::AVX2` holds only for a dispatch had where the CPU has AVX2; the
-            // tables have lanes.
-            unsafe { self.roll_ahead_avx2(ds, positions, lag, out, d) };
-        } else {
-            self.roll_ahead_one_by_one(ds, positions, lag, out, d);
-        }
-        // The next block's samples, as far again, on their way to the cache.
-        if let (Some(&first), Some(&last)) = (positions.first(), positions.last()) {
-            let (next, length) = (last + ds - lag, last - first + ds);
-            self.rail.current.prefetch(next, next + length);
-            let arc = (self.theta + ds / self.radius) * self.radius;
-            self.wheel.current.table.prefetch(arc, arc + length);
-        }
-    }
-
-    /// [`Self::roll_ahead`] four steps at a time: the angles' wrap, the wheel's table and
-    /// the rail's continuous tables in lanes (the same operations, so the same bits), the
-    /// labels and the discrete tables step by step; the last < 4 steps one by one.
-    ///
-    /// # Safety
-    /// The CPU must have AVX2, and the wheel's and the rail's tables must have lanes.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    unsafe fn roll_ahead_avx2<D: Dispatch>(
-        &mut self,
-        ds: f64,
-        positions: &[f64],
-        lag: f64,
-        out: &mut [Roll],
-        d: D,
-    ) {
-        use std::arch::x86_64::*;
-        let (radius, turn) = (self.radius, ds / self.radius);
-        let (wheel, rail) = (&self.wheel.current, &mut self.rail.current);
-        let smooth = rail.is_empty();
-        // No labels to look for (no flat, a smooth rail): the lanes are the rolls.
-        let unlabelled = smooth && wheel.flats.is_empty();
-        let turns = crate::wrap::Period::new(TAU);
-        let quads = out.len() / 4 * 4;
-        let mut theta = self.theta;
-        let blocks = positions[..quads].chunks_exact(4);
-        for (xs, rolls) in blocks.zip(out[..quads].chunks_exact_mut(4)) {
-            let mut thetas = [0.0; 4];
-            for t in &mut thetas {
-                theta += turn;
-                *t = theta;
-            }
-            // angle, revolutions, arc, wheel, rail position, rail height.
-            let mut lanes = [[0.0; 4]; 6];
-            // SAFETY: the caller's (AVX2, tables with lanes); `lanes` and `thetas` are
-            // [f64; 4], `xs` four values.
-            unsafe {
-                let put = |at: &mut [f64; 4], v| _mm256_storeu_pd(at.as_mut_ptr(), v);
-                let (angle, revolutions) =
-                    turns.wrap_counted_avx2(_mm256_loadu_pd(thetas.as_ptr()));
-                let arc = _mm256_mul_pd(angle, _mm256_set1_pd(radius));
-                put(&mut lanes[0], angle);
-                put(&mut lanes[1], revolutions);
-                put(&mut lanes[2], arc);
-                put(&mut lanes[3], wheel.table.values_at_avx2(arc));
-                if !smooth {
-                    let x = _mm256_sub_pd(_mm256_loadu_pd(xs.as_ptr()), _mm256_set1_pd(lag));
-                    put(&mut lanes[4], x);
-                    put(&mut lanes[5], rail.continuous_avx2(x));
-                }
-            }
-            let [angle, revolutions, arc, height, x, rail_height] = lanes;
-            if unlabelled {
-                for (k, roll) in rolls.iter_mut().enumerate() {
-                    *roll = Roll {
-                        angle: angle[k],
-                        revolutions: revolutions[k],
-                        input: ContactSample {
-                            wheel: height[k],
-                            ..ContactSample::default()
-                        },
-                    };
-                }
-                continue;
-            }
-            for (k, roll) in rolls.iter_mut().enumerate() {
-                let mut input = ContactSample {
-                    wheel: height[k],
-                    rail: rail_height[k],
-                    wheel_defect: wheel.label(arc[k]),
-                    rail_defect: 0,
-                };
-                if !smooth {
-                    input.rail_defect = rail.discrete_label(x[k], &mut input.rail);
-                }
-                *roll = Roll {
-                    angle: angle[k],
-                    revolutions: revolutions[k],
-                    input,
-                };
-            }
-        }
-        self.theta = theta;
-        self.roll_ahead_one_by_one(ds, &positions[quads..], lag, &mut out[quads..], d);
-    }
-
-    /// [`Self::roll_ahead`] step by step, in three passes over the block.
-    #[inline(always)]
-    fn roll_ahead_one_by_one<D: Dispatch>(
-        &mut self,
-        ds: f64,
-        positions: &[f64],
-        lag: f64,
-        out: &mut [Roll],
-        d: D,
-    ) {
         let (radius, turn) = (self.radius, ds / self.radius);
         let (wheel, rail) = (&self.wheel.current, &mut self.rail.current);
         // Three passes over the block: the angles, the wheel's table, the rail's tables (none
@@ -725,11 +568,10 @@ mod tests {
             .collect();
         assert!(stepped.iter().any(|r| r.input.wheel_defect == 1));
         assert!(stepped.iter().any(|r| r.input.rail_defect > 1));
-        /// `positions` rolled ahead 63 at a time.
+        /// `positions` rolled ahead 64 at a time.
         fn in_blocks<D: Dispatch>(mut input: ContactInput, ds: f64, p: &[f64], d: D) -> Vec<Roll> {
             let mut rolls = vec![Roll::default(); p.len()];
-            // Blocks of 63: four steps at a time in lanes, then the last three one by one.
-            for (p, r) in p.chunks(63).zip(rolls.chunks_mut(63)) {
+            for (p, r) in p.chunks(64).zip(rolls.chunks_mut(64)) {
                 input.roll_ahead(ds, p, 0.5, r, d);
             }
             rolls

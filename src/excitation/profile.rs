@@ -2,7 +2,7 @@
 //! which every excitation reaches the solvers (one table lookup per step, whatever the
 //! defect), and on which the contact filter acts.
 
-use crate::wrap::{index_f64, Period};
+use crate::wrap::index_f64;
 
 /// Uniformly sampled profile. Periodic profiles repeat every `values.len() * spacing`;
 /// others are zero outside `[origin, origin + (len - 1) spacing]`.
@@ -129,42 +129,6 @@ impl SampledProfile {
     }
 }
 
-/// Tables of at most this many samples (64 kB) are left to the cache as they are
-/// ([`ProfileLookup::prefetch`]).
-const PREFETCHED_ABOVE: usize = 8192;
-
-/// f64 samples in a 64-byte cache line.
-const SAMPLES_PER_LINE: usize = 8;
-
-/// [`prefetch`] of every cache line that `values` lies in.
-#[inline(always)]
-fn prefetch_lines(values: &[f64]) {
-    let mut k = 0;
-    while k < values.len() {
-        prefetch(&values[k]);
-        k += SAMPLES_PER_LINE;
-    }
-    // The last line, where the slice starts within a line and ends within another.
-    if let Some(last) = values.last() {
-        prefetch(last);
-    }
-}
-
-/// A hint to bring `value`'s cache line into the first-level cache only (non-temporal;
-/// none but on x86-64).
-#[inline(always)]
-fn prefetch(value: &f64) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: a prefetch reads nothing and the pointer is a reference's (SSE, part of
-    // baseline x86-64).
-    unsafe {
-        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_NTA};
-        _mm_prefetch::<_MM_HINT_NTA>((value as *const f64).cast());
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = value;
-}
-
 /// A [`SampledProfile`] as the solvers read it at every step: its values with one more
 /// appended (the first again for a periodic profile, the last for the others), so that the
 /// interpolation's second sample needs no test; the same values as
@@ -176,9 +140,6 @@ pub struct ProfileLookup {
     spacing: f64,
     /// The samples' count (periodic) or the last sample's index (the others), as f64.
     limit: f64,
-    /// `limit` with its reciprocal, for a periodic profile's wrap (a division per lookup
-    /// otherwise: a rail's position leaves the first period and never comes back).
-    turn: Period,
     /// The samples and the one appended (an empty profile: two zeros, not periodic).
     values: Vec<f64>,
     periodic: bool,
@@ -191,7 +152,6 @@ impl From<&SampledProfile> for ProfileLookup {
                 origin: 0.0,
                 spacing: 1.0,
                 limit: 0.0,
-                turn: Period::new(1.0),
                 values: vec![0.0; 2],
                 periodic: false,
             };
@@ -200,12 +160,10 @@ impl From<&SampledProfile> for ProfileLookup {
         let mut values = Vec::with_capacity(n + 1);
         values.extend_from_slice(&p.values);
         values.push(if p.periodic { first } else { last });
-        let limit = index_f64(if p.periodic { n } else { n - 1 });
         Self {
             origin: p.origin,
             spacing: p.spacing,
-            limit,
-            turn: Period::new(limit),
+            limit: index_f64(if p.periodic { n } else { n - 1 }),
             values,
             periodic: p.periodic,
         }
@@ -219,7 +177,7 @@ impl ProfileLookup {
         let mut u = (x - self.origin) / self.spacing;
         if self.periodic {
             if !(0.0..self.limit).contains(&u) {
-                u = self.turn.wrap_counted_by(u, crate::wrap::floor).0;
+                u = crate::wrap::wrap(u, self.limit);
             }
         } else if !(0.0..=self.limit).contains(&u) {
             return 0.0;
@@ -236,93 +194,6 @@ impl ProfileLookup {
             )
         };
         a + f * (b - a)
-    }
-
-    /// Asks the CPU to bring the samples that `value_at` reads between `from` and `to`
-    /// (`to >= from`, less than a period apart) into its first-level cache, without keeping
-    /// them in the others, where the table is larger than [`PREFETCHED_ABOVE`] samples. A
-    /// rail's table (2^20 samples for roughness) is read a few samples a step apart, a new
-    /// cache line every step: streamed through the second-level cache, it had pushed out the
-    /// Green's matrix rows that the step reads (a 300 m table cost the solver's step +15 %,
-    /// a 1 m one +5 %; with this, +9 %). Nothing where the range is not finite; no effect on
-    /// any value.
-    pub fn prefetch(&self, from: f64, to: f64) {
-        let n = self.values.len();
-        if n <= PREFETCHED_ABOVE {
-            return;
-        }
-        let mut u = (from - self.origin) / self.spacing;
-        if self.periodic && !(0.0..self.limit).contains(&u) {
-            u = self.turn.wrap_counted_by(u, crate::wrap::floor).0;
-        }
-        let span = (to - from) / self.spacing;
-        if !((0.0..self.limit).contains(&u) && (0.0..self.limit).contains(&span)) {
-            return;
-        }
-        // `value_at` reads samples floor(v) and floor(v) + 1 for v in [u, u + span]: up to
-        // first + floor(span) + 2. From the first to the table's end, then (a periodic
-        // table) on from its start.
-        let first = crate::wrap::index_below(u, n);
-        let end = first + crate::wrap::index_below(span, n) + 3;
-        prefetch_lines(&self.values[first..end.min(n)]);
-        if self.periodic && end > n {
-            prefetch_lines(&self.values[..(end - n + 1).min(n)]);
-        }
-    }
-
-    /// Whether [`Self::values_at_avx2`] reads it (its indices fit a gather's 32-bit lanes).
-    pub fn has_lanes(&self) -> bool {
-        self.values.len() <= i32::MAX as usize
-    }
-
-    /// [`Self::value_at`] in four lanes: the same operations lane by lane (the wrap's floor
-    /// by the rounding instruction, the same values), so the same bits (unit test
-    /// `lanes_give_the_bits_of_the_lookup`).
-    ///
-    /// # Safety
-    /// The CPU must have AVX2, and [`Self::has_lanes`] must hold.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    pub unsafe fn values_at_avx2(
-        &self,
-        x: std::arch::x86_64::__m256d,
-    ) -> std::arch::x86_64::__m256d {
-        use std::arch::x86_64::*;
-        let limit = _mm256_set1_pd(self.limit);
-        let u = _mm256_div_pd(
-            _mm256_sub_pd(x, _mm256_set1_pd(self.origin)),
-            _mm256_set1_pd(self.spacing),
-        );
-        let from_start = _mm256_cmp_pd::<_CMP_GE_OQ>(u, _mm256_setzero_pd());
-        let (u, within) = if self.periodic {
-            let inside = _mm256_and_pd(from_start, _mm256_cmp_pd::<_CMP_LT_OQ>(u, limit));
-            if _mm256_movemask_pd(inside) == 0b1111 {
-                (u, None)
-            } else {
-                let wrapped = self.turn.wrap_counted_avx2(u).0;
-                (_mm256_blendv_pd(wrapped, u, inside), None)
-            }
-        } else {
-            let inside = _mm256_and_pd(from_start, _mm256_cmp_pd::<_CMP_LE_OQ>(u, limit));
-            (u, Some(inside))
-        };
-        // `index_below`: the truncation's "indefinite" (NaN, |u| >= 2^31) and negative values
-        // are above len - 2 < 2^31 unsigned, as in 64 bits.
-        let last = _mm_set1_epi32((self.values.len() - 2) as i32);
-        let i = _mm_min_epu32(_mm256_cvttpd_epi32(u), last);
-        let f = _mm256_sub_pd(u, _mm256_cvtepi32_pd(i));
-        let at = self.values.as_ptr();
-        // SAFETY: every index <= len - 2, so the next sample is within the values.
-        let (a, b) = unsafe {
-            (
-                _mm256_i32gather_pd::<8>(at, i),
-                _mm256_i32gather_pd::<8>(at.add(1), i),
-            )
-        };
-        let value = _mm256_add_pd(a, _mm256_mul_pd(f, _mm256_sub_pd(b, a)));
-        // Beyond a profile that does not repeat: +0.0, as `value_at`'s.
-        within.map_or(value, |inside| _mm256_and_pd(value, inside))
     }
 }
 
@@ -551,76 +422,12 @@ mod tests {
             ];
             xs.extend((0..n).map(|i| p.origin + i as f64 * p.spacing));
             xs.extend((0..2000).map(|_| rng.random_range(-3.0..3.0)));
-            for &x in &xs {
+            for x in xs {
                 let (got, want) = (lookup.value_at(x), p.value_at(x));
                 assert!(
                     got.to_bits() == want.to_bits() || (got == 0.0 && want == 0.0),
                     "n {n}, periodic {periodic}, x {x}: {got} against {want}"
                 );
-            }
-            #[cfg(target_arch = "x86_64")]
-            lanes_give_the_bits_of_the_lookup(&lookup, &xs);
-        }
-    }
-
-    /// A prefetch reads only within the table, for any range: within, across a periodic
-    /// table's end, beyond a table's ends, reversed, not finite.
-    #[test]
-    fn prefetches_stay_within_the_table() {
-        for periodic in [true, false] {
-            let n = PREFETCHED_ABOVE + 3;
-            let p = SampledProfile {
-                origin: -0.3,
-                spacing: 0.25e-3,
-                values: (0..n).map(|i| i as f64).collect(),
-                periodic,
-            };
-            let lookup = ProfileLookup::from(&p);
-            let (start, end) = (p.origin, p.origin + p.length());
-            let ranges = [
-                (start, start + 0.2),
-                (end - 0.1, end + 0.1),
-                (end - 1e-9, end),
-                (end, end + 0.2),
-                (start - 0.1, start + 0.1),
-                (start - 5.0, start - 4.9),
-                (start + 1.0, start),
-                (start, start + 10.0 * p.length()),
-                (f64::NAN, 0.0),
-                (0.0, f64::INFINITY),
-                (-1e300, 1e300),
-            ];
-            for (from, to) in ranges {
-                lookup.prefetch(from, to);
-                for k in 0..64 {
-                    let x = from + k as f64 * 7.3e-3;
-                    lookup.prefetch(x, x + 0.2);
-                }
-            }
-        }
-    }
-
-    /// [`ProfileLookup::values_at_avx2`] gives [`ProfileLookup::value_at`]'s bits at every
-    /// one of `xs` (where the CPU has AVX2).
-    #[cfg(target_arch = "x86_64")]
-    fn lanes_give_the_bits_of_the_lookup(lookup: &ProfileLookup, xs: &[f64]) {
-        use std::arch::x86_64::*;
-        if crate::kernel::Avx2::selected().is_none() {
-            return;
-        }
-        assert!(lookup.has_lanes());
-        for x in xs.chunks(4) {
-            let mut lanes = [f64::NAN; 4];
-            lanes[..x.len()].copy_from_slice(x);
-            let mut got = [0.0; 4];
-            // SAFETY: `Avx2::selected` found AVX2; the lookup has lanes.
-            unsafe {
-                let v = lookup.values_at_avx2(_mm256_loadu_pd(lanes.as_ptr()));
-                _mm256_storeu_pd(got.as_mut_ptr(), v);
-            }
-            for (g, &x) in got.iter().zip(&lanes) {
-                let want = lookup.value_at(x);
-                assert_eq!(g.to_bits(), want.to_bits(), "x {x}: {g} against {want}");
             }
         }
     }
