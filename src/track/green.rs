@@ -1250,7 +1250,8 @@ impl GreensMatrix {
                 let x = _mm256_sub_pd(_mm256_loadu_pd(xs.as_ptr()), _mm256_set1_pd(lag));
                 let (wrapped, _) = bay.wrap_counted_avx2(x);
                 let phase = _mm256_mul_pd(_mm256_div_pd(wrapped, spacing), points);
-                // `index_below`, as in `ProfileLookup::values_at_avx2`.
+                // `index_below` in lanes: the truncation's "indefinite" (NaN, |phase| >= 2^31)
+                // is above points - 1 < 2^31 unsigned, as in 64 bits.
                 let i = _mm_min_epu32(_mm256_cvttpd_epi32(phase), last);
                 _mm_storeu_si128(lower.as_mut_ptr().cast(), i);
                 _mm256_storeu_pd(
