@@ -46,6 +46,20 @@ impl SampledProfile {
         self.origin + self.length()
     }
 
+    /// The profile with every value rounded to the nearest f32 (kept as f64; a value
+    /// beyond f32's range stays as it is): a [`ProfileLookup`] of it keeps its samples in
+    /// single precision, at the same bits.
+    pub fn rounded_to_f32(mut self) -> Self {
+        for v in self
+            .values
+            .iter_mut()
+            .filter(|v| v.abs() <= f64::from(f32::MAX))
+        {
+            *v = f64::from(*v as f32);
+        }
+        self
+    }
+
     /// Linear interpolation at `x`.
     pub fn value_at(&self, x: f64) -> f64 {
         let n = self.values.len();
@@ -141,8 +155,36 @@ pub struct ProfileLookup {
     /// The samples' count (periodic) or the last sample's index (the others), as f64.
     limit: f64,
     /// The samples and the one appended (an empty profile: two zeros, not periodic).
-    values: Vec<f64>,
+    values: Samples,
     periodic: bool,
+}
+
+/// A lookup's samples: in single precision where every one of them is an f32 (widened
+/// exactly: the same values, half the memory), else in double.
+#[derive(Debug, Clone)]
+enum Samples {
+    Single(Vec<f32>),
+    Double(Vec<f64>),
+}
+
+impl Samples {
+    fn new(values: Vec<f64>) -> Self {
+        if values
+            .iter()
+            .all(|&v| f64::from(v as f32).to_bits() == v.to_bits())
+        {
+            Self::Single(values.iter().map(|&v| v as f32).collect())
+        } else {
+            Self::Double(values)
+        }
+    }
+
+    fn len(&self) -> usize {
+        match self {
+            Self::Single(v) => v.len(),
+            Self::Double(v) => v.len(),
+        }
+    }
 }
 
 impl From<&SampledProfile> for ProfileLookup {
@@ -152,7 +194,7 @@ impl From<&SampledProfile> for ProfileLookup {
                 origin: 0.0,
                 spacing: 1.0,
                 limit: 0.0,
-                values: vec![0.0; 2],
+                values: Samples::new(vec![0.0; 2]),
                 periodic: false,
             };
         };
@@ -164,7 +206,7 @@ impl From<&SampledProfile> for ProfileLookup {
             origin: p.origin,
             spacing: p.spacing,
             limit: index_f64(if p.periodic { n } else { n - 1 }),
-            values,
+            values: Samples::new(values),
             periodic: p.periodic,
         }
     }
@@ -187,11 +229,14 @@ impl ProfileLookup {
         let f = u - index_f64(i);
         // SAFETY: i <= len - 2 (`index_below`; len >= 2 by construction), so i + 1 < len:
         // the appended sample at most.
-        let (a, b) = unsafe {
-            (
-                *self.values.get_unchecked(i),
-                *self.values.get_unchecked(i + 1),
-            )
+        let (a, b) = match &self.values {
+            Samples::Single(v) => unsafe {
+                (
+                    f64::from(*v.get_unchecked(i)),
+                    f64::from(*v.get_unchecked(i + 1)),
+                )
+            },
+            Samples::Double(v) => unsafe { (*v.get_unchecked(i), *v.get_unchecked(i + 1)) },
         };
         a + f * (b - a)
     }
@@ -390,19 +435,22 @@ mod tests {
 
     /// The lookup gives `value_at`'s bits everywhere: within, between the last sample and
     /// the first again, at and beyond the ends, far outside (a periodic profile wrapped), and
-    /// for an empty profile.
+    /// for an empty profile; with its samples in double precision and, for a profile rounded
+    /// to f32, in single.
     #[test]
     fn lookup_gives_the_bits_of_the_profile() {
         use rand::{RngExt, SeedableRng};
         let mut rng = rand::rngs::StdRng::seed_from_u64(7);
-        for (n, periodic) in [
-            (0, false),
-            (0, true),
-            (1, false),
-            (1, true),
-            (2, false),
-            (97, true),
-            (97, false),
+        for (n, periodic, single) in [
+            (0, false, false),
+            (0, true, false),
+            (1, false, false),
+            (1, true, true),
+            (2, false, false),
+            (97, true, false),
+            (97, false, false),
+            (97, true, true),
+            (97, false, true),
         ] {
             let p = SampledProfile {
                 origin: -0.3,
@@ -410,7 +458,25 @@ mod tests {
                 values: (0..n).map(|_| rng.random_range(-1e-3..1e-3)).collect(),
                 periodic,
             };
+            let p = if single { p.rounded_to_f32() } else { p };
+            // Beyond f32's range a value stays, and so do the lookup's doubles.
+            let huge = SampledProfile {
+                values: vec![1e39, -2.0],
+                ..p.clone()
+            };
+            assert_eq!(huge.clone().rounded_to_f32(), huge);
+            assert!(matches!(
+                ProfileLookup::from(&huge).values,
+                Samples::Double(_)
+            ));
             let lookup = ProfileLookup::from(&p);
+            // An empty profile's two zeros are f32s too.
+            let stored_single = matches!(lookup.values, Samples::Single(_));
+            assert_eq!(
+                stored_single,
+                single || n == 0,
+                "n {n}, periodic {periodic}"
+            );
             let end = p.origin + p.length();
             let mut xs = vec![
                 p.origin,

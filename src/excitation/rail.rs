@@ -113,7 +113,11 @@ const MAX_MEASURED_TABLE: usize = 1 << 23;
 /// The rail irregularity as tables, ready for lookups along the track.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RailTables {
-    /// Profiles defined everywhere (measured, roughness), summed.
+    /// Profiles defined everywhere (measured, roughness), summed; their heights rounded to
+    /// single precision ([`SampledProfile::rounded_to_f32`]: a relative 6e-8 of each, far
+    /// below what a survey or a spectrum knows), so that the step loop streams half the
+    /// memory (a roughness realisation: 4 MB instead of 8, read a new cache line every
+    /// few steps).
     pub continuous: Vec<SampledProfile>,
     /// Each discrete defect's table, sorted by start.
     pub discrete: Vec<SampledProfile>,
@@ -161,11 +165,11 @@ impl RailIrregularity {
         let through = |t: SampledProfile| t.filtered(&filter.weights(t.spacing));
         let mut continuous = Vec::new();
         if let Some(m) = &self.measured {
-            continuous.push(through(measured_table(m)));
+            continuous.push(through(measured_table(m)).rounded_to_f32());
         }
         if !self.roughness.is_empty() {
             let weights = filter.weights(super::roughness::REALISATION_SPACING);
-            continuous.push(super::roughness::realise(&self.roughness, &weights));
+            continuous.push(super::roughness::realise(&self.roughness, &weights).rounded_to_f32());
         }
         let mut order: Vec<usize> = (0..self.defects.len()).collect();
         order.sort_by(|&a, &b| {
