@@ -24,7 +24,7 @@
 //! grid in milliseconds, and the force histories carry over.
 
 use super::vehicle::Vehicle;
-use super::{check_speed, Chunk, ChunkWriter, EngineError, Kinematics, Model, Sample};
+use super::{check_speed, Chunk, ChunkWriter, EngineError, Kinematics, Model, Solved};
 use crate::excitation::{ContactInput, Excitation, RailIrregularity, Roll, RollMark, WheelDefects};
 #[cfg(target_arch = "x86_64")]
 use crate::kernel::Avx2;
@@ -386,6 +386,7 @@ impl GreensMatrixSolver {
         let ds = self.kinematics.step();
         self.update_matrices()?;
         self.roll_one(ds, &mut b.ahead, RunTime);
+        self.roll_into(&b.ahead, 1, chunks);
         self.solve_step::<0, _>(0, chunks, b, RunTime)
     }
 
@@ -509,7 +510,8 @@ impl GreensMatrixSolver {
         };
         let mut done = 0;
         while done < n {
-            let k = self.roll_ahead(ds, n - done, &mut b.ahead, dispatch);
+            let k = self.roll_ahead(ds, (n - done).min(chunks[0].room()), &mut b.ahead, dispatch);
+            self.roll_into(&b.ahead, k, chunks);
             for at in 0..k {
                 self.kinematics.position = b.ahead.positions[at];
                 let step = if apart {
@@ -548,7 +550,6 @@ impl GreensMatrixSolver {
         } else {
             AXLES
         };
-        let x0 = self.kinematics.position;
         for i in 0..axles {
             let phase = b.ahead.phases[i][at];
             let mut past = 0.0;
@@ -584,8 +585,7 @@ impl GreensMatrixSolver {
                 + (0..axles)
                     .map(|j| b.current[i * axles + j] * b.forces[j])
                     .sum::<f64>();
-            let roll = b.ahead.rolls[i][at];
-            self.record(chunk, i, x0 - self.model.lag(i), q, rail, roll)?;
+            self.record(chunk, i, q, rail)?;
         }
         self.index += 1;
         Ok(())
@@ -676,12 +676,10 @@ impl GreensMatrixSolver {
             *w = a.static_load - q;
         }
         self.vehicle.advance(&b.wheel_forces[..axles], dispatch);
-        let x0 = self.kinematics.position;
         for (i, chunk) in chunks[..axles].iter_mut().enumerate() {
             let q = forces[i];
             self.histories[i].push(q - self.model.axles[i].static_load);
-            let roll = b.ahead.rolls[i][at];
-            self.record(chunk, i, x0 - self.model.lag(i), q, rails[i], roll)?;
+            self.record(chunk, i, q, rails[i])?;
         }
         self.index += 1;
         Ok(())
@@ -742,7 +740,8 @@ impl GreensMatrixSolver {
         let ahead = &mut *b.ahead;
         let mut done = 0;
         while done < n {
-            let k = self.roll_ahead(ds, n - done, ahead, dispatch);
+            let k = self.roll_ahead(ds, (n - done).min(chunk.room()), ahead, dispatch);
+            self.roll_into(ahead, k, std::slice::from_mut(chunk));
             let steps = ahead.positions[..k]
                 .iter()
                 .zip(&ahead.rolls[0][..k])
@@ -761,7 +760,7 @@ impl GreensMatrixSolver {
                 self.roots[0] = [roots[1], s];
                 self.vehicle.advance_one(q0 - q, dispatch);
                 self.histories[0].push(q - q0);
-                if let Err(e) = self.record(chunk, 0, x, q, past + current * q, roll) {
+                if let Err(e) = self.record(chunk, 0, q, past + current * q) {
                     self.unroll(ds, at, ahead);
                     return Err(e);
                 }
@@ -772,17 +771,30 @@ impl GreensMatrixSolver {
         Ok(())
     }
 
-    /// Appends wheelset `i`'s sample of the step just solved to its chunk, or stops the run
-    /// if the force, the rail displacement or the axle-box acceleration is not finite.
+    /// Each wheelset's kinematic channels of the `k` steps ahead into its chunk, before they
+    /// are solved ([`ChunkWriter::roll_into`]; `k` within the chunks' room).
+    #[inline(always)]
+    fn roll_into(&self, ahead: &Ahead, k: usize, chunks: &mut [ChunkWriter]) {
+        let speed = self.kinematics.speed;
+        for (i, chunk) in chunks.iter_mut().enumerate() {
+            let lag = self.model.lag(i);
+            let rolled = ahead.positions[..k].iter().zip(&ahead.rolls[i][..k]);
+            for (at, (&x0, roll)) in rolled.enumerate() {
+                chunk.roll_into(at, x0 - lag, speed, roll);
+            }
+        }
+    }
+
+    /// Completes wheelset `i`'s sample of the step just solved in its chunk (its kinematic
+    /// channels written by [`Self::roll_into`]), or stops the run if the force, the rail
+    /// displacement or the axle-box acceleration is not finite.
     #[inline(always)]
     fn record(
         &self,
         chunk: &mut ChunkWriter,
         i: usize,
-        position: f64,
         force: f64,
         rail: f64,
-        roll: Roll,
     ) -> Result<(), EngineError> {
         let s = &self.vehicle.steppers[i];
         let offset = self.wheel_offsets[i];
@@ -804,9 +816,7 @@ impl GreensMatrixSolver {
                 what,
             });
         }
-        chunk.push(Sample {
-            position,
-            speed: self.kinematics.speed,
+        chunk.push_solved(Solved {
             force,
             wheel: offset + s.wheel_displacement(),
             rail,
@@ -816,7 +826,6 @@ impl GreensMatrixSolver {
                 s.axle_box_velocity(),
                 acceleration,
             ],
-            roll,
         });
         Ok(())
     }
@@ -1083,20 +1092,29 @@ mod tests {
     }
 
     /// A run's samples do not depend on the chunks it is advanced in (the node's chunks, a
-    /// stream's blocks): a bogie, whose Gauss-Seidel sweeps start from the last step's forces.
+    /// stream's blocks): a bogie, whose Gauss-Seidel sweeps start from the last step's forces,
+    /// and one wheelset in chunks across the writer's blocks of 64 samples, whose kinematic
+    /// channels are written a block of steps ahead (`ChunkWriter::roll_into`).
     #[test]
     fn samples_do_not_depend_on_the_chunks() {
         let config = Config::paper_default();
         let excitation = excitation_from_config(&config, None, None).unwrap();
-        let model = Model::from_config(&config).with_wheelsets(2, 2.5);
-        let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics).unwrap());
-        let solver = || solver_on(&model, &grid, &excitation, 62.0);
-        let whole = solver().advance(3000).unwrap();
-        let mut chunked = solver();
-        let parts: Vec<Vec<Chunk>> = [1, 999, 2000]
-            .into_iter()
-            .map(|n| chunked.advance(n).unwrap())
-            .collect();
+        for (wheelsets, parts) in [(2, vec![1, 999, 2000]), (1, vec![1, 63, 65, 64, 7, 2800])] {
+            let model = Model::from_config(&config).with_wheelsets(wheelsets, 2.5);
+            let grid = Arc::new(RailGreenGrid::build(&model.track, model.numerics).unwrap());
+            let solver = || solver_on(&model, &grid, &excitation, 62.0);
+            let whole = solver().advance(parts.iter().sum()).unwrap();
+            let mut chunked = solver();
+            let parts: Vec<Vec<Chunk>> = parts
+                .into_iter()
+                .map(|n| chunked.advance(n).unwrap())
+                .collect();
+            assert_joined_equal(&whole, &parts);
+        }
+    }
+
+    /// Each wheelset's channels of `parts`, joined, are those of `whole`, to the bit.
+    fn assert_joined_equal(whole: &[Chunk], parts: &[Vec<Chunk>]) {
         for (k, whole) in whole.iter().enumerate() {
             let mut joined = Vec::new();
             for name in Chunk::CHANNELS {

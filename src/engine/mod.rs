@@ -293,6 +293,17 @@ impl Chunk {
     }
 }
 
+/// What a sample's contact solve gives: its channels beside those the kinematics give
+/// ([`ChunkWriter::roll_into`]).
+#[derive(Debug, Clone, Copy)]
+struct Solved {
+    force: f64,
+    wheel: f64,
+    rail: f64,
+    deflection: f64,
+    axle_box: [f64; 3],
+}
+
 /// One sample of all channels, as a solver produces it.
 #[derive(Debug, Clone, Copy)]
 struct Sample {
@@ -363,14 +374,54 @@ impl ChunkWriter {
         }
     }
 
+    /// Appends a whole sample.
     #[inline(always)]
     fn push(&mut self, s: Sample) {
-        // `filled` is below BLOCK (a full block is appended at once); the remainder says so to
-        // the compiler, which then checks no index below.
+        self.roll_into(0, s.position, s.speed, &s.roll);
+        self.push_solved(Solved {
+            force: s.force,
+            wheel: s.wheel,
+            rail: s.rail,
+            deflection: s.deflection,
+            axle_box: s.axle_box,
+        });
+    }
+
+    /// Samples the block takes before it is appended (at least 1).
+    fn room(&self) -> usize {
+        BLOCK - self.filled
+    }
+
+    /// The channels the kinematics give (position, speed, the wheel's roll and the two
+    /// irregularities with their labels) of the sample `ahead` after the next, `ahead <`
+    /// [`Self::room`]: the constant-speed loops write them for a block of steps rolled ahead
+    /// before it is solved, so that a step stores only what its contact solve gives (its
+    /// stores had held the step's loop back: the kinematic half of them left out of the
+    /// loop, -3 .. -6 % of the step). A sample is complete, and counted, once
+    /// [`Self::push_solved`] has added the rest.
+    #[inline(always)]
+    fn roll_into(&mut self, ahead: usize, position: f64, speed: f64, roll: &Roll) {
+        // `filled + ahead` is below BLOCK (the room); the remainder says so to the compiler,
+        // which then checks no index below.
+        let k = (self.filled + ahead) % BLOCK;
+        let b = &mut *self.block;
+        b.position[k] = position;
+        b.speed[k] = speed;
+        b.wheel_angle[k] = roll.angle;
+        // A whole number far below 2^63.
+        b.revolution[k] = crate::wrap::truncate(roll.revolutions);
+        b.wheel_irregularity[k] = roll.input.wheel;
+        b.rail_irregularity[k] = roll.input.rail;
+        b.wheel_defect[k] = roll.input.wheel_defect;
+        b.rail_defect[k] = roll.input.rail_defect;
+    }
+
+    /// Completes the next sample, whose kinematic channels [`Self::roll_into`] wrote.
+    #[inline(always)]
+    fn push_solved(&mut self, s: Solved) {
+        // `filled` is below BLOCK (a full block is appended at once).
         let k = self.filled % BLOCK;
         let b = &mut *self.block;
-        b.position[k] = s.position;
-        b.speed[k] = s.speed;
         b.force[k] = s.force;
         b.wheel[k] = s.wheel;
         b.rail[k] = s.rail;
@@ -379,13 +430,6 @@ impl ChunkWriter {
         for (channel, value) in b.axle_box.iter_mut().zip(s.axle_box) {
             channel[k] = value;
         }
-        b.wheel_angle[k] = s.roll.angle;
-        // A whole number far below 2^63.
-        b.revolution[k] = crate::wrap::truncate(s.roll.revolutions);
-        b.wheel_irregularity[k] = s.roll.input.wheel;
-        b.rail_irregularity[k] = s.roll.input.rail;
-        b.wheel_defect[k] = s.roll.input.wheel_defect;
-        b.rail_defect[k] = s.roll.input.rail_defect;
         self.filled = k + 1;
         if self.filled == BLOCK {
             self.append();
