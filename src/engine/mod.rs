@@ -393,11 +393,11 @@ impl ChunkWriter {
     }
 
     /// The channels the kinematics give (position, speed, the wheel's roll and the two
-    /// irregularities with their labels) of the sample `ahead` after the next, `ahead <`
-    /// [`Self::room`]: the constant-speed loops write them for a block of steps rolled ahead
-    /// before it is solved, so that a step stores only what its contact solve gives (its
-    /// stores had held the step's loop back: the kinematic half of them left out of the
-    /// loop, -3 .. -6 % of the step). A sample is complete, and counted, once
+    /// irregularities with their labels) of the sample `ahead` places after the next one to
+    /// complete (0: that one), `ahead <` [`Self::room`]: the solver writes them for a block
+    /// of steps rolled ahead before it solves them, so that a step stores only what its
+    /// contact solve gives (the step's stores hold its loop back: -3 .. -5 % of the step with
+    /// half of them out of it). A sample is complete, and counted, once
     /// [`Self::push_solved`] has added the rest.
     #[inline(always)]
     fn roll_into(&mut self, ahead: usize, position: f64, speed: f64, roll: &Roll) {
