@@ -91,6 +91,59 @@ pub fn selected() -> SimdPath {
     })
 }
 
+/// Kernel rows as the dot products read them: f32 values whose first lies on a 64-byte
+/// cache line, so that rows of a multiple of 8 values (32 bytes) are whole vectors that never
+/// straddle two lines. (A `Vec<f32>` starts wherever the allocator puts it, 16-byte aligned:
+/// half of such a row's 32-byte loads then span two lines. Measured on the *EPYC*, solvers
+/// in one process with their matrix rows placed on purpose: one wheelset and a bogie 4.1-5.0 %
+/// slower with the rows at 16 or 48 bytes past a line than at 0 or 32.) A clone is aligned
+/// afresh; it prints as its values.
+pub struct LineAligned {
+    buffer: Vec<f32>,
+    start: usize,
+    len: usize,
+}
+
+impl LineAligned {
+    const LINE_VALUES: usize = 64 / std::mem::size_of::<f32>();
+
+    pub fn new(values: &[f32]) -> Self {
+        let mut buffer: Vec<f32> = Vec::with_capacity(values.len() + Self::LINE_VALUES - 1);
+        // At most LINE_VALUES - 1 values to the line (an f32 pointer is 4-byte aligned).
+        let start = buffer.as_ptr().align_offset(64).min(Self::LINE_VALUES - 1);
+        buffer.resize(start, 0.0);
+        buffer.extend_from_slice(values);
+        Self {
+            buffer,
+            start,
+            len: values.len(),
+        }
+    }
+}
+
+impl std::ops::Deref for LineAligned {
+    type Target = [f32];
+
+    #[inline(always)]
+    fn deref(&self) -> &[f32] {
+        // SAFETY: `new` put the len values after start (within the buffer, which never
+        // changes); unchecked because every step reads rows through it.
+        unsafe { self.buffer.get_unchecked(self.start..self.start + self.len) }
+    }
+}
+
+impl std::fmt::Debug for LineAligned {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        std::fmt::Debug::fmt(&**self, f)
+    }
+}
+
+impl Clone for LineAligned {
+    fn clone(&self) -> Self {
+        Self::new(self)
+    }
+}
+
 /// `(sum a_i h_i, sum b_i h_i)` on the selected path; the slices have equal lengths.
 #[inline]
 pub fn dot2(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
@@ -831,5 +884,28 @@ mod x86 {
             }
         }
         lanes_sum_avx512(_mm512_add_ps(a0, a1))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::LineAligned;
+
+    /// The values as given, from a 64-byte boundary, in the aligned copy and in its clone,
+    /// whatever the allocator's placement (many sizes, kept alive, so that the allocations
+    /// land at different offsets).
+    #[test]
+    fn line_aligned_rows_start_on_a_cache_line() {
+        let rows: Vec<LineAligned> = (0..64)
+            .map(|n| {
+                let values: Vec<f32> = (0..n * 13).map(|k| k as f32 * 0.5 - 3.0).collect();
+                let aligned = LineAligned::new(&values);
+                assert_eq!(&*aligned, values.as_slice());
+                aligned
+            })
+            .collect();
+        for row in rows.iter().chain(rows.clone().iter()) {
+            assert_eq!(row.as_ptr() as usize % 64, 0, "a row of {}", row.len());
+        }
     }
 }

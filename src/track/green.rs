@@ -42,6 +42,7 @@
 use super::history::{ForceHistory, HistoryLayout};
 use super::periodic::{FloquetWaves, PeriodicError};
 use super::Track;
+use crate::kernel::LineAligned;
 use nalgebra::Matrix4;
 use num_complex::Complex64;
 use rayon::prelude::*;
@@ -1067,12 +1068,12 @@ pub struct GreensMatrix {
     /// [`HistoryLayout::near_window`] .. 1 (beyond `near`, node 0's weight times its hat)
     /// led by zeros to [`HistoryLayout::near_row`] (multi-rate), or `lags` .. 1, oldest
     /// first, f32 for the SIMD kernel.
-    near: Vec<f32>,
+    near: LineAligned,
     /// The length of a row of `near`.
     window: usize,
     /// Per half phase, the taps at the nodes beyond the full-rate lags, oldest first, over
     /// `block` (they multiply the history's node sums, [`super::history`]).
-    far: Vec<f32>,
+    far: LineAligned,
     /// Per receiver phase, the sum of its past taps [m/N] (the response to the static load).
     past_sum: Vec<f64>,
     /// Per receiver phase, the current-step weight [m/N].
@@ -1146,9 +1147,9 @@ impl GreensMatrix {
             layout,
             multi_rate,
             interpolated,
-            near,
+            near: LineAligned::new(&near),
             window,
-            far,
+            far: LineAligned::new(&far),
             past_sum: rows().map(|r| sum(&r[1..])).collect(),
             current: rows().map(|r| r[0]).collect(),
         }

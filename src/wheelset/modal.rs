@@ -144,8 +144,7 @@ pub struct WheelsetStepper {
     /// modes whose coefficients are all zero, so they stay at rest and add nothing).
     blocks: Vec<ModeBlock>,
     /// Modal displacements and velocities, in the same blocks.
-    q: Vec<[f64; LANES]>,
-    v: Vec<[f64; LANES]>,
+    state: Vec<ModeState>,
     sums: StateSums,
     weights: ForceWeights,
     force: f64,
@@ -157,8 +156,10 @@ pub struct WheelsetStepper {
 /// vector of f64).
 const LANES: usize = 4;
 
-/// The coefficients of [`LANES`] modal filters, field by field.
+/// The coefficients of [`LANES`] modal filters, field by field; each field one AVX2 vector,
+/// on a 32-byte boundary so that no load of it spans two cache lines.
 #[derive(Debug, Clone, Copy, Default)]
+#[repr(align(32))]
 struct ModeBlock {
     /// Phi, row by row: q' = phi_qq q + phi_qv v + ..., v' = phi_vq q + phi_vv v + ...
     phi_qq: [f64; LANES],
@@ -174,6 +175,15 @@ struct ModeBlock {
     /// 2 zeta omega and omega^2 of each mode (0 for the rigid translation).
     damping_rate: [f64; LANES],
     omega_squared: [f64; LANES],
+}
+
+/// The displacements and velocities of a block's [`LANES`] modes, each on a 32-byte boundary
+/// (like [`ModeBlock`]'s fields).
+#[derive(Debug, Clone, Copy, Default)]
+#[repr(align(32))]
+struct ModeState {
+    q: [f64; LANES],
+    v: [f64; LANES],
 }
 
 impl WheelsetStepper {
@@ -213,8 +223,7 @@ impl WheelsetStepper {
             })
             .collect();
         Self {
-            q: vec![[0.0; LANES]; blocks.len()],
-            v: vec![[0.0; LANES]; blocks.len()],
+            state: vec![ModeState::default(); blocks.len()],
             blocks,
             sums: StateSums::default(),
             weights: ForceWeights {
@@ -290,7 +299,7 @@ impl WheelsetStepper {
             _mm256_set1_pd(self.axle_box_force),
         );
         let mut lanes = [_mm256_setzero_pd(); 5];
-        for (b, (q, v)) in self.blocks.iter().zip(self.q.iter_mut().zip(&mut self.v)) {
+        for (b, ModeState { q, v }) in self.blocks.iter().zip(&mut self.state) {
             // SAFETY: every pointer is that of a [f64; 4] (LANES = 4).
             let load = |x: &[f64; LANES]| unsafe { _mm256_loadu_pd(x.as_ptr()) };
             let ratio = load(&b.axle_box_ratio);
@@ -336,7 +345,7 @@ impl WheelsetStepper {
         let (force, a) = (self.force, self.axle_box_force);
         // wheel, axle box, axle-box velocity, axle-box restoring, free state (see StateSums).
         let mut lanes = [[0.0; LANES]; 5];
-        for (b, (q, v)) in self.blocks.iter().zip(self.q.iter_mut().zip(&mut self.v)) {
+        for (b, ModeState { q, v }) in self.blocks.iter().zip(&mut self.state) {
             for k in 0..LANES {
                 let r = b.axle_box_ratio[k] * a;
                 let (f0, f1) = (force + r, next_force + r);
