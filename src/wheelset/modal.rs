@@ -172,9 +172,17 @@ struct ModeBlock {
     g1_q: [f64; LANES],
     g1_v: [f64; LANES],
     axle_box_ratio: [f64; LANES],
-    /// 2 zeta omega and omega^2 of each mode (0 for the rigid translation).
-    damping_rate: [f64; LANES],
-    omega_squared: [f64; LANES],
+    /// r omega^2 and r 2 zeta omega of each mode (0 for the rigid translation): the weights of
+    /// q and q' in the axle box's restoring sum.
+    restoring_q: [f64; LANES],
+    restoring_v: [f64; LANES],
+    /// Row 0 of Phi applied to Phi, G0 and G1 (`free_q`, `free_v`: Phi's row times its two
+    /// columns): the next step's free displacement from the state and forces of this step's
+    /// start, without the force at its end (see [`StateSums::free_state`]).
+    free_q: [f64; LANES],
+    free_v: [f64; LANES],
+    free_f0: [f64; LANES],
+    free_f1: [f64; LANES],
 }
 
 /// The displacements and velocities of a block's [`LANES`] modes, each on a 32-byte boundary
@@ -216,8 +224,13 @@ impl WheelsetStepper {
                     b.g1_q[k] = f.g1[0];
                     b.g1_v[k] = f.g1[1];
                     b.axle_box_ratio[k] = f.axle_box_ratio;
-                    b.damping_rate[k] = 2.0 * f.zeta * f.omega;
-                    b.omega_squared[k] = f.omega * f.omega;
+                    b.restoring_q[k] = f.axle_box_ratio * (f.omega * f.omega);
+                    b.restoring_v[k] = f.axle_box_ratio * (2.0 * f.zeta * f.omega);
+                    let (p, g0, g1) = (&f.phi, &f.g0, &f.g1);
+                    b.free_q[k] = p[(0, 0)] * p[(0, 0)] + p[(0, 1)] * p[(1, 0)];
+                    b.free_v[k] = p[(0, 0)] * p[(0, 1)] + p[(0, 1)] * p[(1, 1)];
+                    b.free_f0[k] = p[(0, 0)] * g0[0] + p[(0, 1)] * g0[1];
+                    b.free_f1[k] = p[(0, 0)] * g1[0] + p[(0, 1)] * g1[1];
                 }
                 b
             })
@@ -227,7 +240,10 @@ impl WheelsetStepper {
             blocks,
             sums: StateSums::default(),
             weights: ForceWeights {
-                start: filters.iter().map(|f| f.g0[0]).sum(),
+                start: filters
+                    .iter()
+                    .map(|f| f.g0[0] + (f.phi[(0, 0)] * f.g1[0] + f.phi[(0, 1)] * f.g1[1]))
+                    .sum(),
                 axle_box: filters
                     .iter()
                     .map(|f| f.axle_box_ratio * (f.g0[0] + f.g1[0]))
@@ -255,16 +271,19 @@ impl WheelsetStepper {
         self.compliance
     }
 
-    /// Wheel displacement the next step would have if the wheel force there were zero [m].
+    /// Wheel displacement the next step would have if the wheel force there were zero [m]:
+    /// the part of the last step's start and the axle-box force, then the last step's end
+    /// force's, which alone waits on the contact solve (one product and one sum after it).
     pub fn free_displacement(&self) -> f64 {
         let w = &self.weights;
-        self.sums.free_state + self.force * w.start + self.axle_box_force * w.axle_box
+        self.sums.free_state + self.axle_box_force * w.axle_box + w.start * self.force
     }
 
     /// Advances one step, the wheel force going linearly from the current value to
     /// `next_force`, and sums what the outputs and the next step read of the new state.
     /// With AVX2 the mode blocks go one 256-bit vector at a time: the same products and sums in
-    /// the same order (no fused multiply-adds), so both give the same bits;
+    /// the same order as the portable code, each product fused with its sum (so within a few
+    /// units of the last place of it: unit test `avx2_step_matches_the_portable_step`);
     /// `WHEELRAIL_SIMD=scalar` keeps the portable code.
     pub fn advance(&mut self, next_force: f64) {
         #[cfg(target_arch = "x86_64")]
@@ -292,7 +311,7 @@ impl WheelsetStepper {
     #[inline]
     unsafe fn advance_avx2(&mut self, next_force: f64) {
         use std::arch::x86_64::*;
-        let (mul, add) = (_mm256_mul_pd, _mm256_add_pd);
+        let (mul, add, fma) = (_mm256_mul_pd, _mm256_add_pd, _mm256_fmadd_pd);
         let (force, next, a) = (
             _mm256_set1_pd(self.force),
             _mm256_set1_pd(next_force),
@@ -306,38 +325,76 @@ impl WheelsetStepper {
             let r = mul(ratio, a);
             let (f0, f1) = (add(force, r), add(next, r));
             let (qi, vi) = (load(q), load(v));
-            let (pqq, pqv) = (load(&b.phi_qq), load(&b.phi_qv));
-            let qn = add(
-                add(add(mul(pqq, qi), mul(pqv, vi)), mul(load(&b.g0_q), f0)),
-                mul(load(&b.g1_q), f1),
-            );
-            let vn = add(
-                add(
-                    add(mul(load(&b.phi_vq), qi), mul(load(&b.phi_vv), vi)),
-                    mul(load(&b.g0_v), f0),
+            // The terms in the portable order, the force at the step's end last.
+            let qn = fma(
+                load(&b.g1_q),
+                f1,
+                fma(
+                    load(&b.g0_q),
+                    f0,
+                    fma(load(&b.phi_qv), vi, mul(load(&b.phi_qq), qi)),
                 ),
-                mul(load(&b.g1_v), f1),
+            );
+            let vn = fma(
+                load(&b.g1_v),
+                f1,
+                fma(
+                    load(&b.g0_v),
+                    f0,
+                    fma(load(&b.phi_vv), vi, mul(load(&b.phi_vq), qi)),
+                ),
+            );
+            let free = fma(
+                load(&b.free_f1),
+                r,
+                fma(
+                    load(&b.free_f0),
+                    f0,
+                    fma(load(&b.free_v), vi, mul(load(&b.free_q), qi)),
+                ),
             );
             unsafe {
                 _mm256_storeu_pd(q.as_mut_ptr(), qn);
                 _mm256_storeu_pd(v.as_mut_ptr(), vn);
             }
             lanes[0] = add(lanes[0], qn);
-            lanes[1] = add(lanes[1], mul(ratio, qn));
-            lanes[2] = add(lanes[2], mul(ratio, vn));
-            let restoring = add(
-                mul(load(&b.damping_rate), vn),
-                mul(load(&b.omega_squared), qn),
-            );
-            lanes[3] = add(lanes[3], mul(ratio, restoring));
-            lanes[4] = add(lanes[4], add(mul(pqq, qn), mul(pqv, vn)));
+            lanes[1] = fma(ratio, qn, lanes[1]);
+            lanes[2] = fma(ratio, vn, lanes[2]);
+            let restoring = fma(load(&b.restoring_v), vn, mul(load(&b.restoring_q), qn));
+            lanes[3] = add(lanes[3], restoring);
+            lanes[4] = add(lanes[4], free);
         }
-        let mut sums = [[0.0; LANES]; 5];
-        for (s, l) in sums.iter_mut().zip(lanes) {
-            // SAFETY: s is a [f64; 4].
-            unsafe { _mm256_storeu_pd(s.as_mut_ptr(), l) };
-        }
-        self.finish_step(sums, next_force);
+        // The first four sums in one transpose (column k: lane k of each), each summed in the
+        // lanes' order as the portable code sums it; the free state's on its own.
+        let (low01, high01) = (
+            _mm256_unpacklo_pd(lanes[0], lanes[1]),
+            _mm256_unpackhi_pd(lanes[0], lanes[1]),
+        );
+        let (low23, high23) = (
+            _mm256_unpacklo_pd(lanes[2], lanes[3]),
+            _mm256_unpackhi_pd(lanes[2], lanes[3]),
+        );
+        let columns = [
+            _mm256_permute2f128_pd(low01, low23, 0x20),
+            _mm256_permute2f128_pd(high01, high23, 0x20),
+            _mm256_permute2f128_pd(low01, low23, 0x31),
+            _mm256_permute2f128_pd(high01, high23, 0x31),
+        ];
+        let sums = add(add(add(columns[0], columns[1]), columns[2]), columns[3]);
+        let mut four = [0.0; LANES];
+        // SAFETY: `four` is a [f64; 4].
+        unsafe { _mm256_storeu_pd(four.as_mut_ptr(), sums) };
+        let mut free = [0.0; LANES];
+        // SAFETY: `free` is a [f64; 4].
+        unsafe { _mm256_storeu_pd(free.as_mut_ptr(), lanes[4]) };
+        self.sums = StateSums {
+            wheel: four[0],
+            axle_box: four[1],
+            axle_box_velocity: four[2],
+            axle_box_restoring: four[3],
+            free_state: free.iter().sum(),
+        };
+        self.force = next_force;
     }
 
     /// The step, mode blocks in [`LANES`] independent lanes.
@@ -352,14 +409,15 @@ impl WheelsetStepper {
                 let (qi, vi) = (q[k], v[k]);
                 let qn = b.phi_qq[k] * qi + b.phi_qv[k] * vi + b.g0_q[k] * f0 + b.g1_q[k] * f1;
                 let vn = b.phi_vq[k] * qi + b.phi_vv[k] * vi + b.g0_v[k] * f0 + b.g1_v[k] * f1;
+                let free =
+                    b.free_q[k] * qi + b.free_v[k] * vi + b.free_f0[k] * f0 + b.free_f1[k] * r;
                 q[k] = qn;
                 v[k] = vn;
                 lanes[0][k] += qn;
                 lanes[1][k] += b.axle_box_ratio[k] * qn;
                 lanes[2][k] += b.axle_box_ratio[k] * vn;
-                lanes[3][k] +=
-                    b.axle_box_ratio[k] * (b.damping_rate[k] * vn + b.omega_squared[k] * qn);
-                lanes[4][k] += b.phi_qq[k] * qn + b.phi_qv[k] * vn;
+                lanes[3][k] += b.restoring_q[k] * qn + b.restoring_v[k] * vn;
+                lanes[4][k] += free;
             }
         }
         self.finish_step(lanes, next_force);
@@ -410,17 +468,21 @@ struct StateSums {
     wheel: f64,
     axle_box: f64,
     axle_box_velocity: f64,
-    /// sum r_i (2 zeta w_i q_i' + w_i^2 q_i).
+    /// sum (r_i w_i^2 q_i + r_i 2 zeta w_i q_i').
     axle_box_restoring: f64,
-    /// sum (Phi x_i)[0]: the next wheel displacement from the state alone.
+    /// sum (Phi x_i)[0] of the new state x_i, less its part from the force at the step's
+    /// end: `sum (Phi (Phi x_i + G0 f0_i + G1 r_i))[0]` from the step's start (f0_i its
+    /// force, r_i the axle-box force's share), so that it does not wait on the contact solve
+    /// ([`WheelsetStepper::free_displacement`] adds the rest).
     free_state: f64,
 }
 
 /// Sums over the modes of the filters' force weights (constant).
 #[derive(Debug, Clone, Copy)]
 struct ForceWeights {
-    /// sum G0_i[0] and sum r_i (G0_i + G1_i)[0]: the next wheel displacement per unit wheel
-    /// force now and per unit axle-box force.
+    /// sum (G0_i[0] + (Phi_i G1_i)[0]) and sum r_i (G0_i + G1_i)[0]: the next wheel
+    /// displacement per unit wheel force now (directly, and through the state it ended the
+    /// step with) and per unit axle-box force.
     start: f64,
     axle_box: f64,
     /// sum r_i / M_i and sum r_i^2 / M_i: axle-box acceleration per unit wheel and axle-box
@@ -481,11 +543,14 @@ mod tests {
         assert!((zs - z).abs() < 1e-4 * z.abs(), "{zs} vs {z}");
     }
 
-    /// The AVX2 step and the portable step give the same bits (same products, same order),
-    /// for a model whose modes do not fill the last block and one that does.
+    /// The AVX2 step (fused multiply-adds) and the portable step agree to rounding, for a
+    /// model whose modes do not fill the last block and one that does: every output within
+    /// 1e-13 of the largest it reaches over the run (each product's rounding is 1.1e-16 of
+    /// it, and 500 steps of an integrator (the rigid translation) add them up; measured here
+    /// 4e-16 .. 1.7e-15). A coefficient off by one part in a million fails it (1.7e-5).
     #[cfg(target_arch = "x86_64")]
     #[test]
-    fn avx2_step_equals_the_portable_step() {
+    fn avx2_step_matches_the_portable_step() {
         if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
             eprintln!("no AVX2 here: nothing to compare");
             return;
@@ -499,6 +564,16 @@ mod tests {
         for model in [two_mode(), three] {
             let mut portable = WheelsetStepper::new(&model, 5e-5);
             let mut vector = portable.clone();
+            let outputs = |s: &WheelsetStepper| {
+                [
+                    s.wheel_displacement(),
+                    s.axle_box_displacement(),
+                    s.axle_box_velocity(),
+                    s.axle_box_acceleration(),
+                    s.free_displacement(),
+                ]
+            };
+            let (mut largest, mut worst) = ([0.0f64; 5], [0.0f64; 5]);
             for n in 1..=500 {
                 let force = 7e4 + 3e3 * (n as f64 * 0.37).sin();
                 portable.set_axle_box_force(-0.1 * force);
@@ -506,17 +581,18 @@ mod tests {
                 portable.advance_lanes(force);
                 // SAFETY: the CPU has AVX2 and FMA (checked above).
                 unsafe { vector.advance_avx2(force) };
-                let outputs = |s: &WheelsetStepper| {
-                    [
-                        s.wheel_displacement(),
-                        s.axle_box_displacement(),
-                        s.axle_box_velocity(),
-                        s.axle_box_acceleration(),
-                        s.free_displacement(),
-                    ]
-                    .map(f64::to_bits)
-                };
-                assert_eq!(outputs(&portable), outputs(&vector), "step {n}");
+                for (k, (p, v)) in outputs(&portable).iter().zip(outputs(&vector)).enumerate() {
+                    largest[k] = largest[k].max(p.abs());
+                    worst[k] = worst[k].max((p - v).abs());
+                }
+            }
+            for k in 0..5 {
+                assert!(
+                    worst[k] <= 1e-13 * largest[k],
+                    "output {k}: {} apart, {} at most",
+                    worst[k],
+                    largest[k]
+                );
             }
         }
     }
