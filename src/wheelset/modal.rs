@@ -597,6 +597,39 @@ mod tests {
         }
     }
 
+    /// What `free_displacement` and `compliance` promise (eq 19's split of the next step):
+    /// the wheel displacement after the next step is `free + compliance * F` for the force F
+    /// at its end, whatever the state, the forces before and the axle-box force; on the
+    /// selected path and the portable one, to rounding (1e-12 of the displacement: the
+    /// free part sums the modes in another grouping than the step does).
+    #[test]
+    fn free_displacement_and_compliance_give_the_next_step() {
+        let mut three = two_mode();
+        three.modes.push(SymmetricMode {
+            frequency_hz: 1500.0,
+            modal_mass: 300.0,
+            axle_box_ratio: 1.2,
+        });
+        for portable in [false, true] {
+            let mut s = WheelsetStepper::new(&three, 5e-5);
+            for n in 1..=300 {
+                let force = 7e4 + 3e3 * (n as f64 * 0.37).sin();
+                s.set_axle_box_force(-0.1 * force + 50.0 * (n as f64 * 0.11).cos());
+                let predicted = s.free_displacement() + s.compliance() * force;
+                if portable {
+                    s.advance_lanes(force);
+                } else {
+                    s.advance(force);
+                }
+                let z = s.wheel_displacement();
+                assert!(
+                    (z - predicted).abs() <= 1e-12 * z.abs(),
+                    "step {n}: {z} against {predicted}"
+                );
+            }
+        }
+    }
+
     /// Rigid wheelset: a constant force F for time t moves the wheel by F t^2 / (2 M).
     #[test]
     fn rigid_wheelset_is_newtonian() {
