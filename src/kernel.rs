@@ -659,9 +659,14 @@ mod x86 {
 
     /// [`dot1_avx2`] of two rows against one history in one pass (the history loaded once
     /// for both): each row's accumulators, their order and their merge as `dot1_avx2`'s, so
-    /// the same bits.
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
+    /// the same bits. Inlined into the loops compiled for AVX2 that call it (the bogie's),
+    /// like [`dot2_avx2_inlined`]: as a `#[target_feature]` function the compiler had left
+    /// it and [`dot2_dot1_avx2`] calls, their slices passed through memory (the bogie's
+    /// step 3 % slower).
+    ///
+    /// # Safety
+    /// The CPU has AVX2 and FMA; fast only where the caller is compiled with them.
+    #[inline(always)]
     pub unsafe fn dot1_pair_avx2(a: &[f32], b: &[f32], h: &[f32]) -> (f64, f64) {
         let len = h.len();
         let (pa, pb, ph) = (a.as_ptr(), b.as_ptr(), h.as_ptr());
@@ -698,9 +703,12 @@ mod x86 {
 
     /// [`dot2_avx2`] of rows `a`, `b` and [`dot1_avx2`] of row `c` against one history in
     /// one pass (the history loaded once for the three): each row's accumulators, their
-    /// order and their merge as in its own kernel, so the same bits.
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
+    /// order and their merge as in its own kernel, so the same bits. Inlined into the loops
+    /// compiled for AVX2 that call it, as [`dot1_pair_avx2`].
+    ///
+    /// # Safety
+    /// The CPU has AVX2 and FMA; fast only where the caller is compiled with them.
+    #[inline(always)]
     pub unsafe fn dot2_dot1_avx2(
         (a, b, c): (&[f32], &[f32], &[f32]),
         h: &[f32],
