@@ -325,33 +325,21 @@ impl WheelsetStepper {
             let r = mul(ratio, a);
             let (f0, f1) = (add(force, r), add(next, r));
             let (qi, vi) = (load(q), load(v));
-            // The terms in the portable order, the force at the step's end last.
-            let qn = fma(
-                load(&b.g1_q),
-                f1,
+            // Four weighted terms summed in the portable order (the force at the step's
+            // end last), each product fused with the sum before it.
+            let sum4 = |w: [&[f64; LANES]; 4], x: [__m256d; 4]| {
+                let first = mul(load(w[0]), x[0]);
                 fma(
-                    load(&b.g0_q),
-                    f0,
-                    fma(load(&b.phi_qv), vi, mul(load(&b.phi_qq), qi)),
-                ),
-            );
-            let vn = fma(
-                load(&b.g1_v),
-                f1,
-                fma(
-                    load(&b.g0_v),
-                    f0,
-                    fma(load(&b.phi_vv), vi, mul(load(&b.phi_vq), qi)),
-                ),
-            );
-            let free = fma(
-                load(&b.free_f1),
-                r,
-                fma(
-                    load(&b.free_f0),
-                    f0,
-                    fma(load(&b.free_v), vi, mul(load(&b.free_q), qi)),
-                ),
+                    load(w[3]),
+                    x[3],
+                    fma(load(w[2]), x[2], fma(load(w[1]), x[1], first)),
+                )
+            };
+            let qn = sum4([&b.phi_qq, &b.phi_qv, &b.g0_q, &b.g1_q], [qi, vi, f0, f1]);
+            let vn = sum4([&b.phi_vq, &b.phi_vv, &b.g0_v, &b.g1_v], [qi, vi, f0, f1]);
+            let free = sum4(
+                [&b.free_q, &b.free_v, &b.free_f0, &b.free_f1],
+                [qi, vi, f0, r],
             );
             unsafe {
                 _mm256_storeu_pd(q.as_mut_ptr(), qn);
