@@ -99,9 +99,9 @@ pub fn selected() -> SimdPath {
 /// slower with the rows at 16 or 48 bytes past a line than at 0 or 32.) A clone is aligned
 /// afresh; it prints as its values.
 pub struct LineAligned {
+    /// Zeros up to the line, then the values.
     buffer: Vec<f32>,
     start: usize,
-    len: usize,
 }
 
 impl LineAligned {
@@ -113,11 +113,7 @@ impl LineAligned {
         let start = buffer.as_ptr().align_offset(64).min(Self::LINE_VALUES - 1);
         buffer.resize(start, 0.0);
         buffer.extend_from_slice(values);
-        Self {
-            buffer,
-            start,
-            len: values.len(),
-        }
+        Self { buffer, start }
     }
 }
 
@@ -126,9 +122,9 @@ impl std::ops::Deref for LineAligned {
 
     #[inline(always)]
     fn deref(&self) -> &[f32] {
-        // SAFETY: `new` put the len values after start (within the buffer, which never
-        // changes); unchecked because every step reads rows through it.
-        unsafe { self.buffer.get_unchecked(self.start..self.start + self.len) }
+        // SAFETY: `new` put the values after start, to the buffer's end (it never changes);
+        // unchecked because every step reads rows through it.
+        unsafe { self.buffer.get_unchecked(self.start..) }
     }
 }
 
@@ -660,9 +656,9 @@ mod x86 {
     /// [`dot1_avx2`] of two rows against one history in one pass (the history loaded once
     /// for both): each row's accumulators, their order and their merge as `dot1_avx2`'s, so
     /// the same bits. Inlined into the loops compiled for AVX2 that call it (the bogie's),
-    /// like [`dot2_avx2_inlined`]: as a `#[target_feature]` function the compiler had left
-    /// it and [`dot2_dot1_avx2`] calls, their slices passed through memory (the bogie's
-    /// step 3 % slower).
+    /// like [`dot2_avx2_inlined`]: as `#[target_feature]` functions, the compiler had left
+    /// both it and [`dot2_dot1_avx2`] calls, their slices passed through memory (the
+    /// bogie's step 3 % slower).
     ///
     /// # Safety
     /// The CPU has AVX2 and FMA; fast only where the caller is compiled with them.
