@@ -688,8 +688,12 @@ impl GreensMatrixSolver {
     /// The step loop of one wheelset at constant speed (the default case, a dataset's
     /// samples, the node between speed commands): [`Self::step`] without the loops over
     /// wheelsets and matrices, the speed ramp and the Gauss-Seidel sweeps. The same
-    /// arithmetic in the same order, so the same bits (unit test
-    /// `one_wheelset_loop_equals_the_general_step`).
+    /// arithmetic, so the same bits (unit test `constant_speed_loops_equal_the_general_step`),
+    /// in another order: each step's response is read within the step before, once that
+    /// step's force is solved (its push deferred, `ForceHistory::push_deferred`) and the
+    /// modal stepper has it, so that the dot products overlap with what waits on the force
+    /// (-6 % of the step against reading the response at the step's start; not so for a
+    /// bogie, whose loop got 7 % slower so).
     fn advance_one_wheelset(
         &mut self,
         n: usize,
@@ -742,13 +746,12 @@ impl GreensMatrixSolver {
         while done < n {
             let k = self.roll_ahead(ds, (n - done).min(chunk.room()), ahead, dispatch);
             self.roll_into(ahead, k, std::slice::from_mut(chunk));
-            let steps = ahead.positions[..k]
-                .iter()
-                .zip(&ahead.rolls[0][..k])
-                .zip(&ahead.phases[0][..k]);
-            for (at, ((&x, &roll), &phase)) in steps.enumerate() {
+            let steps = ahead.positions[..k].iter().zip(&ahead.rolls[0][..k]);
+            let phases = &ahead.phases[0][..k];
+            let mut response = matrix.response_read(phases[0], &self.histories[0], q0, dispatch);
+            for (at, (&x, &roll)) in steps.enumerate() {
                 self.kinematics.position = x;
-                let (past, current) = matrix.response_read(phase, &self.histories[0], q0, dispatch);
+                let (past, current) = response;
                 let stepper = &self.vehicle.steppers[0];
                 let alpha = stepper.compliance();
                 let z_free = offset + stepper.free_displacement() + alpha * q0;
@@ -758,8 +761,13 @@ impl GreensMatrixSolver {
                     contact.solve_step_from_root(free, alpha + current, predicted_root(&roots));
                 self.deflections[0] = d;
                 self.roots[0] = [roots[1], s];
+                let history = &mut self.histories[0];
+                history.push_deferred(q - q0);
                 self.vehicle.advance_one(q0 - q, dispatch);
-                self.histories[0].push(q - q0);
+                if let Some(&next) = phases.get(at + 1) {
+                    response = matrix.response_read(next, history, q0, dispatch);
+                }
+                history.complete_push();
                 if let Err(e) = self.record(chunk, 0, q, past + current * q) {
                     self.unroll(ds, at, ahead);
                     return Err(e);

@@ -38,6 +38,14 @@
 //! 0.50 % off that before, 0.43 % after: the block sums' own error there, since replaced by
 //! the nodes of [`super::history`]). The nearest whole
 //! phase instead of the half moved a bogie's 20 m/s axle-box line by 0.12 %.
+//!
+//! Lag 1, the force the step before has just solved, is not in the rows (their tap is zero):
+//! each row's tap of it is applied in f64 to the history's newest force
+//! ([`ForceHistory::newest`]). So no dot product waits on the store of that force, and the
+//! solver's one-wheelset loop reads a step's response in the step before
+//! (`ForceHistory::push_deferred`): -6 % of its step. Against the tap in the f32 rows,
+//! the paper's case moved by at most 3e-8 of its extremes, effective force and axle-box
+//! figures (a 0.05 N line by 1e-4 of itself, the f32 rows' rounding).
 
 use super::history::{ForceHistory, HistoryLayout};
 use super::periodic::{FloquetWaves, PeriodicError};
@@ -1067,10 +1075,15 @@ pub struct GreensMatrix {
     /// Per receiver phase (`interpolated`) or half phase, the full-rate taps of lags
     /// [`HistoryLayout::near_window`] .. 1 (beyond `near`, node 0's weight times its hat)
     /// led by zeros to [`HistoryLayout::near_row`] (multi-rate), or `lags` .. 1, oldest
-    /// first, f32 for the SIMD kernel.
+    /// first, f32 for the SIMD kernel; the tap of lag 1 zero (it is in `lag_one`).
     near: LineAligned,
     /// The length of a row of `near`.
     window: usize,
+    /// Per row of `near`, its tap of lag 1 [m/N], applied to the history's newest force in
+    /// f64 ([`ForceHistory::newest`]): so the dot products do not read the force the step
+    /// before has just solved, and the solver reads the next step's response while the
+    /// force is still being stored ([`ForceHistory::push_deferred`]).
+    lag_one: Vec<f64>,
     /// Per half phase, the taps at the nodes beyond the full-rate lags, oldest first, over
     /// `block` (they multiply the history's node sums, [`super::history`]).
     far: LineAligned,
@@ -1104,6 +1117,7 @@ impl GreensMatrix {
         };
         let near_rows = if interpolated { points } else { 2 * points };
         let mut near = Vec::with_capacity(near_rows * window);
+        let mut lag_one = Vec::with_capacity(near_rows);
         // Per phase, the node weights (multi-rate; none otherwise).
         let nodes = if multi_rate {
             NodeSolve::new(layout).weights(&kernels.values, kernels.stride)
@@ -1118,7 +1132,12 @@ impl GreensMatrix {
                 _ => padded[lag],
             };
             near.extend(std::iter::repeat_n(0.0, lead));
-            near.extend((1..=window - lead).rev().map(|lag| tap(lag) as f32));
+            near.extend((2..=window - lead).rev().map(|lag| tap(lag) as f32));
+            // Lag 1 (none in a window without full-rate taps).
+            if window > lead {
+                near.push(0.0);
+            }
+            lag_one.push(if window > lead { tap(1) } else { 0.0 });
         };
         let node_zero = |p: usize| nodes.get(p % points).map_or(0.0, |n| n[0]);
         let mut midway = vec![0.0; kernels.stride];
@@ -1149,6 +1168,7 @@ impl GreensMatrix {
             interpolated,
             near: LineAligned::new(&near),
             window,
+            lag_one,
             far: LineAligned::new(&far),
             past_sum: rows().map(|r| sum(&r[1..])).collect(),
             current: rows().map(|r| r[0]).collect(),
@@ -1358,6 +1378,7 @@ impl GreensMatrix {
         // The full-rate taps: interpolated, or at the nearest half phase (then `single`).
         let mut single = 0.0;
         let (mut dynamic_lower, mut dynamic_upper) = (0.0, 0.0);
+        let newest = history.newest();
         if self.multi_rate {
             let recent = history.recent();
             if self.interpolated {
@@ -1378,6 +1399,12 @@ impl GreensMatrix {
             );
         } else {
             single = dispatch.dot1(self.near_row(phase.half), history.all());
+        }
+        if self.interpolated {
+            dynamic_lower += self.lag_one_of(phase.lower) * newest;
+            dynamic_upper += self.lag_one_of(phase.upper) * newest;
+        } else {
+            single += self.lag_one_of(phase.half) * newest;
         }
         self.finish(phase, static_load, (dynamic_lower, dynamic_upper), single)
     }
@@ -1459,11 +1486,18 @@ impl GreensMatrix {
             cross.far_row(neighbour),
             history.node_sums(),
         );
-        // In `response_on`'s order: `single` from 0 (own) or from the full-rate part.
+        // In `response_read`'s order: the full-rate parts, the node sums added to `single`
+        // (from 0 for the own matrix), then lag 1.
+        let newest = history.newest();
+        let dynamic = (
+            dynamic.0 + self.lag_one_of(own.lower) * newest,
+            dynamic.1 + self.lag_one_of(own.upper) * newest,
+        );
         let mut own_single = 0.0;
         own_single += own_far;
         let mut cross_single = cross_near;
         cross_single += cross_far;
+        cross_single += cross.lag_one_of(neighbour.half) * newest;
         (
             self.finish(own, static_load, dynamic, own_single),
             cross.finish(neighbour, static_load, (0.0, 0.0), cross_single),
@@ -1499,6 +1533,13 @@ impl GreensMatrix {
         // SAFETY: `near` holds `points` rows of `window` taps (2 points where not
         // interpolated), and k < points (half < 2 points) by `check_phase`.
         unsafe { self.near.get_unchecked(k * len..(k + 1) * len) }
+    }
+
+    /// The tap of lag 1 of row k of `near`, after [`Self::check_phase`].
+    #[inline(always)]
+    fn lag_one_of(&self, k: usize) -> f64 {
+        // SAFETY: `lag_one` holds one value per row of `near`, k a row (as in `near_row`).
+        unsafe { *self.lag_one.get_unchecked(k) }
     }
 
     /// The node row of `phase`'s half phase, after [`Self::check_phase`].
@@ -1981,6 +2022,36 @@ mod tests {
                 );
                 assert_eq!(matrix.bay_phase(at(0.26)).half, 2 * a + 1);
                 assert_eq!(matrix.bay_phase(at(0.24)).half, 2 * a);
+            }
+        }
+    }
+
+    /// The newest force acts through its tap of lag 1 in f64, kept out of the f32 rows: an
+    /// impulse one step back moves the response by the kernels' W_1 interpolated between
+    /// the phases, to rounding (the tap in an f32 row would be off by up to 6e-8 of itself).
+    #[test]
+    fn the_newest_force_acts_through_its_f64_tap() {
+        let mut model = Model::from_config(&Config::paper_default());
+        model.numerics.memory = 0.02;
+        let grid = RailGreenGrid::build(&model.track, model.numerics).unwrap();
+        let h = grid.track.spacing / grid.points as f64;
+        let matrix = grid.greens_matrix(62.0, 0.0).unwrap();
+        let kernels = grid.kernels(62.0, 0.0, grid.taps);
+        let (q0, impulse) = (7e4, 3e3);
+        let mut history = ForceHistory::new(matrix.layout());
+        let at_rest = history.clone();
+        history.push(impulse);
+        for a in 0..grid.points {
+            for w in [0.0, 0.3] {
+                let x = (a as f64 + w) * h;
+                let next = (a + 1) % grid.points;
+                let w_1 = (1.0 - w) * kernels.row(a)[1] + w * kernels.row(next)[1];
+                let moved = matrix.response(x, &history, q0).0 - matrix.response(x, &at_rest, q0).0;
+                let expected = w_1 * impulse;
+                assert!(
+                    (moved - expected).abs() <= 1e-10 * expected.abs(),
+                    "phase {a} + {w}: {moved} vs {expected}"
+                );
             }
         }
     }

@@ -110,6 +110,12 @@ impl Sliding {
         self.end += 1;
     }
 
+    /// Overwrites the value of the last push (there must have been one).
+    #[inline(always)]
+    fn set_newest(&mut self, value: f32) {
+        self.values[self.end.wrapping_sub(1)] = value;
+    }
+
     /// All values, oldest first.
     #[inline(always)]
     fn window(&self) -> &[f32] {
@@ -126,13 +132,21 @@ impl Sliding {
 
 /// One wheel's past contact forces as deviations from its static load (f32, for the SIMD
 /// kernel): every force of the memory at full rate (the cross Green's matrices between
-/// wheelsets read them all) and the nodes' hat-weighted sums.
+/// wheelsets read them all) and the nodes' hat-weighted sums; the newest also in f64, from
+/// which the Green's matrices apply lag 1 (their rows' lag-1 taps are zero, see
+/// [`super::green::GreensMatrix`]).
 #[derive(Debug, Clone)]
 pub struct ForceHistory {
     layout: HistoryLayout,
     /// `layout.near_row()`, read at every step.
     near_row: usize,
     forces: Sliding,
+    /// The newest deviation [N].
+    newest: f64,
+    /// Whether lag 1 lies in the full-rate window (every layout but the one without it,
+    /// `near = 0` with `block = 1`, whose node sums start at lag 1), so that
+    /// [`Self::push_deferred`] can leave what only lag 1 is written to for later.
+    defers: bool,
     /// The last `block` deviations in f64 by residue, and their running sum; the last
     /// `block` such sums, and their running sum (`block` times the triangle-weighted sum of
     /// the last `2 block - 1` deviations about the one `block - 1` steps back). Running sums
@@ -158,6 +172,8 @@ impl ForceHistory {
             layout,
             near_row: layout.near_row(),
             forces: Sliding::new(layout.lags.max(layout.near_row())),
+            newest: 0.0,
+            defers: layout.near_window() >= 1,
             latest: vec![0.0; layout.block],
             box_sum: 0.0,
             boxes: vec![0.0; layout.block],
@@ -174,9 +190,63 @@ impl ForceHistory {
     /// Appends the newest force deviation [N].
     #[inline(always)]
     pub fn push(&mut self, deviation: f64) {
+        self.newest = deviation;
         self.forces.push(deviation as f32);
         let k = self.residue;
-        // SAFETY: residue < block, the length of `latest`, `boxes` and `sums` (`new`).
+        let sum = self.node_sum_with(k, deviation);
+        // SAFETY: residue < block, the length of `sums` (`new`).
+        unsafe { self.sums.get_unchecked_mut(k).push(sum) };
+        self.residue = if k + 1 == self.layout.block { 0 } else { k + 1 };
+    }
+
+    /// [`Self::push`] in two halves: this one leaves the newest force and the newest node
+    /// sum in the f32 windows at zero, [`Self::complete_push`] writes them. In between, every
+    /// Green's matrix reads the history as after the whole push (lag 1 from the f64 newest,
+    /// the node sums from `near + block` lags on), while its reads do not wait on the
+    /// stores of the force just solved: the solver's one-wheelset loop reads the next
+    /// step's response there (`GreensMatrixSolver`), 6 % faster. Where lag 1 is read through
+    /// a node sum (`near = 0`, `block = 1`), the whole push is done here.
+    #[inline(always)]
+    pub(crate) fn push_deferred(&mut self, deviation: f64) {
+        if !self.defers {
+            return self.push(deviation);
+        }
+        self.newest = deviation;
+        self.forces.push(0.0);
+        let k = self.residue;
+        // SAFETY: residue < block, the length of `sums` (`new`).
+        unsafe { self.sums.get_unchecked_mut(k).push(0.0) };
+        self.residue = if k + 1 == self.layout.block { 0 } else { k + 1 };
+    }
+
+    /// Completes [`Self::push_deferred`] (the same state as [`Self::push`]); once after it.
+    #[inline(always)]
+    pub(crate) fn complete_push(&mut self) {
+        if !self.defers {
+            return;
+        }
+        let deviation = self.newest;
+        self.forces.set_newest(deviation as f32);
+        let k = if self.residue == 0 {
+            self.layout.block - 1
+        } else {
+            self.residue - 1
+        };
+        let sum = self.node_sum_with(k, deviation);
+        // SAFETY: k < block, the length of `sums` (`new`).
+        unsafe { self.sums.get_unchecked_mut(k).set_newest(sum) };
+    }
+
+    /// The newest deviation, as pushed [N] (0 before the first).
+    #[inline(always)]
+    pub fn newest(&self) -> f64 {
+        self.newest
+    }
+
+    /// The running sums moved on by `deviation` at residue `k`: the node sum it makes.
+    #[inline(always)]
+    fn node_sum_with(&mut self, k: usize, deviation: f64) -> f32 {
+        // SAFETY: k < block, the length of `latest` and `boxes` (`new`).
         unsafe {
             // The newest value in, the one `block` steps older out.
             let oldest = self.latest.get_unchecked_mut(k);
@@ -185,9 +255,8 @@ impl ForceHistory {
             let oldest = self.boxes.get_unchecked_mut(k);
             self.triangle += self.box_sum - *oldest;
             *oldest = self.box_sum;
-            self.sums.get_unchecked_mut(k).push(self.triangle as f32);
         }
-        self.residue = if k + 1 == self.layout.block { 0 } else { k + 1 };
+        self.triangle as f32
     }
 
     /// The last [`HistoryLayout::near_row`] forces, oldest first: lags `near_row` .. 1 (the
@@ -227,6 +296,7 @@ impl ForceHistory {
     /// Back to the static load.
     pub fn clear(&mut self) {
         self.forces.clear();
+        self.newest = 0.0;
         self.latest.fill(0.0);
         self.boxes.fill(0.0);
         (self.box_sum, self.triangle) = (0.0, 0.0);
@@ -290,6 +360,52 @@ mod tests {
             // ... and no node's hat lies wholly beyond the memory.
             assert!(layout.nodes == 0 || layout.near + (layout.nodes - 1) * layout.block < lags);
             assert!(layout.block == 1 || layout.near >= layout.block.min(lags));
+        }
+    }
+
+    /// Between its halves a deferred push reads as the whole push wherever a Green's matrix
+    /// reads (lag 1 from `newest`, the node sums), the full-rate windows with lag 1 at zero
+    /// (a matrix's lag-1 tap is zero there); completed, it is the whole push. Where lag 1 is
+    /// a node sum's (`near = 0`, `block = 1`), it is the whole push at once.
+    #[test]
+    fn a_deferred_push_reads_as_the_whole_push() {
+        for (lags, near, block) in [
+            (999, 200, 4),
+            (999, 0, 8),
+            (20, 30, 4),
+            (10, 3, 1),
+            (40, 0, 1),
+        ] {
+            let layout = HistoryLayout::new(lags, near, block);
+            let defers = layout.near_window() >= 1;
+            let (mut whole, mut deferred) = (ForceHistory::new(layout), ForceHistory::new(layout));
+            for step in 1..=700 {
+                let deviation = 1e3 * (0.37 * step as f64).sin();
+                whole.push(deviation);
+                deferred.push_deferred(deviation);
+                assert_eq!(deferred.newest(), deviation);
+                assert_eq!(
+                    deferred.node_sums(),
+                    whole.node_sums(),
+                    "{layout:?}, step {step}"
+                );
+                for (d, w) in [
+                    (deferred.all(), whole.all()),
+                    (deferred.recent(), whole.recent()),
+                ] {
+                    let Some((&lag_one, older)) = d.split_last() else {
+                        continue;
+                    };
+                    let (&whole_lag_one, whole_older) = w.split_last().unwrap();
+                    assert_eq!(older, whole_older, "{layout:?}, step {step}");
+                    assert_eq!(lag_one, if defers { 0.0 } else { whole_lag_one });
+                }
+                deferred.complete_push();
+                assert_eq!(deferred.all(), whole.all());
+                assert_eq!(deferred.recent(), whole.recent());
+                assert_eq!(deferred.node_sums(), whole.node_sums());
+            }
+            assert_eq!(deferred.triangle.to_bits(), whole.triangle.to_bits());
         }
     }
 }
