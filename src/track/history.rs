@@ -309,20 +309,24 @@ impl ForceHistory {
 mod tests {
     use super::*;
 
+    /// (lags, near, block) of the tests' layouts: the default's, none at full rate, all at
+    /// full rate, every tap a node, a memory shorter than a block, lag 1 in a node sum.
+    const LAYOUTS: [(usize, usize, usize); 7] = [
+        (999, 100, 8),
+        (999, 0, 8),
+        (20, 30, 4),
+        (10, 3, 1),
+        (7, 0, 16),
+        (999, 200, 4),
+        (40, 0, 1),
+    ];
+
     /// The full-rate window holds the last forces in order, and node b's sum weights the
     /// forces about lag `near + b block` by their hat, at every step; the nodes cover the
     /// memory.
     #[test]
     fn nodes_weight_the_forces_by_their_hats() {
-        for (lags, near, block) in [
-            (999, 100, 8),
-            (999, 0, 8),
-            (20, 30, 4),
-            (10, 3, 1),
-            (7, 0, 16),
-            (999, 200, 4),
-            (40, 0, 1),
-        ] {
+        for (lags, near, block) in LAYOUTS {
             let layout = HistoryLayout::new(lags, near, block);
             let mut h = ForceHistory::new(layout);
             // The force pushed at step k is k, so that a value or a sum names its lags: lag
@@ -369,13 +373,7 @@ mod tests {
     /// a node sum's (`near = 0`, `block = 1`), it is the whole push at once.
     #[test]
     fn a_deferred_push_reads_as_the_whole_push() {
-        for (lags, near, block) in [
-            (999, 200, 4),
-            (999, 0, 8),
-            (20, 30, 4),
-            (10, 3, 1),
-            (40, 0, 1),
-        ] {
+        for (lags, near, block) in LAYOUTS {
             let layout = HistoryLayout::new(lags, near, block);
             let defers = layout.near_window() >= 1;
             let (mut whole, mut deferred) = (ForceHistory::new(layout), ForceHistory::new(layout));
