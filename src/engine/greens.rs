@@ -370,7 +370,10 @@ impl GreensMatrixSolver {
             if constant_speed_loops && self.kinematics.target == self.kinematics.speed {
                 self.update_matrices()?;
                 match chunks.len() {
-                    1 => self.advance_one_wheelset(n - done, &mut chunks[0], buffers)?,
+                    // (A wheelset with a frame: the general loop, as a bogie's.)
+                    1 if !self.vehicle.has_frame() => {
+                        self.advance_one_wheelset(n - done, &mut chunks[0], buffers)?
+                    }
                     2 => self.advance_wheelsets::<2>(n - done, chunks, buffers)?,
                     _ => self.advance_wheelsets::<0>(n - done, chunks, buffers)?,
                 }
@@ -629,7 +632,7 @@ impl GreensMatrixSolver {
                     matrices[1].response_pair_read(
                         phases[j],
                         cross,
-                        &self.histories[j],
+                        (self.histories[j].read(), self.histories[j].newest()),
                         q0,
                         fused[j],
                         dispatch,
@@ -648,7 +651,8 @@ impl GreensMatrixSolver {
                 } else {
                     let matrix = &matrices[j + axles - 1 - i];
                     let q0 = self.model.axles[j].static_load;
-                    matrix.response_read(phase, &self.histories[j], q0, dispatch)
+                    let history = &self.histories[j];
+                    matrix.response_read(phase, (history.read(), history.newest()), q0, dispatch)
                 };
                 past += p;
                 if j == i {
@@ -689,11 +693,15 @@ impl GreensMatrixSolver {
     /// samples, the node between speed commands): [`Self::step`] without the loops over
     /// wheelsets and matrices, the speed ramp and the Gauss-Seidel sweeps. The same
     /// arithmetic, so the same bits (unit test `constant_speed_loops_equal_the_general_step`),
-    /// in another order: each step's response is read within the step before, once that
-    /// step's force is solved (its push deferred, `ForceHistory::push_deferred`) and the
-    /// modal stepper has it, so that the dot products overlap with what waits on the force
-    /// (-6 % of the step against reading the response at the step's start; not so for a
-    /// bogie, whose loop got 7 % slower so).
+    /// in another order, which puts as little as can be between one step's force and the
+    /// next: the stepper's part that needs only the step's start first
+    /// (`WheelsetStepper::prepare_on`), then the contact, then the next step's dot products
+    /// (they read the history as it will be once this force is pushed, lag 1 apart:
+    /// `ForceHistory::read_next`), and only after them what waits on the force: the
+    /// stepper's rest, the push and the record. Reading the response there rather than at
+    /// the step's start: -6 %; the stepper's and the push's work after the dot products:
+    /// -3.5 % more (not so for a bogie, whose loop got 7 % slower with the response read
+    /// within the step before).
     fn advance_one_wheelset(
         &mut self,
         n: usize,
@@ -735,6 +743,11 @@ impl GreensMatrixSolver {
         let matrices = Arc::clone(&self.matrices);
         let matrix = &matrices[0];
         assert!(matrix.reads(&self.histories[0]), "{LAYOUTS}");
+        // Its stepper alone: a frame is stepped by `Vehicle::advance` (the general loops).
+        assert!(
+            !self.vehicle.has_frame(),
+            "the one-wheelset loop of a vehicle with a frame"
+        );
         let q0 = self.model.axles[0].static_load;
         let offset = self.wheel_offsets[0];
         let contact = self.model.contact;
@@ -748,10 +761,14 @@ impl GreensMatrixSolver {
             self.roll_into(ahead, k, std::slice::from_mut(chunk));
             let steps = ahead.positions[..k].iter().zip(&ahead.rolls[0][..k]);
             let phases = &ahead.phases[0][..k];
-            let mut response = matrix.response_read(phases[0], &self.histories[0], q0, dispatch);
+            let history = &self.histories[0];
+            let mut response =
+                matrix.response_read(phases[0], (history.read(), history.newest()), q0, dispatch);
             for (at, (&x, &roll)) in steps.enumerate() {
                 self.kinematics.position = x;
                 let (past, current) = response;
+                // What the stepper's step needs of the state at its start alone, first.
+                let free_state = self.vehicle.steppers[0].prepare_on(dispatch);
                 let stepper = &self.vehicle.steppers[0];
                 let alpha = stepper.compliance();
                 let z_free = offset + stepper.free_displacement() + alpha * q0;
@@ -762,12 +779,13 @@ impl GreensMatrixSolver {
                 self.deflections[0] = d;
                 self.roots[0] = [roots[1], s];
                 let history = &mut self.histories[0];
-                history.push_deferred(q - q0);
-                self.vehicle.advance_one(q0 - q, dispatch);
                 if let Some(&next) = phases.get(at + 1) {
-                    response = matrix.response_read(next, history, q0, dispatch);
+                    response = matrix
+                        .dots_read(next, history.read_next(), dispatch)
+                        .response(q - q0, q0);
                 }
-                history.complete_push();
+                self.vehicle.steppers[0].advance_prepared_on(free_state, q0 - q, dispatch);
+                history.push(q - q0);
                 if let Err(e) = self.record(chunk, 0, q, past + current * q) {
                     self.unroll(ds, at, ahead);
                     return Err(e);
@@ -1024,6 +1042,9 @@ mod tests {
         for model in [
             elastic.clone(),
             elastic.clone().with_rigid_wheelset(),
+            // One wheelset under a frame (a model the configuration does not make): the
+            // loop of several wheelsets, the one-wheelset loop stepping no frame.
+            framed.clone(),
             framed.with_wheelsets(2, 2.5),
             elastic.clone().with_wheelsets(3, 2.5),
             // Within a step's reach of each other: the Gauss-Seidel sweeps in every loop.

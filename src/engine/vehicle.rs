@@ -65,14 +65,9 @@ impl Vehicle {
         }
     }
 
-    /// [`Self::advance`] of a vehicle of one wheelset (the one-wheelset loop): its stepper
-    /// called directly (on the loop's dispatch) when there is no frame.
-    #[inline(always)]
-    pub fn advance_one<D: Dispatch>(&mut self, next_wheel_force: f64, dispatch: D) {
-        match self.frame {
-            None => self.steppers[0].advance_on(next_wheel_force, dispatch),
-            Some(_) => self.advance(&[next_wheel_force], dispatch),
-        }
+    /// Whether the wheelsets carry a bogie frame (then only [`Self::advance`] steps them).
+    pub fn has_frame(&self) -> bool {
+        self.frame.is_some()
     }
 
     /// Advances every wheelset (wheel force Q0 - Q going linearly to `next_wheel_forces`)

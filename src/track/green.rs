@@ -39,15 +39,15 @@
 //! the nodes of [`super::history`]). The nearest whole
 //! phase instead of the half moved a bogie's 20 m/s axle-box line by 0.12 %.
 //!
-//! Lag 1, the force the step before has just solved, is not in the rows (their tap is zero):
-//! each row's tap of it is applied in f64 to the history's newest force
-//! ([`ForceHistory::newest`]). So no dot product waits on the store of that force, and the
-//! solver's one-wheelset loop reads a step's response in the step before
-//! (`ForceHistory::push_deferred`): -6 % of its step. Against the tap in the f32 rows,
+//! Lag 1, the force the step before has just solved, is not in the rows (they start at lag
+//! 2, and so do the history's f32 windows): each row's tap of it is applied in f64 to the
+//! history's newest force ([`ForceHistory::newest`]). So no dot product waits on the store
+//! of that force, and the solver's one-wheelset loop reads a step's response in the step
+//! before (`ForceHistory::read_next`): -6 % of its step. Against the tap in the f32 rows,
 //! the paper's case moved by at most 3e-8 of its extremes, effective force and axle-box
 //! figures (a 0.05 N line by 1e-4 of itself, the f32 rows' rounding).
 
-use super::history::{ForceHistory, HistoryLayout};
+use super::history::{ForceHistory, HistoryLayout, HistoryRead};
 use super::periodic::{FloquetWaves, PeriodicError};
 use super::Track;
 use crate::kernel::LineAligned;
@@ -1073,16 +1073,17 @@ pub struct GreensMatrix {
     /// memory, varies little along the bay (see [`GreensMatrix::response_on`]).
     interpolated: bool,
     /// Per receiver phase (`interpolated`) or half phase, the full-rate taps of lags
-    /// [`HistoryLayout::near_window`] .. 1 (beyond `near`, node 0's weight times its hat)
-    /// led by zeros to [`HistoryLayout::near_row`] (multi-rate), or `lags` .. 1, oldest
-    /// first, f32 for the SIMD kernel; the tap of lag 1 zero (it is in `lag_one`).
+    /// [`HistoryLayout::near_window`] .. 2 (beyond `near`, node 0's weight times its hat)
+    /// led by zeros to [`HistoryLayout::near_row`] (multi-rate), or `lags` .. 2, oldest
+    /// first, f32 for the SIMD kernel ([`ForceHistory::recent`], [`ForceHistory::all`]);
+    /// lag 1 is in `lag_one`.
     near: LineAligned,
     /// The length of a row of `near`.
     window: usize,
     /// Per row of `near`, its tap of lag 1 [m/N], applied to the history's newest force in
     /// f64 ([`ForceHistory::newest`]): so the dot products do not read the force the step
-    /// before has just solved, and the solver reads the next step's response while the
-    /// force is still being stored ([`ForceHistory::push_deferred`]).
+    /// before has just solved, and the solver reads the next step's response before that
+    /// force is stored ([`ForceHistory::read_next`]).
     lag_one: Vec<f64>,
     /// Per half phase, the taps at the nodes beyond the full-rate lags, oldest first, over
     /// `block` (they multiply the history's node sums, [`super::history`]).
@@ -1109,12 +1110,19 @@ impl GreensMatrix {
         let taps = kernels.taps;
         let lags = taps - 1;
         let block = layout.block;
-        // A full-rate row: its window of taps (oldest first), led by zeros to whole vectors.
-        let (window, lead) = if multi_rate {
-            (layout.near_row(), layout.near_row() - layout.near_window())
+        // A full-rate row: its taps of lags `full_rate` .. 2 (oldest first), led by zeros to
+        // whole vectors (multi-rate); lag 1 apart.
+        let full_rate = if multi_rate {
+            layout.near_window()
         } else {
-            (lags, 0)
+            lags
         };
+        let window = if multi_rate {
+            layout.near_row()
+        } else {
+            lags.max(1) - 1
+        };
+        let lead = window + 1 - full_rate.max(1);
         let near_rows = if interpolated { points } else { 2 * points };
         let mut near = Vec::with_capacity(near_rows * window);
         let mut lag_one = Vec::with_capacity(near_rows);
@@ -1125,19 +1133,16 @@ impl GreensMatrix {
             Vec::new()
         };
         let mut push_near = |padded: &[f64], node: f64| {
-            // Oldest first: lags window - lead ..= 1; beyond `near` (multi-rate), node 0's
+            // Oldest first: lags full_rate ..= 2; beyond `near` (multi-rate), node 0's
             // weight times its hat.
             let tap = |lag: usize| match lag.checked_sub(layout.near) {
                 Some(k) if multi_rate && k > 0 => node * (1.0 - k as f64 / block as f64),
                 _ => padded[lag],
             };
             near.extend(std::iter::repeat_n(0.0, lead));
-            near.extend((2..=window - lead).rev().map(|lag| tap(lag) as f32));
-            // Lag 1 (none in a window without full-rate taps).
-            if window > lead {
-                near.push(0.0);
-            }
-            lag_one.push(if window > lead { tap(1) } else { 0.0 });
+            near.extend((2..=full_rate).rev().map(|lag| tap(lag) as f32));
+            // Lag 1 (none without full-rate taps).
+            lag_one.push(if full_rate >= 1 { tap(1) } else { 0.0 });
         };
         let node_zero = |p: usize| nodes.get(p % points).map_or(0.0, |n| n[0]);
         let mut midway = vec![0.0; kernels.stride];
@@ -1352,7 +1357,12 @@ impl GreensMatrix {
         dispatch: D,
     ) -> (f64, f64) {
         self.check_layout(history);
-        self.response_read(phase, history, static_load, dispatch)
+        self.response_read(
+            phase,
+            (history.read(), history.newest()),
+            static_load,
+            dispatch,
+        )
     }
 
     /// Whether this matrix reads histories of `history`'s layout.
@@ -1360,29 +1370,44 @@ impl GreensMatrix {
         history.layout() == self.layout
     }
 
-    /// [`Self::response_on`] of a history whose layout the caller has checked to be this
-    /// matrix's ([`Self::reads`]): the solver's constant-speed loops check their matrices
-    /// and histories once per call instead of at every step (the layouts' comparisons had
-    /// been ~2 % of a step's instructions, ~4 % of a bogie's). A history of another layout
-    /// is still not read out of bounds (the phase is checked here and the dot products
-    /// check their lengths), only wrongly.
+    /// [`Self::response_on`] of what is read of a history whose layout the caller has
+    /// checked to be this matrix's ([`Self::reads`]), and its newest force deviation (lag 1)
+    /// [N]: the solver's constant-speed loops check their matrices and histories once per
+    /// call instead of at every step (the layouts' comparisons had been ~2 % of a step's
+    /// instructions, ~4 % of a bogie's). A history of another layout is still not read out
+    /// of bounds (the phase is checked here, the window's length and the dot products'
+    /// lengths too), only wrongly.
     #[inline(always)]
     pub(crate) fn response_read<D: crate::kernel::Dispatch>(
         &self,
         phase: BayPhase,
-        history: &ForceHistory,
+        (history, newest): (HistoryRead, f64),
         static_load: f64,
         dispatch: D,
     ) -> (f64, f64) {
+        self.dots_read(phase, history, dispatch)
+            .response(newest, static_load)
+    }
+
+    /// The dot products of [`Self::response_read`], all it reads of the history but the
+    /// newest force: so a loop can take them before that force is stored
+    /// ([`ForceHistory::read_next`]).
+    #[inline(always)]
+    pub(crate) fn dots_read<D: crate::kernel::Dispatch>(
+        &self,
+        phase: BayPhase,
+        history: HistoryRead,
+        dispatch: D,
+    ) -> ResponseDots<'_> {
         self.check_phase(phase);
         // The full-rate taps: interpolated, or at the nearest half phase (then `single`).
         let mut single = 0.0;
-        let (mut dynamic_lower, mut dynamic_upper) = (0.0, 0.0);
-        let newest = history.newest();
+        let mut dynamic = (0.0, 0.0);
+        // The full-rate window (multi-rate) or the memory: lags `window + 1` .. 2.
+        let recent = history.last(self.window);
         if self.multi_rate {
-            let recent = history.recent();
             if self.interpolated {
-                (dynamic_lower, dynamic_upper) = dispatch.dot2(
+                dynamic = dispatch.dot2(
                     self.near_row(phase.lower),
                     self.near_row(phase.upper),
                     recent,
@@ -1390,23 +1415,22 @@ impl GreensMatrix {
             } else {
                 single = dispatch.dot1(self.near_row(phase.half), recent);
             }
-            single += dispatch.dot1(self.far_row(phase), history.node_sums());
+            single += dispatch.dot1(self.far_row(phase), history.node_sums);
         } else if self.interpolated {
-            (dynamic_lower, dynamic_upper) = dispatch.dot2(
+            dynamic = dispatch.dot2(
                 self.near_row(phase.lower),
                 self.near_row(phase.upper),
-                history.all(),
+                recent,
             );
         } else {
-            single = dispatch.dot1(self.near_row(phase.half), history.all());
+            single = dispatch.dot1(self.near_row(phase.half), recent);
         }
-        if self.interpolated {
-            dynamic_lower += self.lag_one_of(phase.lower) * newest;
-            dynamic_upper += self.lag_one_of(phase.upper) * newest;
-        } else {
-            single += self.lag_one_of(phase.half) * newest;
+        ResponseDots {
+            matrix: self,
+            phase,
+            dynamic,
+            single,
         }
-        self.finish(phase, static_load, (dynamic_lower, dynamic_upper), single)
     }
 
     /// [`Self::response_on`] of a wheel's own matrix (`self`, at its phase `own`) and of a
@@ -1431,7 +1455,7 @@ impl GreensMatrix {
             self.response_pair_read(
                 own,
                 (cross, neighbour),
-                history,
+                (history.read(), history.newest()),
                 static_load,
                 fused,
                 dispatch,
@@ -1461,20 +1485,21 @@ impl GreensMatrix {
         &self,
         own: BayPhase,
         (cross, neighbour): (&Self, BayPhase),
-        history: &ForceHistory,
+        (history, newest): (HistoryRead, f64),
         static_load: f64,
         fused: bool,
         dispatch: D,
     ) -> ((f64, f64), (f64, f64)) {
         if !fused {
             return (
-                self.response_read(own, history, static_load, dispatch),
-                cross.response_read(neighbour, history, static_load, dispatch),
+                self.response_read(own, (history, newest), static_load, dispatch),
+                cross.response_read(neighbour, (history, newest), static_load, dispatch),
             );
         }
         self.check_phase(own);
         cross.check_phase(neighbour);
-        let recent = history.recent();
+        // Both matrices' full-rate rows are of the layout's length.
+        let recent = history.last(self.window);
         let rows = (
             self.near_row(own.lower),
             self.near_row(own.upper),
@@ -1484,11 +1509,10 @@ impl GreensMatrix {
         let (own_far, cross_far) = dispatch.dot1_pair(
             self.far_row(own),
             cross.far_row(neighbour),
-            history.node_sums(),
+            history.node_sums,
         );
         // In `response_read`'s order: the full-rate parts, the node sums added to `single`
         // (from 0 for the own matrix), then lag 1.
-        let newest = history.newest();
         let dynamic = (
             dynamic.0 + self.lag_one_of(own.lower) * newest,
             dynamic.1 + self.lag_one_of(own.upper) * newest,
@@ -1582,6 +1606,40 @@ impl GreensMatrix {
         let past = (1.0 - f) * lower + f * upper + single;
         let current = (1.0 - f) * current[0] + f * current[1];
         (past, current)
+    }
+}
+
+/// The dot products of a Green's matrix's response at a bay phase of its grid
+/// ([`GreensMatrix::dots_read`]), before lag 1 is applied ([`Self::response`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ResponseDots<'a> {
+    matrix: &'a GreensMatrix,
+    /// Checked to be of the matrix's grid.
+    phase: BayPhase,
+    /// The full-rate parts at the two receiver phases (interpolated matrices).
+    dynamic: (f64, f64),
+    /// What is read at the nearest half phase.
+    single: f64,
+}
+
+impl ResponseDots<'_> {
+    /// The response from the dot products and the history's newest force deviation (lag 1)
+    /// [N], [`GreensMatrix::response_read`]'s.
+    #[inline(always)]
+    pub(crate) fn response(self, newest: f64, static_load: f64) -> (f64, f64) {
+        let Self {
+            matrix,
+            phase,
+            dynamic: (mut dynamic_lower, mut dynamic_upper),
+            mut single,
+        } = self;
+        if matrix.interpolated {
+            dynamic_lower += matrix.lag_one_of(phase.lower) * newest;
+            dynamic_upper += matrix.lag_one_of(phase.upper) * newest;
+        } else {
+            single += matrix.lag_one_of(phase.half) * newest;
+        }
+        matrix.finish(phase, static_load, (dynamic_lower, dynamic_upper), single)
     }
 }
 
@@ -1957,11 +2015,14 @@ mod tests {
             for lag in (1..reach + 2 * block).rev() {
                 history.push(force(lag));
             }
-            let kept = |lag: usize| history.all().get(lags - lag).copied().unwrap_or(0.0);
-            let exact: f64 = (1..=lags).map(|j| taps[j] * kept(j) as f64).sum();
-            let scale: f64 = (1..=lags).map(|j| (taps[j] * kept(j) as f64).abs()).sum();
+            // Lag 1 in f64, the older in the f32 window.
+            let kept = |lag: usize| match lag {
+                1 => history.newest(),
+                _ => history.all()[lags - lag] as f64,
+            };
+            let exact: f64 = (1..=lags).map(|j| taps[j] * kept(j)).sum();
+            let scale: f64 = (1..=lags).map(|j| (taps[j] * kept(j)).abs()).sum();
             let hat = |k: usize| 1.0 - k as f64 / block as f64;
-            let recent = history.recent();
             let full_rate: f64 = (1..=layout.near_window())
                 .map(|lag| {
                     let w = if lag > near {
@@ -1969,7 +2030,7 @@ mod tests {
                     } else {
                         taps[lag]
                     };
-                    w * recent[recent.len() - lag] as f64
+                    w * kept(lag)
                 })
                 .sum();
             let nodes: f64 = history

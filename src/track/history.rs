@@ -42,15 +42,11 @@ pub struct HistoryLayout {
 impl HistoryLayout {
     /// The layout for `lags` past taps (the memory without the current step), the first
     /// `near_lags` (rounded down to a multiple of `block`, and at least one block: node 0 is
-    /// a tap) at full rate.
+    /// a tap, and lag 1 is at full rate) at full rate.
     pub fn new(lags: usize, near_lags: usize, block: usize) -> Self {
         let block = block.max(1);
         let whole_blocks = near_lags.min(lags) / block * block;
-        let near = if block > 1 {
-            whole_blocks.max(block.min(lags))
-        } else {
-            whole_blocks
-        };
+        let near = whole_blocks.max(block.min(lags));
         Self {
             lags,
             near,
@@ -110,18 +106,14 @@ impl Sliding {
         self.end += 1;
     }
 
-    /// Overwrites the value of the last push (there must have been one).
+    /// The `n` values before the newest `skipped`, oldest first (`n + skipped <= len`).
     #[inline(always)]
-    fn set_newest(&mut self, value: f32) {
-        self.values[self.end.wrapping_sub(1)] = value;
-    }
-
-    /// All values, oldest first.
-    #[inline(always)]
-    fn window(&self) -> &[f32] {
-        // SAFETY: len <= end <= values.len() (`new`, `push`); unchecked because every
-        // response of every step reads it.
-        unsafe { self.values.get_unchecked(self.end - self.len..self.end) }
+    fn before_newest(&self, skipped: usize, n: usize) -> &[f32] {
+        debug_assert!(n + skipped <= self.len);
+        let end = self.end - skipped;
+        // SAFETY: n + skipped <= len <= end <= values.len() (the caller's, `new`, `push`);
+        // unchecked because every response of every step reads it.
+        unsafe { self.values.get_unchecked(end - n..end) }
     }
 
     fn clear(&mut self) {
@@ -133,20 +125,17 @@ impl Sliding {
 /// One wheel's past contact forces as deviations from its static load (f32, for the SIMD
 /// kernel): every force of the memory at full rate (the cross Green's matrices between
 /// wheelsets read them all) and the nodes' hat-weighted sums; the newest also in f64, from
-/// which the Green's matrices apply lag 1 (their rows' lag-1 taps are zero, see
-/// [`super::green::GreensMatrix`]).
+/// which the Green's matrices apply lag 1 (their rows hold lags 2 on, see
+/// [`super::green::GreensMatrix`]): so the dot products of the next step's response read
+/// nothing the force just solved is still being stored to.
 #[derive(Debug, Clone)]
 pub struct ForceHistory {
     layout: HistoryLayout,
-    /// `layout.near_row()`, read at every step.
-    near_row: usize,
+    /// The newest node sums of a window that a step does not read (`near / block`).
+    skipped_sums: usize,
     forces: Sliding,
     /// The newest deviation [N].
     newest: f64,
-    /// Whether lag 1 lies in the full-rate window (every layout but the one without it,
-    /// `near = 0` with `block = 1`, whose node sums start at lag 1), so that
-    /// [`Self::push_deferred`] can leave what only lag 1 is written to for later.
-    defers: bool,
     /// The last `block` deviations in f64 by residue, and their running sum; the last
     /// `block` such sums, and their running sum (`block` times the triangle-weighted sum of
     /// the last `2 block - 1` deviations about the one `block - 1` steps back). Running sums
@@ -167,13 +156,14 @@ pub struct ForceHistory {
 impl ForceHistory {
     /// An empty history (every past force equal to the static load).
     pub fn new(layout: HistoryLayout) -> Self {
-        let sums = layout.nodes + layout.near / layout.block;
+        let skipped_sums = layout.near / layout.block;
+        let sums = layout.nodes + skipped_sums;
         Self {
             layout,
-            near_row: layout.near_row(),
-            forces: Sliding::new(layout.lags.max(layout.near_row())),
+            skipped_sums,
+            // Lag 1 and the lags before it the rows read.
+            forces: Sliding::new(1 + layout.lags.max(layout.near_row())),
             newest: 0.0,
-            defers: layout.near_window() >= 1,
             latest: vec![0.0; layout.block],
             box_sum: 0.0,
             boxes: vec![0.0; layout.block],
@@ -199,44 +189,6 @@ impl ForceHistory {
         self.residue = if k + 1 == self.layout.block { 0 } else { k + 1 };
     }
 
-    /// [`Self::push`] in two halves: this one leaves the newest force and the newest node
-    /// sum in the f32 windows at zero, [`Self::complete_push`] writes them. In between, every
-    /// Green's matrix reads the history as after the whole push (lag 1 from the f64 newest,
-    /// the node sums from `near + block` lags on), while its reads do not wait on the
-    /// stores of the force just solved: the solver's one-wheelset loop reads the next
-    /// step's response there (`GreensMatrixSolver`), 6 % faster. Where lag 1 is read through
-    /// a node sum (`near = 0`, `block = 1`), the whole push is done here.
-    #[inline(always)]
-    pub(crate) fn push_deferred(&mut self, deviation: f64) {
-        if !self.defers {
-            return self.push(deviation);
-        }
-        self.newest = deviation;
-        self.forces.push(0.0);
-        let k = self.residue;
-        // SAFETY: residue < block, the length of `sums` (`new`).
-        unsafe { self.sums.get_unchecked_mut(k).push(0.0) };
-        self.residue = if k + 1 == self.layout.block { 0 } else { k + 1 };
-    }
-
-    /// Completes [`Self::push_deferred`] (the same state as [`Self::push`]); once after it.
-    #[inline(always)]
-    pub(crate) fn complete_push(&mut self) {
-        if !self.defers {
-            return;
-        }
-        let deviation = self.newest;
-        self.forces.set_newest(deviation as f32);
-        let k = if self.residue == 0 {
-            self.layout.block - 1
-        } else {
-            self.residue - 1
-        };
-        let sum = self.node_sum_with(k, deviation);
-        // SAFETY: k < block, the length of `sums` (`new`).
-        unsafe { self.sums.get_unchecked_mut(k).set_newest(sum) };
-    }
-
     /// The newest deviation, as pushed [N] (0 before the first).
     #[inline(always)]
     pub fn newest(&self) -> f64 {
@@ -259,38 +211,56 @@ impl ForceHistory {
         self.triangle as f32
     }
 
-    /// The last [`HistoryLayout::near_row`] forces, oldest first: lags `near_row` .. 1 (the
-    /// full-rate window's, and before them `near_row - near_window` that the kernel's zero
-    /// taps drop).
+    /// What a Green's matrix reads of this history now.
     #[inline(always)]
-    pub fn recent(&self) -> &[f32] {
-        let window = self.forces.window();
-        // SAFETY: the window of forces holds at least near_row of them (`new`).
-        unsafe { window.get_unchecked(window.len() - self.near_row..) }
-    }
-
-    /// Every force of the memory: lags `lags` .. 1, oldest first.
-    pub fn all(&self) -> &[f32] {
-        let window = self.forces.window();
-        &window[window.len() - self.layout.lags..]
-    }
-
-    /// The hat-weighted sums of nodes `nodes` .. 1, oldest first, each times `block`: node
-    /// b's is `sum_i (block - |i|) Q` at lag `near + b block + i`, |i| < block.
-    #[inline(always)]
-    pub fn node_sums(&self) -> &[f32] {
-        let newest = if self.residue == 0 {
+    pub fn read(&self) -> HistoryRead<'_> {
+        let newest_sums = if self.residue == 0 {
             self.layout.block - 1
         } else {
             self.residue - 1
         };
-        // SAFETY: newest < block windows, each of nodes + near / block sums (`new`).
-        unsafe {
-            self.sums
-                .get_unchecked(newest)
-                .window()
-                .get_unchecked(..self.layout.nodes)
+        HistoryRead {
+            older: self.forces.before_newest(1, self.forces.len - 1),
+            // SAFETY: newest_sums < block, the length of `sums` (`new`).
+            node_sums: unsafe { self.sums.get_unchecked(newest_sums) }
+                .before_newest(self.skipped_sums, self.layout.nodes),
         }
+    }
+
+    /// What a Green's matrix reads of this history once the next force is pushed, but that
+    /// force itself (lag 1, applied in f64: [`Self::newest`]), before it is pushed, indeed
+    /// before it is known: [`Self::read`] after [`Self::push`], the same values. So the
+    /// solver's one-wheelset loop takes the dot products of a step's response before the
+    /// force of the step before is stored (`GreensMatrixSolver`).
+    #[inline(always)]
+    pub fn read_next(&self) -> HistoryRead<'_> {
+        HistoryRead {
+            older: self.forces.before_newest(0, self.forces.len),
+            // The window the push goes to, one on: its node sums are older than the one the
+            // push adds (at least a block of node sums is skipped where there are nodes).
+            // SAFETY: residue < block, the length of `sums` (`new`).
+            node_sums: unsafe { self.sums.get_unchecked(self.residue) }
+                .before_newest(self.skipped_sums.saturating_sub(1), self.layout.nodes),
+        }
+    }
+
+    /// [`HistoryLayout::near_row`] forces before the newest, oldest first: lags
+    /// `near_row + 1` .. 2 (the full-rate window's but lag 1, and before them those that the
+    /// kernel's leading zero taps drop).
+    pub fn recent(&self) -> &[f32] {
+        self.read().last(self.layout.near_row())
+    }
+
+    /// Every force of the memory but the newest ([`Self::newest`]): lags `lags` .. 2, oldest
+    /// first (none for a memory of one lag).
+    pub fn all(&self) -> &[f32] {
+        self.read().last(self.layout.lags.max(1) - 1)
+    }
+
+    /// The hat-weighted sums of nodes `nodes` .. 1, oldest first, each times `block`: node
+    /// b's is `sum_i (block - |i|) Q` at lag `near + b block + i`, |i| < block.
+    pub fn node_sums(&self) -> &[f32] {
+        self.read().node_sums
     }
 
     /// Back to the static load.
@@ -305,12 +275,33 @@ impl ForceHistory {
     }
 }
 
+/// What a Green's matrix reads of a [`ForceHistory`] in f32 ([`ForceHistory::read`],
+/// [`ForceHistory::read_next`]): all but the newest force.
+#[derive(Debug, Clone, Copy)]
+pub struct HistoryRead<'a> {
+    /// The forces before the newest, oldest first: lags `older.len() + 1` .. 2, at least
+    /// the memory's and the full-rate window's.
+    older: &'a [f32],
+    /// The hat-weighted sums of nodes `nodes` .. 1 ([`ForceHistory::node_sums`]).
+    pub node_sums: &'a [f32],
+}
+
+impl<'a> HistoryRead<'a> {
+    /// Lags `n + 1` .. 2, oldest first: the full-rate window of a row of `n` taps (at most
+    /// the memory, or the full-rate row's length).
+    #[inline(always)]
+    pub fn last(&self, n: usize) -> &'a [f32] {
+        &self.older[self.older.len() - n..]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// (lags, near, block) of the tests' layouts: the default's, none at full rate, all at
-    /// full rate, every tap a node, a memory shorter than a block, lag 1 in a node sum.
+    /// (lags, near, block) of the tests' layouts: the default's, none asked at full rate,
+    /// all at full rate, every tap a node, a memory shorter than a block, none asked at full
+    /// rate and every tap a node.
     const LAYOUTS: [(usize, usize, usize); 7] = [
         (999, 100, 8),
         (999, 0, 8),
@@ -321,9 +312,9 @@ mod tests {
         (40, 0, 1),
     ];
 
-    /// The full-rate window holds the last forces in order, and node b's sum weights the
-    /// forces about lag `near + b block` by their hat, at every step; the nodes cover the
-    /// memory.
+    /// The full-rate windows hold the forces before the newest in order and the newest is
+    /// kept in f64, and node b's sum weights the forces about lag `near + b block` by their
+    /// hat, at every step; the nodes cover the memory.
     #[test]
     fn nodes_weight_the_forces_by_their_hats() {
         for (lags, near, block) in LAYOUTS {
@@ -334,17 +325,19 @@ mod tests {
             for step in 1..=2500i64 {
                 h.push(step as f64);
                 let force = |lag: i64| (step - lag + 1).max(0);
+                assert_eq!(h.newest(), step as f64);
                 let recent = h.recent();
                 assert_eq!(recent.len(), layout.near_row());
-                assert_eq!(h.all().len(), lags);
-                let lead = layout.near_row() - layout.near_window();
+                assert_eq!(h.all().len(), lags.max(1) - 1);
+                // Lags near_window .. 2 of the full-rate window, lags .. 2 of the memory.
+                let lead = recent.len() + 1 - layout.near_window().max(1);
                 for window in [&recent[lead..], h.all()] {
                     for (k, &v) in window.iter().rev().enumerate() {
                         assert_eq!(
                             v as i64,
-                            force(k as i64 + 1),
+                            force(k as i64 + 2),
                             "lag {} at step {step}",
-                            k + 1
+                            k + 2
                         );
                     }
                 }
@@ -363,47 +356,31 @@ mod tests {
             assert!(layout.near + layout.nodes * layout.block >= lags);
             // ... and no node's hat lies wholly beyond the memory.
             assert!(layout.nodes == 0 || layout.near + (layout.nodes - 1) * layout.block < lags);
-            assert!(layout.block == 1 || layout.near >= layout.block.min(lags));
+            assert!(layout.near >= layout.block.min(lags));
         }
     }
 
-    /// Between its halves a deferred push reads as the whole push wherever a Green's matrix
-    /// reads (lag 1 from `newest`, the node sums), the full-rate windows with lag 1 at zero
-    /// (a matrix's lag-1 tap is zero there); completed, it is the whole push. Where lag 1 is
-    /// a node sum's (`near = 0`, `block = 1`), it is the whole push at once.
+    /// What a history reads before a push as after it is what it reads after it: the forces
+    /// from lag 2 on and the node sums, at every step of every layout (the windows' copies
+    /// back to their buffers' starts included).
     #[test]
-    fn a_deferred_push_reads_as_the_whole_push() {
+    fn a_read_before_the_push_is_the_read_after_it() {
         for (lags, near, block) in LAYOUTS {
             let layout = HistoryLayout::new(lags, near, block);
-            let defers = layout.near_window() >= 1;
-            let (mut whole, mut deferred) = (ForceHistory::new(layout), ForceHistory::new(layout));
-            for step in 1..=700 {
+            let mut h = ForceHistory::new(layout);
+            for step in 1..=1500 {
                 let deviation = 1e3 * (0.37 * step as f64).sin();
-                whole.push(deviation);
-                deferred.push_deferred(deviation);
-                assert_eq!(deferred.newest(), deviation);
-                assert_eq!(
-                    deferred.node_sums(),
-                    whole.node_sums(),
-                    "{layout:?}, step {step}"
-                );
-                for (d, w) in [
-                    (deferred.all(), whole.all()),
-                    (deferred.recent(), whole.recent()),
-                ] {
-                    let Some((&lag_one, older)) = d.split_last() else {
-                        continue;
-                    };
-                    let (&whole_lag_one, whole_older) = w.split_last().unwrap();
-                    assert_eq!(older, whole_older, "{layout:?}, step {step}");
-                    assert_eq!(lag_one, if defers { 0.0 } else { whole_lag_one });
+                let ahead = h.read_next();
+                for n in [layout.near_row(), lags.max(1) - 1] {
+                    assert_eq!(ahead.last(n).len(), n);
                 }
-                deferred.complete_push();
-                assert_eq!(deferred.all(), whole.all());
-                assert_eq!(deferred.recent(), whole.recent());
-                assert_eq!(deferred.node_sums(), whole.node_sums());
+                let (older, sums) = (ahead.older.to_vec(), ahead.node_sums.to_vec());
+                h.push(deviation);
+                let now = h.read();
+                assert_eq!(sums, now.node_sums, "{layout:?}, step {step}");
+                // The read before holds one older force more.
+                assert_eq!(older[1..], *now.older, "{layout:?}, step {step}");
             }
-            assert_eq!(deferred.triangle.to_bits(), whole.triangle.to_bits());
         }
     }
 }

@@ -17,7 +17,7 @@ pub mod transfer;
 
 use crate::timoshenko::BeamSection;
 
-pub use modal::{ModalWheelset, WheelsetStepper};
+pub use modal::{FreeState, ModalWheelset, WheelsetStepper};
 
 /// What a rigid body on the axle is (Fig. 2).
 #[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize, PartialEq, Eq)]
