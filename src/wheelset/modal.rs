@@ -301,7 +301,7 @@ impl WheelsetStepper {
     /// displacement ([`Self::free_displacement`]) from the state and forces at its start
     /// alone. The step's end force is not needed, so a loop works this out before that
     /// force is solved, and leaves the rest, which waits on it, until the force's other
-    /// work is under way (`GreensMatrixSolver`'s one-wheelset loop, 4-5 % faster so).
+    /// work is under way (`GreensMatrixSolver`'s one-wheelset loop, 3.5 % faster so).
     #[inline(always)]
     pub fn prepare_on<D: crate::kernel::Dispatch>(&self, _: D) -> FreeState {
         #[cfg(target_arch = "x86_64")]
