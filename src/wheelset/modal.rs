@@ -292,9 +292,15 @@ impl WheelsetStepper {
     /// [`Self::advance`] from a loop of dispatch `D`: the AVX2 path called directly when the
     /// loop runs with AVX2 (inlined into it).
     #[inline(always)]
-    pub fn advance_on<D: crate::kernel::Dispatch>(&mut self, next_force: f64, dispatch: D) {
-        let free = self.prepare_on(dispatch);
-        self.advance_prepared_on(free, next_force, dispatch);
+    pub fn advance_on<D: crate::kernel::Dispatch>(&mut self, next_force: f64, _: D) {
+        #[cfg(target_arch = "x86_64")]
+        if D::AVX2 || crate::kernel::avx2_selected() {
+            // SAFETY: `D::AVX2` holds only for a dispatch had where the CPU has AVX2 and FMA,
+            // `avx2_selected` only on such a CPU.
+            unsafe { self.pass_avx2::<true, true>(0.0, next_force) };
+            return;
+        }
+        self.pass_lanes::<true, true>(0.0, next_force);
     }
 
     /// The first part of [`Self::advance_on`]: what the step gives the next step's free
@@ -303,14 +309,13 @@ impl WheelsetStepper {
     /// force is solved, and leaves the rest, which waits on it, until the force's other
     /// work is under way (`GreensMatrixSolver`'s one-wheelset loop, 3.5 % faster so).
     #[inline(always)]
-    pub fn prepare_on<D: crate::kernel::Dispatch>(&self, _: D) -> FreeState {
+    pub fn prepare_on<D: crate::kernel::Dispatch>(&mut self, _: D) -> FreeState {
         #[cfg(target_arch = "x86_64")]
         if D::AVX2 || crate::kernel::avx2_selected() {
-            // SAFETY: `D::AVX2` holds only for a dispatch had where the CPU has AVX2 and FMA,
-            // `avx2_selected` only on such a CPU.
-            return unsafe { self.prepare_avx2() };
+            // SAFETY: as in `advance_on`.
+            return FreeState(unsafe { self.pass_avx2::<true, false>(0.0, 0.0) });
         }
-        self.prepare_lanes()
+        FreeState(self.pass_lanes::<true, false>(0.0, 0.0))
     }
 
     /// The rest of [`Self::advance_on`], from its first part taken of this state
@@ -324,53 +329,25 @@ impl WheelsetStepper {
     ) {
         #[cfg(target_arch = "x86_64")]
         if D::AVX2 || crate::kernel::avx2_selected() {
-            // SAFETY: as in `prepare_on`.
-            return unsafe { self.advance_prepared_avx2(free, next_force) };
+            // SAFETY: as in `advance_on`.
+            unsafe { self.pass_avx2::<false, true>(free.0, next_force) };
+            return;
         }
-        self.advance_prepared_lanes(free, next_force);
+        self.pass_lanes::<false, true>(free.0, next_force);
     }
 
-    /// [`Self::prepare_on`] one 256-bit vector of modes at a time: each product fused with
-    /// the sum before it.
+    /// One pass over the mode blocks, one 256-bit vector of modes at a time, each product
+    /// fused with the sum before it: with `FREE`, the next step's free state from the step's
+    /// start (returned); with `STATE`, the step to `next_force` (the new state and the
+    /// outputs' sums, with the free state worked out here, or `free` where not `FREE`).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    unsafe fn prepare_avx2(&self) -> FreeState {
-        use std::arch::x86_64::*;
-        let (mul, add, fma) = (_mm256_mul_pd, _mm256_add_pd, _mm256_fmadd_pd);
-        let (force, a) = (
-            _mm256_set1_pd(self.force),
-            _mm256_set1_pd(self.axle_box_force),
-        );
-        let mut lanes = _mm256_setzero_pd();
-        for (b, ModeState { q, v }) in self.blocks.iter().zip(&self.state) {
-            // SAFETY: every pointer is that of a [f64; 4] (LANES = 4).
-            let load = |x: &[f64; LANES]| unsafe { _mm256_loadu_pd(x.as_ptr()) };
-            let r = mul(load(&b.axle_box_ratio), a);
-            let f0 = add(force, r);
-            // In the portable order, each product fused with the sum before it.
-            let free = fma(
-                load(&b.free_f1),
-                r,
-                fma(
-                    load(&b.free_f0),
-                    f0,
-                    fma(load(&b.free_v), load(v), mul(load(&b.free_q), load(q))),
-                ),
-            );
-            lanes = add(lanes, free);
-        }
-        let mut free = [0.0; LANES];
-        // SAFETY: `free` is a [f64; 4].
-        unsafe { _mm256_storeu_pd(free.as_mut_ptr(), lanes) };
-        FreeState(free.iter().sum())
-    }
-
-    /// [`Self::advance_prepared_on`] one 256-bit vector of modes at a time.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
-    unsafe fn advance_prepared_avx2(&mut self, free: FreeState, next_force: f64) {
+    unsafe fn pass_avx2<const FREE: bool, const STATE: bool>(
+        &mut self,
+        free: f64,
+        next_force: f64,
+    ) -> f64 {
         use std::arch::x86_64::*;
         let (mul, add, fma) = (_mm256_mul_pd, _mm256_add_pd, _mm256_fmadd_pd);
         let (force, next, a) = (
@@ -378,13 +355,14 @@ impl WheelsetStepper {
             _mm256_set1_pd(next_force),
             _mm256_set1_pd(self.axle_box_force),
         );
-        let mut lanes = [_mm256_setzero_pd(); 4];
+        // wheel, axle box, axle-box velocity, axle-box restoring (see StateSums); free state.
+        let (mut lanes, mut free_lanes) = ([_mm256_setzero_pd(); 4], _mm256_setzero_pd());
         for (b, ModeState { q, v }) in self.blocks.iter().zip(&mut self.state) {
             // SAFETY: every pointer is that of a [f64; 4] (LANES = 4).
             let load = |x: &[f64; LANES]| unsafe { _mm256_loadu_pd(x.as_ptr()) };
             let ratio = load(&b.axle_box_ratio);
             let r = mul(ratio, a);
-            let (f0, f1) = (add(force, r), add(next, r));
+            let f0 = add(force, r);
             let (qi, vi) = (load(q), load(v));
             // Four weighted terms summed in the portable order (the force at the step's
             // end last), each product fused with the sum before it.
@@ -396,85 +374,99 @@ impl WheelsetStepper {
                     fma(load(w[2]), x[2], fma(load(w[1]), x[1], first)),
                 )
             };
-            let qn = sum4([&b.phi_qq, &b.phi_qv, &b.g0_q, &b.g1_q], [qi, vi, f0, f1]);
-            let vn = sum4([&b.phi_vq, &b.phi_vv, &b.g0_v, &b.g1_v], [qi, vi, f0, f1]);
-            unsafe {
-                _mm256_storeu_pd(q.as_mut_ptr(), qn);
-                _mm256_storeu_pd(v.as_mut_ptr(), vn);
+            if FREE {
+                let free = sum4(
+                    [&b.free_q, &b.free_v, &b.free_f0, &b.free_f1],
+                    [qi, vi, f0, r],
+                );
+                free_lanes = add(free_lanes, free);
             }
-            lanes[0] = add(lanes[0], qn);
-            lanes[1] = fma(ratio, qn, lanes[1]);
-            lanes[2] = fma(ratio, vn, lanes[2]);
-            let restoring = fma(load(&b.restoring_v), vn, mul(load(&b.restoring_q), qn));
-            lanes[3] = add(lanes[3], restoring);
-        }
-        // The four sums in one transpose (column k: lane k of each), each summed in the
-        // lanes' order as the portable code sums it.
-        let (low01, high01) = (
-            _mm256_unpacklo_pd(lanes[0], lanes[1]),
-            _mm256_unpackhi_pd(lanes[0], lanes[1]),
-        );
-        let (low23, high23) = (
-            _mm256_unpacklo_pd(lanes[2], lanes[3]),
-            _mm256_unpackhi_pd(lanes[2], lanes[3]),
-        );
-        let columns = [
-            _mm256_permute2f128_pd(low01, low23, 0x20),
-            _mm256_permute2f128_pd(high01, high23, 0x20),
-            _mm256_permute2f128_pd(low01, low23, 0x31),
-            _mm256_permute2f128_pd(high01, high23, 0x31),
-        ];
-        let sums = add(add(add(columns[0], columns[1]), columns[2]), columns[3]);
-        let mut four = [0.0; LANES];
-        // SAFETY: `four` is a [f64; 4].
-        unsafe { _mm256_storeu_pd(four.as_mut_ptr(), sums) };
-        self.finish_step(four, free, next_force);
-    }
-
-    /// [`Self::prepare_on`], mode blocks in [`LANES`] independent lanes.
-    fn prepare_lanes(&self) -> FreeState {
-        let (force, a) = (self.force, self.axle_box_force);
-        let mut lanes = [0.0; LANES];
-        for (b, ModeState { q, v }) in self.blocks.iter().zip(&self.state) {
-            for k in 0..LANES {
-                let r = b.axle_box_ratio[k] * a;
-                let f0 = force + r;
-                lanes[k] +=
-                    b.free_q[k] * q[k] + b.free_v[k] * v[k] + b.free_f0[k] * f0 + b.free_f1[k] * r;
+            if STATE {
+                let f1 = add(next, r);
+                let qn = sum4([&b.phi_qq, &b.phi_qv, &b.g0_q, &b.g1_q], [qi, vi, f0, f1]);
+                let vn = sum4([&b.phi_vq, &b.phi_vv, &b.g0_v, &b.g1_v], [qi, vi, f0, f1]);
+                unsafe {
+                    _mm256_storeu_pd(q.as_mut_ptr(), qn);
+                    _mm256_storeu_pd(v.as_mut_ptr(), vn);
+                }
+                lanes[0] = add(lanes[0], qn);
+                lanes[1] = fma(ratio, qn, lanes[1]);
+                lanes[2] = fma(ratio, vn, lanes[2]);
+                let restoring = fma(load(&b.restoring_v), vn, mul(load(&b.restoring_q), qn));
+                lanes[3] = add(lanes[3], restoring);
             }
         }
-        FreeState(lanes.iter().sum())
+        let free = if FREE {
+            let mut each = [0.0; LANES];
+            // SAFETY: `each` is a [f64; 4].
+            unsafe { _mm256_storeu_pd(each.as_mut_ptr(), free_lanes) };
+            each.iter().sum()
+        } else {
+            free
+        };
+        if STATE {
+            // The four sums in one transpose (column k: lane k of each), each summed in the
+            // lanes' order as the portable code sums it.
+            let (low01, high01) = (
+                _mm256_unpacklo_pd(lanes[0], lanes[1]),
+                _mm256_unpackhi_pd(lanes[0], lanes[1]),
+            );
+            let (low23, high23) = (
+                _mm256_unpacklo_pd(lanes[2], lanes[3]),
+                _mm256_unpackhi_pd(lanes[2], lanes[3]),
+            );
+            let columns = [
+                _mm256_permute2f128_pd(low01, low23, 0x20),
+                _mm256_permute2f128_pd(high01, high23, 0x20),
+                _mm256_permute2f128_pd(low01, low23, 0x31),
+                _mm256_permute2f128_pd(high01, high23, 0x31),
+            ];
+            let sums = add(add(add(columns[0], columns[1]), columns[2]), columns[3]);
+            let mut four = [0.0; LANES];
+            // SAFETY: `four` is a [f64; 4].
+            unsafe { _mm256_storeu_pd(four.as_mut_ptr(), sums) };
+            self.finish_step(four, free, next_force);
+        }
+        free
     }
 
-    /// [`Self::advance_prepared_on`], mode blocks in [`LANES`] independent lanes.
-    fn advance_prepared_lanes(&mut self, free: FreeState, next_force: f64) {
+    /// [`Self::pass_avx2`] in [`LANES`] independent lanes (the portable step).
+    fn pass_lanes<const FREE: bool, const STATE: bool>(
+        &mut self,
+        free: f64,
+        next_force: f64,
+    ) -> f64 {
         let (force, a) = (self.force, self.axle_box_force);
-        // wheel, axle box, axle-box velocity, axle-box restoring (see StateSums).
-        let mut lanes = [[0.0; LANES]; 4];
+        // wheel, axle box, axle-box velocity, axle-box restoring (see StateSums); free state.
+        let (mut lanes, mut free_lanes) = ([[0.0; LANES]; 4], [0.0; LANES]);
         for (b, ModeState { q, v }) in self.blocks.iter().zip(&mut self.state) {
             for k in 0..LANES {
                 let r = b.axle_box_ratio[k] * a;
-                let (f0, f1) = (force + r, next_force + r);
+                let f0 = force + r;
                 let (qi, vi) = (q[k], v[k]);
-                let qn = b.phi_qq[k] * qi + b.phi_qv[k] * vi + b.g0_q[k] * f0 + b.g1_q[k] * f1;
-                let vn = b.phi_vq[k] * qi + b.phi_vv[k] * vi + b.g0_v[k] * f0 + b.g1_v[k] * f1;
-                q[k] = qn;
-                v[k] = vn;
-                lanes[0][k] += qn;
-                lanes[1][k] += b.axle_box_ratio[k] * qn;
-                lanes[2][k] += b.axle_box_ratio[k] * vn;
-                lanes[3][k] += b.restoring_q[k] * qn + b.restoring_v[k] * vn;
+                if FREE {
+                    free_lanes[k] +=
+                        b.free_q[k] * qi + b.free_v[k] * vi + b.free_f0[k] * f0 + b.free_f1[k] * r;
+                }
+                if STATE {
+                    let f1 = next_force + r;
+                    let qn = b.phi_qq[k] * qi + b.phi_qv[k] * vi + b.g0_q[k] * f0 + b.g1_q[k] * f1;
+                    let vn = b.phi_vq[k] * qi + b.phi_vv[k] * vi + b.g0_v[k] * f0 + b.g1_v[k] * f1;
+                    q[k] = qn;
+                    v[k] = vn;
+                    lanes[0][k] += qn;
+                    lanes[1][k] += b.axle_box_ratio[k] * qn;
+                    lanes[2][k] += b.axle_box_ratio[k] * vn;
+                    lanes[3][k] += b.restoring_q[k] * qn + b.restoring_v[k] * vn;
+                }
             }
         }
-        let total = |l: [f64; LANES]| l.iter().sum::<f64>();
-        self.finish_step(lanes.map(total), free, next_force);
-    }
-
-    /// The portable step ([`Self::advance`] in [`LANES`] lanes), as the tests compare it.
-    #[cfg(test)]
-    fn advance_lanes(&mut self, next_force: f64) {
-        let free = self.prepare_lanes();
-        self.advance_prepared_lanes(free, next_force);
+        let free = if FREE { free_lanes.iter().sum() } else { free };
+        if STATE {
+            let total = |l: [f64; LANES]| l.iter().sum::<f64>();
+            self.finish_step(lanes.map(total), free, next_force);
+        }
+        free
     }
 
     /// The state sums (wheel, axle box, axle-box velocity, axle-box restoring) and the
@@ -482,7 +474,7 @@ impl WheelsetStepper {
     fn finish_step(
         &mut self,
         [wheel, axle_box, velocity, restoring]: [f64; 4],
-        free: FreeState,
+        free_state: f64,
         next_force: f64,
     ) {
         self.sums = StateSums {
@@ -490,7 +482,7 @@ impl WheelsetStepper {
             axle_box,
             axle_box_velocity: velocity,
             axle_box_restoring: restoring,
-            free_state: free.0,
+            free_state,
         };
         self.force = next_force;
     }
@@ -609,6 +601,57 @@ mod tests {
         assert!((zs - z).abs() < 1e-4 * z.abs(), "{zs} vs {z}");
     }
 
+    /// A step in two parts (`prepare_on`, then `advance_prepared_on`, the one-wheelset
+    /// loop's) gives the bits of the step in one pass, on the portable path and on AVX2, the
+    /// axle-box force changing every step.
+    #[test]
+    fn a_step_in_two_parts_is_the_step_in_one() {
+        let mut three = two_mode();
+        three.modes.push(SymmetricMode {
+            frequency_hz: 1500.0,
+            modal_mass: 300.0,
+            axle_box_ratio: 1.2,
+        });
+        fn check<D: crate::kernel::Dispatch>(model: &ModalWheelset, d: D, portable: bool) {
+            let mut whole = WheelsetStepper::new(model, 5e-5);
+            let mut parts = whole.clone();
+            let bits = |s: &WheelsetStepper| {
+                [
+                    s.wheel_displacement(),
+                    s.axle_box_displacement(),
+                    s.axle_box_velocity(),
+                    s.axle_box_acceleration(),
+                    s.free_displacement(),
+                ]
+                .map(f64::to_bits)
+            };
+            for n in 1..=300 {
+                let force = 7e4 + 3e3 * (n as f64 * 0.37).sin();
+                let axle_box = -0.1 * force + 50.0 * (n as f64 * 0.11).cos();
+                whole.set_axle_box_force(axle_box);
+                parts.set_axle_box_force(axle_box);
+                if portable {
+                    whole.pass_lanes::<true, true>(0.0, force);
+                    let free = parts.pass_lanes::<true, false>(0.0, 0.0);
+                    parts.pass_lanes::<false, true>(free, force);
+                } else {
+                    whole.advance_on(force, d);
+                    let free_state = parts.prepare_on(d);
+                    parts.advance_prepared_on(free_state, force, d);
+                }
+                assert_eq!(bits(&whole), bits(&parts), "step {n}");
+            }
+        }
+        for model in [two_mode(), three] {
+            check(&model, crate::kernel::RunTime, true);
+            check(&model, crate::kernel::RunTime, false);
+            #[cfg(target_arch = "x86_64")]
+            if let Some(avx2) = crate::kernel::Avx2::selected() {
+                check(&model, avx2, false);
+            }
+        }
+    }
+
     /// The AVX2 step (fused multiply-adds) and the portable step agree to rounding, for a
     /// model whose modes do not fill the last block and one that does: every output within
     /// 1e-13 of the largest it reaches over the run (each product's rounding is 1.1e-16 of
@@ -644,12 +687,9 @@ mod tests {
                 let force = 7e4 + 3e3 * (n as f64 * 0.37).sin();
                 portable.set_axle_box_force(-0.1 * force);
                 vector.set_axle_box_force(-0.1 * force);
-                portable.advance_lanes(force);
+                portable.pass_lanes::<true, true>(0.0, force);
                 // SAFETY: the CPU has AVX2 and FMA (checked above).
-                unsafe {
-                    let free = vector.prepare_avx2();
-                    vector.advance_prepared_avx2(free, force);
-                }
+                unsafe { vector.pass_avx2::<true, true>(0.0, force) };
                 for (k, (p, v)) in outputs(&portable).iter().zip(outputs(&vector)).enumerate() {
                     largest[k] = largest[k].max(p.abs());
                     worst[k] = worst[k].max((p - v).abs());
@@ -686,7 +726,7 @@ mod tests {
                 s.set_axle_box_force(-0.1 * force + 50.0 * (n as f64 * 0.11).cos());
                 let predicted = s.free_displacement() + s.compliance() * force;
                 if portable {
-                    s.advance_lanes(force);
+                    s.pass_lanes::<true, true>(0.0, force);
                 } else {
                     s.advance(force);
                 }
