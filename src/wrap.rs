@@ -222,7 +222,7 @@ mod tests {
     fn lanes_wrap_as_one_lane_does() {
         use crate::kernel::{Avx2, Dispatch};
         use std::arch::x86_64::*;
-        let Some(avx2) = Avx2::selected() else {
+        let Some(avx2) = Avx2::available() else {
             eprintln!("no AVX2 here: the lanes are not tested");
             return;
         };
@@ -251,7 +251,7 @@ mod tests {
             let p = Period::new(period);
             for x in xs.chunks_exact(4) {
                 let mut lanes = ([0.0; 4], [0.0; 4]);
-                // SAFETY: `Avx2::selected` found AVX2.
+                // SAFETY: `Avx2::available` found AVX2.
                 unsafe {
                     let (r, c) = p.wrap_counted_avx2(_mm256_loadu_pd(x.as_ptr()));
                     _mm256_storeu_pd(lanes.0.as_mut_ptr(), r);

@@ -58,7 +58,7 @@ fn every_path_matches_the_reference_within_its_bound() {
 }
 
 /// The hot loops' dispatch types reach the same kernels as the path they stand for, to the
-/// bit: `RunTime` the selected path, `Avx2` (where AVX2 is the selected path) the AVX2 one.
+/// bit: `RunTime` the selected path, `Avx2` and `Avx512` (where the CPU has them) theirs.
 #[test]
 fn dispatch_types_give_the_bits_of_their_path() {
     let mut rng = StdRng::seed_from_u64(7);
@@ -76,12 +76,23 @@ fn dispatch_types_give_the_bits_of_their_path() {
             one,
             "run time, one row, n {n}"
         );
+        /// A token's kernels against its path's, called through the run-time choice.
+        fn check<D: Dispatch>(d: D, path: SimdPath, (a, b, h): (&[f32], &[f32], &[f32])) {
+            let bits = |(x, y): (f64, f64)| (x.to_bits(), y.to_bits());
+            let n = h.len();
+            let one = dot1_on(path, a, h).to_bits();
+            assert_eq!(d.dot1(a, h).to_bits(), one, "{path:?}, one row, n {n}");
+            let two = bits(dot2_on(path, a, b, h));
+            assert_eq!(bits(d.dot2(a, b, h)), two, "{path:?}, n {n}");
+        }
         #[cfg(target_arch = "x86_64")]
-        if let Some(avx2) = wheelrail::kernel::Avx2::selected() {
-            assert_eq!(one, dot1_on(SimdPath::Avx2, &a, &h).to_bits());
-            assert_eq!(avx2.dot1(&a, &h).to_bits(), one, "avx2, one row, n {n}");
-            assert_eq!(selected, bits(dot2_on(SimdPath::Avx2, &a, &b, &h)));
-            assert_eq!(bits(avx2.dot2(&a, &b, &h)), selected, "avx2, n {n}");
+        {
+            if let Some(avx2) = wheelrail::kernel::Avx2::available() {
+                check(avx2, SimdPath::Avx2, (&a, &b, &h));
+            }
+            if let Some(avx512) = wheelrail::kernel::Avx512::available() {
+                check(avx512, SimdPath::Avx512, (&a, &b, &h));
+            }
         }
     }
 }
@@ -114,8 +125,13 @@ fn one_pass_kernels_give_the_bits_of_the_separate_ones() {
         let (c, _, _) = kernel_rows(&mut rng, n);
         check(RunTime, "run time", (&a, &b, &c), &h);
         #[cfg(target_arch = "x86_64")]
-        if let Some(avx2) = wheelrail::kernel::Avx2::selected() {
-            check(avx2, "avx2", (&a, &b, &c), &h);
+        {
+            if let Some(avx2) = wheelrail::kernel::Avx2::available() {
+                check(avx2, "avx2", (&a, &b, &c), &h);
+            }
+            if let Some(avx512) = wheelrail::kernel::Avx512::available() {
+                check(avx512, "avx512", (&a, &b, &c), &h);
+            }
         }
     }
 }

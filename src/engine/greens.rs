@@ -27,7 +27,7 @@ use super::vehicle::Vehicle;
 use super::{check_speed, Chunk, ChunkWriter, EngineError, Kinematics, Model, Solved};
 use crate::excitation::{ContactInput, Excitation, RailIrregularity, Roll, RollMark, WheelDefects};
 #[cfg(target_arch = "x86_64")]
-use crate::kernel::Avx2;
+use crate::kernel::{Avx2, Avx512};
 use crate::kernel::{Dispatch, RunTime};
 use crate::track::green::{BayPhase, GreensMatrix, MatrixSet, RailGreenGrid};
 use crate::track::ForceHistory;
@@ -463,11 +463,31 @@ impl GreensMatrixSolver {
         b: &mut StepBuffers,
     ) -> Result<(), EngineError> {
         #[cfg(target_arch = "x86_64")]
-        if let Some(avx2) = Avx2::selected() {
-            // SAFETY: an `Avx2` exists only where the CPU has AVX2 and FMA.
-            return unsafe { self.advance_wheelsets_avx2::<AXLES>(n, chunks, b, avx2) };
+        {
+            if let Some(avx512) = Avx512::selected() {
+                // SAFETY: an `Avx512` exists only where the CPU has AVX-512F, AVX2 and FMA.
+                return unsafe { self.advance_wheelsets_avx512::<AXLES>(n, chunks, b, avx512) };
+            }
+            if let Some(avx2) = Avx2::selected() {
+                // SAFETY: an `Avx2` exists only where the CPU has AVX2 and FMA.
+                return unsafe { self.advance_wheelsets_avx2::<AXLES>(n, chunks, b, avx2) };
+            }
         }
         self.wheelsets_steps::<AXLES, _>(n, chunks, b, RunTime)
+    }
+
+    /// [`Self::wheelsets_steps`] compiled with AVX-512F, AVX2 and FMA (see
+    /// [`Self::advance_one_wheelset_avx2`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn advance_wheelsets_avx512<const AXLES: usize>(
+        &mut self,
+        n: usize,
+        chunks: &mut [ChunkWriter],
+        b: &mut StepBuffers,
+        avx512: Avx512,
+    ) -> Result<(), EngineError> {
+        self.wheelsets_steps::<AXLES, _>(n, chunks, b, avx512)
     }
 
     /// [`Self::wheelsets_steps`] compiled with AVX2 and FMA (see
@@ -709,11 +729,31 @@ impl GreensMatrixSolver {
         b: &mut StepBuffers,
     ) -> Result<(), EngineError> {
         #[cfg(target_arch = "x86_64")]
-        if let Some(avx2) = Avx2::selected() {
-            // SAFETY: an `Avx2` exists only where the CPU has AVX2 and FMA.
-            return unsafe { self.advance_one_wheelset_avx2(n, chunk, b, avx2) };
+        {
+            if let Some(avx512) = Avx512::selected() {
+                // SAFETY: an `Avx512` exists only where the CPU has AVX-512F, AVX2 and FMA.
+                return unsafe { self.advance_one_wheelset_avx512(n, chunk, b, avx512) };
+            }
+            if let Some(avx2) = Avx2::selected() {
+                // SAFETY: an `Avx2` exists only where the CPU has AVX2 and FMA.
+                return unsafe { self.advance_one_wheelset_avx2(n, chunk, b, avx2) };
+            }
         }
         self.one_wheelset_steps(n, chunk, b, RunTime)
+    }
+
+    /// [`Self::one_wheelset_steps`] compiled with AVX-512F, AVX2 and FMA: as
+    /// [`Self::advance_one_wheelset_avx2`], with the dot products' AVX-512 kernels.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn advance_one_wheelset_avx512(
+        &mut self,
+        n: usize,
+        chunk: &mut ChunkWriter,
+        b: &mut StepBuffers,
+        avx512: Avx512,
+    ) -> Result<(), EngineError> {
+        self.one_wheelset_steps(n, chunk, b, avx512)
     }
 
     /// [`Self::one_wheelset_steps`] compiled with AVX2 and FMA: the dot products and the modal
@@ -1067,6 +1107,32 @@ mod tests {
             }
             // The last chunk ran at the target speed, through a constant-speed loop.
             assert_eq!(fast.kinematics.speed, fast.kinematics.target);
+        }
+    }
+
+    /// The test above on every SIMD path the CPU has, each forced (`WHEELRAIL_SIMD`, read
+    /// once per process) in a run of this test binary of its own: each path's loop copy
+    /// (AVX-512's, AVX2's, the run-time calls on the portable kernels) against the general
+    /// step on the same path.
+    #[test]
+    fn constant_speed_loops_equal_the_general_step_on_every_path() {
+        if std::env::var_os("WHEELRAIL_SIMD").is_some() {
+            return; // a forced run: the test above is its check
+        }
+        let name = "engine::greens::tests::constant_speed_loops_equal_the_general_step";
+        for path in crate::kernel::available() {
+            let out = std::process::Command::new(std::env::current_exe().unwrap())
+                .args([name, "--exact", "--test-threads=1"])
+                .env("WHEELRAIL_SIMD", path.name())
+                .output()
+                .unwrap();
+            let text = String::from_utf8_lossy(&out.stdout);
+            assert!(
+                out.status.success() && text.contains("1 passed"),
+                "{}: {text}{}",
+                path.name(),
+                String::from_utf8_lossy(&out.stderr)
+            );
         }
     }
 

@@ -579,8 +579,13 @@ mod tests {
         let fresh = || ContactInput::new(&e, radius, filter, dt, 0.0);
         let mut ahead = vec![in_blocks(fresh(), ds, &positions, RunTime)];
         #[cfg(target_arch = "x86_64")]
-        if let Some(avx2) = crate::kernel::Avx2::selected() {
-            ahead.push(in_blocks(fresh(), ds, &positions, avx2));
+        {
+            if let Some(avx2) = crate::kernel::Avx2::available() {
+                ahead.push(in_blocks(fresh(), ds, &positions, avx2));
+            }
+            if let Some(avx512) = crate::kernel::Avx512::available() {
+                ahead.push(in_blocks(fresh(), ds, &positions, avx512));
+            }
         }
         for rolls in ahead {
             for (k, (a, b)) in rolls.iter().zip(&stepped).enumerate() {

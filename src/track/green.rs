@@ -2152,8 +2152,13 @@ mod tests {
         }
         check(&matrix, &positions, crate::kernel::RunTime);
         #[cfg(target_arch = "x86_64")]
-        if let Some(avx2) = crate::kernel::Avx2::selected() {
-            check(&matrix, &positions, avx2);
+        {
+            if let Some(avx2) = crate::kernel::Avx2::available() {
+                check(&matrix, &positions, avx2);
+            }
+            if let Some(avx512) = crate::kernel::Avx512::available() {
+                check(&matrix, &positions, avx512);
+            }
         }
     }
 

@@ -646,8 +646,13 @@ mod tests {
             check(&model, crate::kernel::RunTime, true);
             check(&model, crate::kernel::RunTime, false);
             #[cfg(target_arch = "x86_64")]
-            if let Some(avx2) = crate::kernel::Avx2::selected() {
-                check(&model, avx2, false);
+            {
+                if let Some(avx2) = crate::kernel::Avx2::available() {
+                    check(&model, avx2, false);
+                }
+                if let Some(avx512) = crate::kernel::Avx512::available() {
+                    check(&model, avx512, false);
+                }
             }
         }
     }
