@@ -267,6 +267,7 @@ impl Dispatch for Avx2 {
 /// The AVX-512 path, called directly: only to be had where the CPU has AVX-512F, and AVX2
 /// and FMA as well (the modal stepper's and the wrap's vector code is AVX2's); the solver's
 /// loops take it where it is the selected path.
+///
 /// The dot products are [`dot2`]'s and [`dot1`]'s AVX-512 kernels inlined, so the same bits
 /// as [`RunTime`] on that path; a bogie's fused reads are the same kernel over three rows.
 #[cfg(target_arch = "x86_64")]
