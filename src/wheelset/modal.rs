@@ -553,6 +553,17 @@ struct ForceWeights {
 mod tests {
     use super::*;
 
+    /// [`two_mode`] with a third mode (1500 Hz).
+    fn three_mode() -> ModalWheelset {
+        let mut three = two_mode();
+        three.modes.push(SymmetricMode {
+            frequency_hz: 1500.0,
+            modal_mass: 300.0,
+            axle_box_ratio: 1.2,
+        });
+        three
+    }
+
     fn two_mode() -> ModalWheelset {
         ModalWheelset {
             half_mass: 726.7,
@@ -606,12 +617,7 @@ mod tests {
     /// axle-box force changing every step.
     #[test]
     fn a_step_in_two_parts_is_the_step_in_one() {
-        let mut three = two_mode();
-        three.modes.push(SymmetricMode {
-            frequency_hz: 1500.0,
-            modal_mass: 300.0,
-            axle_box_ratio: 1.2,
-        });
+        let three = three_mode();
         fn check<D: crate::kernel::Dispatch>(model: &ModalWheelset, d: D, portable: bool) {
             let mut whole = WheelsetStepper::new(model, 5e-5);
             let mut parts = whole.clone();
@@ -669,12 +675,7 @@ mod tests {
             eprintln!("no AVX2 here: nothing to compare");
             return;
         }
-        let mut three = two_mode();
-        three.modes.push(SymmetricMode {
-            frequency_hz: 1500.0,
-            modal_mass: 300.0,
-            axle_box_ratio: 1.2,
-        });
+        let three = three_mode();
         for model in [two_mode(), three] {
             let mut portable = WheelsetStepper::new(&model, 5e-5);
             let mut vector = portable.clone();
@@ -718,12 +719,7 @@ mod tests {
     /// free part sums the modes in another grouping than the step does).
     #[test]
     fn free_displacement_and_compliance_give_the_next_step() {
-        let mut three = two_mode();
-        three.modes.push(SymmetricMode {
-            frequency_hz: 1500.0,
-            modal_mass: 300.0,
-            axle_box_ratio: 1.2,
-        });
+        let three = three_mode();
         for portable in [false, true] {
             let mut s = WheelsetStepper::new(&three, 5e-5);
             for n in 1..=300 {
