@@ -219,11 +219,12 @@ fn node_benchmarks(config: &Config, args: &BenchArgs) -> Result<()> {
     );
     let (r, _, _) = run("fast", 0.0, 120.0, false)?;
     println!(
-        "  as fast as possible, 120 s simulated: {:6.1} x real time (targets >= 50 x, >= 200 x); solver {:.0} %, \
-         messages + recording {:.0} % of the wall time; {} of {} messages handed to DDS",
+        "  as fast as possible, 120 s simulated: {:6.1} x real time (targets >= 50 x, >= 200 x); busy: solver {:.0} %, \
+         messages {:.0} %, recording {:.0} % of the wall time (three threads); {} of {} messages handed to DDS",
         r.sim_time / r.wall_time,
         r.solver_time / r.wall_time * 100.0,
         r.output_time / r.wall_time * 100.0,
+        r.recording_time / r.wall_time * 100.0,
         r.messages_published - r.messages_unsubscribed,
         r.messages_published
     );

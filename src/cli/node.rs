@@ -219,7 +219,7 @@ pub fn run(config: &Config, args: &NodeArgs, ros: &RosArgs) -> Result<()> {
     let solver_share = report.solver_time / report.wall_time.max(1e-9) * 100.0;
     eprintln!(
         "stopped after {:.2} s simulated in {:.2} s ({:.1}x real time): {} chunks, {} overruns, \
-         {} messages published ({} with no subscriber: recorded, not sent), inputs {} accepted / {} refused; solver {:.1} % and outputs {:.1} % of the wall time",
+         {} messages published ({} with no subscriber: recorded, not sent), inputs {} accepted / {} refused; solver {:.1} %, outputs {:.1} % and recording {:.1} % of the wall time (threads of their own)",
         report.sim_time,
         report.wall_time,
         report.sim_time / report.wall_time.max(1e-9),
@@ -231,6 +231,7 @@ pub fn run(config: &Config, args: &NodeArgs, ros: &RosArgs) -> Result<()> {
         report.refused_inputs,
         solver_share,
         report.output_time / report.wall_time.max(1e-9) * 100.0,
+        report.recording_time / report.wall_time.max(1e-9) * 100.0,
     );
     if let Some((dir, meta)) = &report.bag {
         eprintln!(

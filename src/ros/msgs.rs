@@ -12,9 +12,18 @@ pub trait Interface: Serialize {
     /// `package/Type` (the MCAP schema name is `package/msg/Type`).
     const NAME: &'static str;
 
-    /// The message's CDR payload ([`to_cdr`]; a type may write the same bytes faster).
+    /// Appends the message's CDR payload to `out` ([`append_cdr`]; a type may write the same
+    /// bytes faster).
+    fn write_cdr(&self, out: &mut Vec<u8>) {
+        append_cdr(out, self)
+    }
+
+    /// The message's CDR payload.
     fn cdr(&self) -> Vec<u8> {
-        to_cdr(self)
+        // Room for the largest fixed-size message, `sensor_msgs/Imu` (~330 bytes).
+        let mut out = Vec::with_capacity(512);
+        self.write_cdr(&mut out);
+        out
     }
 
     fn package() -> &'static str {
@@ -405,11 +414,12 @@ impl Interface for SignalChunk {
     /// [`to_cdr`] byte for byte, each sample array copied in one piece: through serde, value by
     /// value (~6000 per message of 500 samples), they were about a tenth of the node's output
     /// thread (test `the_same_bytes_as_cdr_encoding`).
-    fn cdr(&self) -> Vec<u8> {
+    fn write_cdr(&self, out: &mut Vec<u8>) {
         use super::cdr::{write_body, write_sequence};
         // The head and twelve lengths (with padding) in 256 bytes, 70 bytes a sample.
-        let mut out = Vec::with_capacity(256 + 70 * self.contact_force.len());
+        out.reserve(256 + 70 * self.contact_force.len());
         out.extend_from_slice(&ENCAPSULATION);
+        let body = out.len();
         let head = (
             &self.header,
             self.chunk_index,
@@ -420,21 +430,19 @@ impl Interface for SignalChunk {
             self.acceleration,
             self.position,
         );
-        write_body(&mut out, ENCAPSULATION.len(), &head).expect("plain fields always serialize");
-        let body = ENCAPSULATION.len();
-        write_sequence(&mut out, body, &self.contact_force);
-        write_sequence(&mut out, body, &self.wheel_displacement);
-        write_sequence(&mut out, body, &self.rail_displacement);
-        write_sequence(&mut out, body, &self.deflection);
-        write_sequence(&mut out, body, &self.in_contact);
-        write_sequence(&mut out, body, &self.axle_box_acceleration);
-        write_sequence(&mut out, body, &self.wheel_angle);
-        write_sequence(&mut out, body, &self.revolution_pulse);
-        write_sequence(&mut out, body, &self.wheel_irregularity);
-        write_sequence(&mut out, body, &self.rail_irregularity);
-        write_sequence(&mut out, body, &self.wheel_defect);
-        write_sequence(&mut out, body, &self.rail_defect);
-        out
+        write_body(out, body, &head).expect("plain fields always serialize");
+        write_sequence(out, body, &self.contact_force);
+        write_sequence(out, body, &self.wheel_displacement);
+        write_sequence(out, body, &self.rail_displacement);
+        write_sequence(out, body, &self.deflection);
+        write_sequence(out, body, &self.in_contact);
+        write_sequence(out, body, &self.axle_box_acceleration);
+        write_sequence(out, body, &self.wheel_angle);
+        write_sequence(out, body, &self.revolution_pulse);
+        write_sequence(out, body, &self.wheel_irregularity);
+        write_sequence(out, body, &self.rail_irregularity);
+        write_sequence(out, body, &self.wheel_defect);
+        write_sequence(out, body, &self.rail_defect);
     }
 }
 
@@ -446,12 +454,16 @@ const ENCAPSULATION: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
 /// CDR payload as it goes on the wire and into MCAP: the 4-byte encapsulation header
 /// (CDR little endian) followed by the message.
 pub fn to_cdr<M: Serialize + ?Sized>(message: &M) -> Vec<u8> {
-    // Room for the largest fixed-size message, `sensor_msgs/Imu` (~330 bytes).
     let mut out = Vec::with_capacity(512);
-    out.extend_from_slice(&ENCAPSULATION);
-    super::cdr::write_body(&mut out, ENCAPSULATION.len(), message)
-        .expect("plain message types always serialize");
+    append_cdr(&mut out, message);
     out
+}
+
+/// [`to_cdr`] appended to `out` (the CDR alignment counts from where the payload starts).
+pub fn append_cdr<M: Serialize + ?Sized>(out: &mut Vec<u8>, message: &M) {
+    out.extend_from_slice(&ENCAPSULATION);
+    let body = out.len();
+    super::cdr::write_body(out, body, message).expect("plain message types always serialize");
 }
 
 /// Decodes a CDR payload with its encapsulation header (little or big endian).
@@ -574,6 +586,16 @@ mod tests {
                 reference.extend(cdr_encoding::to_vec::<M, byteorder::LittleEndian>(m).unwrap());
                 assert_eq!(to_cdr(m), reference, "{} (salt {salt})", M::NAME);
                 assert_eq!(m.cdr(), reference, "{}, its own cdr (salt {salt})", M::NAME);
+                // Appended behind other bytes (as into the recorder's batches), the alignment
+                // still counts from the payload's own start.
+                let mut batch = vec![7u8; 3 + salt];
+                m.write_cdr(&mut batch);
+                assert_eq!(
+                    batch[3 + salt..],
+                    reference,
+                    "{}, appended (salt {salt})",
+                    M::NAME
+                );
             }
         }
     }

@@ -174,6 +174,7 @@ pub(super) async fn run(
         wall_time: 0.0,
         solver_time: 0.0,
         output_time: 0.0,
+        recording_time: 0.0,
         overruns: 0,
         accepted_inputs: 0,
         refused_inputs: 0,
@@ -322,6 +323,9 @@ pub(super) async fn run(
                 sim.publish(m);
                 state.published_index = r;
             }
+            if let Some(recorder) = &mut sim.bag {
+                recorder.send_due();
+            }
             report.output_time += t.elapsed().as_secs_f64();
             if state.pacer.paced() {
                 serve(sim, &mut state, &commands, &stop).await;
@@ -355,6 +359,7 @@ pub(super) async fn run(
         );
     }
     report.cpu_time = process_cpu_time() - cpu_start;
+    report.recording_time = sim.bag.as_ref().map_or(0.0, |r| r.busy_seconds());
     report
         .memory
         .push((k as f64 * chunk_time, resident_memory()));

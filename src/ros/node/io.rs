@@ -1,11 +1,11 @@
 //! The node's topics: DDS topics and QoS, published outputs, command inputs without
 //! duplicates, and what goes into the bag.
 
-use super::status_line::clear_line;
+use super::recorder::Recorder;
 use super::system::now_ns;
 use super::{ros_err, NodeError};
-use crate::record::{BagWriter, TopicId};
-use crate::ros::msgs::{to_cdr, Interface};
+use crate::record::TopicId;
+use crate::ros::msgs::{append_cdr, Interface};
 use ros2_client::qos::{Durability, History, QosProfile as Qos, WhenFull};
 use ros2_client::{Gid, MessageInfo, MessageTypeName, Name, Node, Publisher, Subscription};
 use std::collections::HashMap;
@@ -132,31 +132,23 @@ impl<M: 'static + serde::de::DeserializeOwned> Input<M> {
     }
 }
 
-/// Writes to the bag; on a write error (disk full, ...) says so once and stops recording: the
-/// bag is finished up to its last commit and the simulation and publishing go on.
+/// Hands a message to the recorder (a no-op when not recording or the topic is not
+/// recorded); `encode` appends its CDR payload.
 pub(super) fn record(
-    bag: &mut Option<BagWriter>,
+    bag: &mut Option<Recorder>,
     topic: Option<TopicId>,
     log_time: u64,
     publish_time: u64,
-    payload: &[u8],
+    encode: impl FnOnce(&mut Vec<u8>),
 ) {
-    let (Some(writer), Some(topic)) = (bag.as_mut(), topic) else {
-        return;
-    };
-    if let Err(e) = writer.write(topic, log_time, publish_time, payload) {
-        eprintln!(
-            "{}error: recording to {} failed ({e}); recording stops, the simulation goes on",
-            clear_line(),
-            writer.directory().display()
-        );
-        *bag = None;
+    if let (Some(recorder), Some(topic)) = (bag.as_mut(), topic) {
+        recorder.write(topic, log_time, publish_time, encode);
     }
 }
 
 /// Records a received input with its source timestamp as the publish time.
 pub(super) fn record_input<M: serde::Serialize>(
-    bag: &mut Option<BagWriter>,
+    bag: &mut Option<Recorder>,
     topic: Option<TopicId>,
     msg: &M,
     info: &MessageInfo,
@@ -167,6 +159,6 @@ pub(super) fn record_input<M: serde::Serialize>(
             .source_timestamp()
             .map(|s| s.to_nanos().max(0) as u64)
             .unwrap_or(t);
-        record(bag, topic, t, published, &to_cdr(msg));
+        record(bag, topic, t, published, |out| append_cdr(out, msg));
     }
 }

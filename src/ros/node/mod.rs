@@ -36,11 +36,13 @@
 //! node matched it); duplicates are dropped by writer and sequence number.
 //!
 //! Threads: the solver runs in its own thread, a chunk ahead ([`solver_thread`]); the chunk loop
-//! (validation of inputs, messages, publishing, recording) runs on the async runtime.
+//! (validation of inputs, messages, publishing) runs on the async runtime and hands the
+//! encoded messages to the recorder's thread ([`recorder`]), which writes the bag.
 
 mod chunk_loop;
 pub mod control;
 mod io;
+mod recorder;
 mod sim;
 mod solver_thread;
 mod status_line;
@@ -117,8 +119,11 @@ pub struct RunReport {
     pub wall_time: f64,
     /// Wall-clock time spent in the solver [s].
     pub solver_time: f64,
-    /// Wall-clock time spent building messages, publishing and recording [s].
+    /// Wall-clock time spent building messages, publishing them and handing them to the
+    /// recorder [s].
     pub output_time: f64,
+    /// Wall-clock time the recorder's thread spent writing the bag [s].
+    pub recording_time: f64,
     pub overruns: u64,
     pub accepted_inputs: u64,
     pub refused_inputs: u64,
@@ -348,7 +353,7 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
     let mut sim = Sim {
         config,
         node,
-        bag,
+        bag: bag.map(recorder::Recorder::spawn).transpose()?,
         signals,
         imu,
         contact_force,
@@ -382,9 +387,9 @@ async fn run_async(config: &Config, options: &RunOptions) -> Result<RunReport, N
     let _ = solver_thread.join();
 
     // Finalise the bag whatever happened, then shut ROS down in order.
-    let bag = sim.bag.take().map(|b| {
+    let bag = sim.bag.take().and_then(|b| {
         let dir = b.directory().to_path_buf();
-        b.finish().map(|m| (dir, m))
+        b.finish().map(|m| m.map(|m| (dir, m)))
     });
     sim.node.stop_spinner();
     drop(sim);

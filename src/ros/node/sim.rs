@@ -3,14 +3,15 @@
 
 use super::control::Control;
 use super::io::{record, record_input, Input, Output};
+use super::recorder::Recorder;
 use super::solver_thread::Command;
 use super::status_line::clear_line;
 use super::system::now_ns;
 use crate::config::Config;
-use crate::record::{BagWriter, TopicId};
+use crate::record::TopicId;
 use crate::ros::commands::{check_defect, check_rail, check_speed, check_wheel_defect};
 use crate::ros::msgs::{
-    to_cdr, Clock, DefectEvent, Float64, Imu, Interface, Log, PolygonalDefect,
+    append_cdr, Clock, DefectEvent, Float64, Imu, Interface, Log, PolygonalDefect,
     RailIrregularity as RailMsg, SignalChunk, SimulationStatus, Time, WheelDefect, WrenchStamped,
 };
 use ros2_client::{MessageInfo, Node};
@@ -20,7 +21,7 @@ use ros2_client::{MessageInfo, Node};
 /// RustDDS wants for a clean shutdown.
 pub(super) struct Sim<'a> {
     pub config: &'a Config,
-    pub bag: Option<BagWriter>,
+    pub bag: Option<Recorder>,
     pub signals: Output<SignalChunk>,
     /// Per wheelset, leading first.
     pub imu: Vec<Output<Imu>>,
@@ -54,7 +55,7 @@ impl Sim<'_> {
     /// that matches later gets nothing written before either) and the serialisation and the
     /// writer's bookkeeping are skipped, as rclcpp nodes do with `get_subscription_count`.
     fn emit<M: Interface + Clone + 'static>(
-        bag: &mut Option<BagWriter>,
+        bag: &mut Option<Recorder>,
         node: &Node,
         output: &Output<M>,
         message: M,
@@ -62,7 +63,7 @@ impl Sim<'_> {
     ) {
         if output.recorded.is_some() {
             let t = now_ns();
-            record(bag, output.recorded, t, t, &message.cdr());
+            record(bag, output.recorded, t, t, |out| message.write_cdr(out));
         }
         counts.published += 1;
         if !output.has_subscriber(node) {
@@ -91,7 +92,9 @@ impl Sim<'_> {
                 function: "wheel_rail_sim".into(),
                 line: line!(),
             };
-            record(&mut self.bag, Some(topic), t, t, &to_cdr(&log));
+            record(&mut self.bag, Some(topic), t, t, |out| {
+                append_cdr(out, &log)
+            });
         }
     }
 
@@ -228,6 +231,21 @@ pub(super) enum Pending {
 impl Sim<'_> {
     /// Publishes `/diagnostics` once a wall-clock second (or at once with `now`) and records it.
     pub fn report(&mut self, mut health: super::control::Health, now: bool) {
+        if self.bag.as_ref().is_some_and(Recorder::failed) {
+            // The recorder said why on stderr; the thread is done with the bag.
+            let dir = self.bag.take().map(|r| {
+                let dir = r.directory().display().to_string();
+                r.finish();
+                dir
+            });
+            let handle = self.node.logging_handle();
+            ros2_client::rosout!(
+                handle,
+                ros2_client::ros2::LogLevel::Error,
+                "recording to {} failed; recording stopped, the simulation goes on",
+                dir.unwrap_or_default()
+            );
+        }
         health.recording = self
             .bag
             .as_ref()
@@ -237,14 +255,14 @@ impl Sim<'_> {
         if let Some(array) = self.control.report(&health, now) {
             if self.diagnostics_recorded.is_some() {
                 let t = now_ns();
-                record(
-                    &mut self.bag,
-                    self.diagnostics_recorded,
-                    t,
-                    t,
-                    &to_cdr(&array),
-                );
+                record(&mut self.bag, self.diagnostics_recorded, t, t, |out| {
+                    append_cdr(out, &array)
+                });
             }
+        }
+        // What was recorded between publications (inputs, diagnostics, while paused) too.
+        if let Some(recorder) = &mut self.bag {
+            recorder.send_due();
         }
     }
 
