@@ -475,6 +475,22 @@ fn finish(acc_a: &[f32], acc_b: &[f32], a: &[f32], b: &[f32], h: &[f32], n: usiz
     (sa, sb)
 }
 
+/// Asks for the cache line of `data[at]` (a hint: it neither reads nor faults, whatever
+/// the address, so `at` may lie beyond the slice).
+#[inline(always)]
+pub fn prefetch<T>(data: &[T], at: usize) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch only hints the cache and never faults; SSE is part of baseline
+    // x86-64.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+            data.as_ptr().wrapping_add(at).cast(),
+        )
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (data, at);
+}
+
 /// `sum a_i b_i` of two f64 slices of equal length on the selected path: the anti-alias FIR
 /// of the node's decimated outputs. AVX2 with FMA where the CPU has it (AVX-512 machines run
 /// the AVX2 code too: the filter is a small part of the node's work), else portable code with

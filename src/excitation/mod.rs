@@ -273,6 +273,15 @@ impl RailTable {
         self.continuous.is_empty() && self.discrete.is_empty()
     }
 
+    /// Asks for the continuous tables' samples at `x` in `[from, to]` ahead of their reads
+    /// (a hint; the discrete defects' tables are small).
+    #[inline(always)]
+    fn prefetch_span(&self, from: f64, to: f64) {
+        for table in &self.continuous {
+            table.prefetch_span(from, to);
+        }
+    }
+
     #[inline(always)]
     fn eval(&mut self, x: f64) -> (f64, u16) {
         if self.is_empty() {
@@ -494,8 +503,13 @@ impl ContactInput {
             (roll.input.wheel, roll.input.wheel_defect) = wheel.eval(roll.angle * radius);
         }
         if !rail.is_empty() {
-            for (&x, roll) in positions.iter().zip(out) {
+            for (&x, roll) in positions.iter().zip(&mut *out) {
                 (roll.input.rail, roll.input.rail_defect) = rail.eval(x - lag);
+            }
+            // The next block's stretch of rail, as far on as this one's (at this speed).
+            if let (Some(&first), Some(&last)) = (positions.first(), positions.last()) {
+                let block = last - first + ds;
+                rail.prefetch_span(last + ds - lag, last + block - lag);
             }
         }
     }

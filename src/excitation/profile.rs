@@ -240,6 +240,54 @@ impl ProfileLookup {
         };
         a + f * (b - a)
     }
+
+    /// Asks the CPU to bring the samples read for `x` in `[from, to]` into its cache (a
+    /// hint: nothing is read and no value changes). The rail's tables are read one block of
+    /// steps at a time, and a random roughness's table is 4 MB: without the hint, most of a
+    /// block's cache lines of it came from memory, one at a time (`perf`: the table's load
+    /// was 11 % of the step).
+    #[inline(always)]
+    pub fn prefetch_span(&self, from: f64, to: f64) {
+        const LINE: usize = 64;
+        let (first, last) = (
+            (from - self.origin) / self.spacing,
+            (to - self.origin) / self.spacing,
+        );
+        // Also no NaN; a span of more than a few thousand samples is not one block's.
+        if !(last >= first && last - first < 4096.0) {
+            return;
+        }
+        let n = self.values.len();
+        let start = if self.periodic {
+            crate::wrap::wrap(first, self.limit)
+        } else {
+            first.clamp(0.0, self.limit)
+        };
+        let start = crate::wrap::index_below(start, n);
+        let count = (last - first) as usize + 2;
+        let per_line = LINE
+            / match &self.values {
+                Samples::Single(_) => 4,
+                Samples::Double(_) => 8,
+            };
+        // A periodic table goes on at its start (the appended sample aside), the others end
+        // at their last sample.
+        let period = n - 1;
+        for k in (0..count + per_line).step_by(per_line) {
+            let mut i = start + k;
+            if self.periodic {
+                while i >= period {
+                    i -= period;
+                }
+            } else {
+                i = i.min(n - 1);
+            }
+            match &self.values {
+                Samples::Single(v) => crate::kernel::prefetch(v, i),
+                Samples::Double(v) => crate::kernel::prefetch(v, i),
+            }
+        }
+    }
 }
 
 /// What [`SampledProfile::filtered`] with symmetric `weights` does to a cosine of `theta`

@@ -50,7 +50,7 @@
 use super::history::{ForceHistory, HistoryLayout, HistoryRead};
 use super::periodic::{FloquetWaves, PeriodicError};
 use super::Track;
-use crate::kernel::LineAligned;
+use crate::kernel::{prefetch, LineAligned};
 use nalgebra::Matrix4;
 use num_complex::Complex64;
 use rayon::prelude::*;
@@ -961,22 +961,6 @@ impl Kernels {
     fn padded(&self, p: usize) -> &[f64] {
         &self.values[p % self.phases() * self.stride..][..self.stride]
     }
-}
-
-/// Asks for the cache line of `data[at]` (a hint: it neither reads nor faults, whatever
-/// the address).
-#[inline]
-fn prefetch(data: &[f32], at: usize) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: a prefetch only hints the cache and never faults; SSE is part of baseline
-    // x86-64.
-    unsafe {
-        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
-            data.as_ptr().wrapping_add(at).cast(),
-        )
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = (data, at);
 }
 
 /// For each receiver phase a and grid point g (in cells of P points from the receiver's
