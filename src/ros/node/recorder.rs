@@ -3,9 +3,11 @@
 //! next ones. As fast as possible, recording was most of the chunk loop's time, so on two
 //! cores it no longer waits for it.
 //!
-//! The loop sends a batch at the end of every publication (a tick of a few ms at real time):
-//! what a crash can lose is the open MCAP chunk, as before, plus the batches in flight (at
-//! real time none; as fast as possible at most [`BATCHES_IN_FLIGHT`] of them). The channel is
+//! A batch goes to the thread once its first message has waited [`BATCH_AGE`] (looked at
+//! after every publication and every time requests are served) or it holds [`BATCH_BYTES`]:
+//! what a crash can lose is the open MCAP chunk, as before, plus the messages on their way
+//! (at real time the last ~10 ms of them; as fast as possible at most the
+//! [`BATCHES_IN_FLIGHT`] batches in the channel and the one being filled). The channel is
 //! bounded: a recorder that falls behind slows the loop down instead of growing the memory.
 
 use super::status_line::clear_line;
@@ -208,6 +210,18 @@ impl Recorder {
             t.join()
                 .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
         })
+    }
+}
+
+impl Drop for Recorder {
+    /// Not finished (a panic unwinding): what is queued still goes to the thread, which
+    /// writes it and finishes the bag before the process goes on.
+    fn drop(&mut self) {
+        if let Some(thread) = self.thread.take() {
+            self.send();
+            self.sender = None;
+            let _ = thread.join();
+        }
     }
 }
 
