@@ -228,36 +228,24 @@ impl Drop for Recorder {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::{BagOptions, QosProfile, TopicInfo};
-
-    fn options() -> BagOptions {
-        BagOptions {
-            chunk_size: 1 << 16,
-            compression_level: 1,
-            compression_threads: 0,
-            flush_interval: 1.0,
-            split_size: 0,
-            split_duration: 0.0,
-            ros_distro: "jazzy".into(),
-            fsync: false,
-        }
-    }
+    use crate::record::{QosProfile, TopicInfo};
 
     /// Every message handed over is in the bag, in the order handed over.
     #[test]
     fn the_bag_holds_every_message_in_order() {
         let dir = std::env::temp_dir().join(format!("wheelrail_recorder_{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let mut writer = BagWriter::create(&dir, options()).unwrap();
+        // The node's bag options, as the embedded configuration has them.
+        let options = crate::config::Config::paper_default()
+            .node
+            .record
+            .bag_options();
+        let mut writer = BagWriter::create(&dir, options).unwrap();
         let topic = writer.add_topic(
             TopicInfo {
                 name: "/t".into(),
                 type_name: "std_msgs/msg/Float64".into(),
-                qos: QosProfile {
-                    depth: 10,
-                    reliable: true,
-                    transient_local: false,
-                },
+                qos: QosProfile::reliable_volatile(10),
             },
             "float64 data".into(),
         );
