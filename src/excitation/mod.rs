@@ -287,18 +287,30 @@ impl RailTable {
         if self.is_empty() {
             return (0.0, 0);
         }
+        let mut h = self.continuous_at(x, crate::wrap::floor);
+        let label = self.discrete_added(x, &mut h);
+        (h, label)
+    }
+
+    /// The continuous tables' sum at `x` (`floor` as in [`ProfileLookup::value_at_by`]).
+    #[inline(always)]
+    fn continuous_at(&self, x: f64, floor: impl Fn(f64) -> f64 + Copy) -> f64 {
         // One continuous table is the common case: its value is the sum's bits.
-        let mut h: f64 = match self.continuous.as_slice() {
-            [table] => table.value_at(x),
-            tables => tables.iter().map(|t| t.value_at(x)).sum(),
-        };
+        match self.continuous.as_slice() {
+            [table] => table.value_at_by(x, floor),
+            tables => tables.iter().map(|t| t.value_at_by(x, floor)).sum(),
+        }
+    }
+
+    /// The discrete tables at `x` added to `h`; the label of the first that has begun.
+    #[inline(always)]
+    fn discrete_added(&mut self, x: f64, h: &mut f64) -> u16 {
         // Before the cursor's table begins, no table from it on has begun (they are in
         // order of their start) and the cursor stays: nothing more to do, most steps.
-        let label = match self.spans.get(self.cursor) {
-            Some(&(start, ..)) if start <= x => self.discrete_at(x, &mut h),
+        match self.spans.get(self.cursor) {
+            Some(&(start, ..)) if start <= x => self.discrete_at(x, h),
             _ => 0,
-        };
-        (h, label)
+        }
     }
 
     /// The discrete tables at `x` added to `h`, the cursor moved past those that ended;
@@ -503,8 +515,16 @@ impl ContactInput {
             (roll.input.wheel, roll.input.wheel_defect) = wheel.eval(roll.angle * radius);
         }
         if !rail.is_empty() {
+            // The continuous tables in a pass of their own (nothing in it writes the table,
+            // so its fields stay in registers), then the discrete ones: the bits of `eval`.
+            let floor = |u| d.floor(u);
             for (&x, roll) in positions.iter().zip(&mut *out) {
-                (roll.input.rail, roll.input.rail_defect) = rail.eval(x - lag);
+                roll.input.rail = rail.continuous_at(x - lag, floor);
+            }
+            if !rail.discrete.is_empty() {
+                for (&x, roll) in positions.iter().zip(&mut *out) {
+                    roll.input.rail_defect = rail.discrete_added(x - lag, &mut roll.input.rail);
+                }
             }
             // The next block's stretch of rail, as far on as this one's (at this speed).
             if let (Some(&first), Some(&last)) = (positions.first(), positions.last()) {

@@ -216,10 +216,18 @@ impl ProfileLookup {
     /// Linear interpolation at `x`, as [`SampledProfile::value_at`].
     #[inline(always)]
     pub fn value_at(&self, x: f64) -> f64 {
+        self.value_at_by(x, crate::wrap::floor)
+    }
+
+    /// [`Self::value_at`] with the floor of the periodic wrap given: [`crate::wrap::floor`]
+    /// or another exact one (the solver's loops pass `kernel::Dispatch::floor`, a rounding
+    /// instruction), so the same values.
+    #[inline(always)]
+    pub fn value_at_by(&self, x: f64, floor: impl Fn(f64) -> f64) -> f64 {
         let mut u = (x - self.origin) / self.spacing;
         if self.periodic {
             if !(0.0..self.limit).contains(&u) {
-                u = crate::wrap::wrap(u, self.limit);
+                u = crate::wrap::wrap_counted_by(u, self.limit, floor).0;
             }
         } else if !(0.0..=self.limit).contains(&u) {
             return 0.0;
