@@ -1,11 +1,12 @@
-//! Criterion benches of the node's output thread (what `wheelrail bench --node` reports as
-//! "messages + recording"): one simulated second at the defaults (20 chunks of 50 ms of a
-//! solved run, one wheelset) built into messages (`OutputBuilder::build`: the `signals`
-//! chunks, the decimated `axle_box/imu` and `contact_force`), written into CDR and recorded to
-//! a bag as the node does; and the pieces of it on their own: the anti-alias FIR over one
-//! second, the CDR of one 500-sample `signals` message through serde and through its own
-//! writer. Compare the first with the output thread's share of the wall time in
-//! `bench --node` (120 s simulated there).
+//! Criterion benches of the node's output work (what `wheelrail bench --node` reports as
+//! "messages" and "recording", two threads in the node, here one after the other): one
+//! simulated second at the defaults (20 chunks of 50 ms of a solved run, one wheelset) built
+//! into messages (`OutputBuilder::build`: the `signals` chunks, the decimated `axle_box/imu`
+//! and `contact_force`), written into CDR in one reused buffer and recorded to a bag as the
+//! node does; and the pieces of it on their own: the anti-alias FIR over one second, the CDR
+//! of one 500-sample `signals` message through serde and through its own writer. Compare the
+//! first with the two threads' shares of the wall time in `bench --node` (120 s simulated
+//! there).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use wheelrail::config::{excitation_from_config, Config};
@@ -49,21 +50,24 @@ fn benches(c: &mut Criterion) {
         "WrenchStamped",
     );
     let mut log_time = 0u64;
+    let mut payload = Vec::new();
     c.bench_function("node_outputs_one_second_build_and_record", |b| {
         b.iter(|| {
             let mut builder = OutputBuilder::new(&config.node, 1, fs, static_force, 0);
             for chunk in &chunks {
                 let messages = builder.build(chunk, &[]);
-                let mut write = |topic, payload: Vec<u8>| {
+                let mut write = |topic, message: &dyn Fn(&mut Vec<u8>)| {
                     log_time += 1000;
+                    payload.clear();
+                    message(&mut payload);
                     bag.write(topic, log_time, log_time, &payload).unwrap();
                 };
                 for m in &messages.signals {
-                    write(signals, m.cdr());
+                    write(signals, &|out| m.write_cdr(out));
                 }
                 for (a, f) in messages.imu.iter().zip(&messages.contact_force) {
-                    write(imu, a.cdr());
-                    write(force, f.cdr());
+                    write(imu, &|out| a.write_cdr(out));
+                    write(force, &|out| f.write_cdr(out));
                 }
             }
         })
